@@ -1,0 +1,1 @@
+//! Python bindings for tpgp (skeleton; see issue 5).
