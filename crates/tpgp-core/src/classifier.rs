@@ -1,9 +1,104 @@
 //! The frame-relevance classifier (paper section IV-D): relevance weights alpha(phi) as the
 //! softmax of one latent GP function of progress per frame.
 //!
-//! INTERFACE DRAFT: training is being written; evaluation ([`Classifier::weights`]) is final.
+//! Training is self-supervised (eqs. 12-15): for every training sample we know, per frame, the
+//! cosine similarity `C_s` between that frame's local prediction (rotated to the world) and the
+//! demonstrated displacement, and the sign `g` of the change of that local policy's variance along
+//! the demonstration. The loss `J = J_s + lambda_g J_g` is linear in alpha, so on its own its
+//! optimum runs off to one-hot infinity; the whitened GP prior `1/2 |u|^2` keeps the latent
+//! functions finite and smooth. Samples during dwells (near-zero displacement) carry no direction
+//! and are down-weighted by the caller.
 
+use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
+
+use crate::optim::{LbfgsOptions, minimize};
+
+/// Settings of the relevance classifier.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct ClassifierConfig {
+    /// Inducing points, on a uniform grid over [0, 1].
+    pub inducing: usize,
+    /// Kernel lengthscale over phi (smoothness of the relevance switch).
+    pub lengthscale: f64,
+    /// Kernel signal variance.
+    pub signal_var: f64,
+    /// Weight lambda_g of the variance term J_g (eq. 15); 0 gives the paper's ablation.
+    pub lambda_g: f64,
+    /// Weight of the GP prior term relative to the summed per-sample loss.
+    pub prior_weight: f64,
+    /// Optimiser iterations.
+    pub max_iter: usize,
+}
+
+impl Default for ClassifierConfig {
+    fn default() -> Self {
+        Self {
+            inducing: 20,
+            lengthscale: 0.08,
+            signal_var: 1.0,
+            lambda_g: 1.0,
+            prior_weight: 1.0,
+            max_iter: 300,
+        }
+    }
+}
+
+/// Errors from training the classifier.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ClassifierError {
+    /// Inputs of inconsistent length.
+    #[error("classifier data: {what} has {got} entries, expected {expected}")]
+    Shape {
+        /// Which array.
+        what: &'static str,
+        /// Entries given.
+        got: usize,
+        /// Entries expected.
+        expected: usize,
+    },
+    /// A non-finite value in the data.
+    #[error("classifier data: {what}[{index}] is not finite")]
+    NonFinite {
+        /// Which array.
+        what: &'static str,
+        /// Where.
+        index: usize,
+    },
+    /// Bad configuration.
+    #[error("classifier config: {0}")]
+    Config(String),
+    /// The kernel matrix could not be factorised.
+    #[error("classifier kernel matrix is not positive definite; increase `lengthscale` or lower `inducing`")]
+    NotPositiveDefinite,
+    /// The optimiser failed.
+    #[error("classifier optimisation failed: {0}")]
+    Optimiser(String),
+}
+
+/// Self-supervised training data: `n` samples, `frames` frames.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct RelevanceData {
+    /// Progress of each sample.
+    pub phi: Vec<f64>,
+    /// `n x frames` row-major cosine similarities `C_s(T_m^-1 ds^(m), y^(0))` (eq. 12).
+    pub similarity: Vec<f64>,
+    /// `n x frames` row-major signs of the local variance change `g^(m)` along the demonstration.
+    pub variance_sign: Vec<f64>,
+    /// Per-sample weight (0 drops a sample, e.g. during a dwell).
+    pub weight: Vec<f64>,
+}
+
+/// Per-sample, per-frame cost `c_im` so that `J = sum_i w_i sum_m alpha_m c_im`
+/// (eqs. 13-15: `-C_s + lambda_g g`, the g term only where `C_s > 0`).
+fn costs(data: &RelevanceData, lambda_g: f64) -> Vec<f64> {
+    data.similarity
+        .iter()
+        .zip(&data.variance_sign)
+        .map(|(&cs, &g)| -cs + if cs > 0.0 { lambda_g * g } else { 0.0 })
+        .collect()
+}
 
 /// A trained relevance classifier.
 ///
@@ -50,5 +145,219 @@ impl Classifier {
         for o in out.iter_mut().take(self.frames) {
             *o /= total;
         }
+    }
+}
+
+/// Squared-exponential kernel over phi.
+fn kernel(a: f64, b: f64, lengthscale: f64, signal_var: f64) -> f64 {
+    let d = a - b;
+    signal_var * (-d * d / (2.0 * lengthscale * lengthscale)).exp()
+}
+
+/// The objective of [`Classifier::fit`] in the whitened parameters `u` (frames x M), and its
+/// gradient. Exposed for the finite-difference test.
+#[doc(hidden)]
+pub fn objective(
+    u: &[f64],
+    features: &DMatrix<f64>,
+    cost: &[f64],
+    weight: &[f64],
+    frames: usize,
+    prior_weight: f64,
+    grad: &mut [f64],
+) -> f64 {
+    let n = features.nrows();
+    let mc = features.ncols();
+    let mut value = 0.0;
+    grad.iter_mut().for_each(|g| *g = 0.0);
+    let mut f = vec![0.0; frames];
+    let mut alpha = vec![0.0; frames];
+    for i in 0..n {
+        if weight[i] == 0.0 {
+            continue;
+        }
+        for (m, fm) in f.iter_mut().enumerate() {
+            *fm = (0..mc).map(|j| features[(i, j)] * u[m * mc + j]).sum();
+        }
+        let max = f.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+        let mut total = 0.0;
+        for (a, fm) in alpha.iter_mut().zip(&f) {
+            *a = (fm - max).exp();
+            total += *a;
+        }
+        alpha.iter_mut().for_each(|a| *a /= total);
+        let c = &cost[i * frames..(i + 1) * frames];
+        let mean: f64 = alpha.iter().zip(c).map(|(a, c)| a * c).sum();
+        value += weight[i] * mean;
+        for m in 0..frames {
+            // d/df_m of sum_k alpha_k c_k = alpha_m (c_m - mean) (softmax Jacobian).
+            let r = weight[i] * alpha[m] * (c[m] - mean);
+            for j in 0..mc {
+                grad[m * mc + j] += r * features[(i, j)];
+            }
+        }
+    }
+    for (g, x) in grad.iter_mut().zip(u) {
+        *g += prior_weight * x;
+    }
+    value + 0.5 * prior_weight * u.iter().map(|x| x * x).sum::<f64>()
+}
+
+impl Classifier {
+    /// Train on self-supervised relevance data for `frames` frames.
+    pub fn fit(
+        data: &RelevanceData,
+        frames: usize,
+        config: &ClassifierConfig,
+    ) -> Result<Classifier, ClassifierError> {
+        let n = data.phi.len();
+        for (what, len, expected) in [
+            ("similarity", data.similarity.len(), n * frames),
+            ("variance_sign", data.variance_sign.len(), n * frames),
+            ("weight", data.weight.len(), n),
+        ] {
+            if len != expected {
+                return Err(ClassifierError::Shape { what, got: len, expected });
+            }
+        }
+        for (what, v) in [
+            ("phi", &data.phi),
+            ("similarity", &data.similarity),
+            ("variance_sign", &data.variance_sign),
+            ("weight", &data.weight),
+        ] {
+            if let Some(index) = v.iter().position(|x| !x.is_finite()) {
+                return Err(ClassifierError::NonFinite { what, index });
+            }
+        }
+        if frames == 0 {
+            return Err(ClassifierError::Config("at least one frame is needed".into()));
+        }
+        if config.inducing < 2 {
+            return Err(ClassifierError::Config(format!(
+                "inducing must be at least 2, got {}",
+                config.inducing
+            )));
+        }
+        for (name, v) in [
+            ("lengthscale", config.lengthscale),
+            ("signal_var", config.signal_var),
+            ("prior_weight", config.prior_weight),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(ClassifierError::Config(format!("{name} must be positive, got {v}")));
+            }
+        }
+        if !(config.lambda_g.is_finite() && config.lambda_g >= 0.0) {
+            return Err(ClassifierError::Config(format!(
+                "lambda_g must be >= 0, got {}",
+                config.lambda_g
+            )));
+        }
+        let mc = config.inducing;
+        let (ls, sv) = (config.lengthscale, config.signal_var);
+        let inducing: Vec<f64> = (0..mc).map(|j| j as f64 / (mc - 1) as f64).collect();
+        let kzz = DMatrix::from_fn(mc, mc, |a, b| {
+            kernel(inducing[a], inducing[b], ls, sv) + if a == b { 1e-6 * sv } else { 0.0 }
+        });
+        let chol = kzz.cholesky().ok_or(ClassifierError::NotPositiveDefinite)?;
+        // Whitened features: f(phi) = k(phi, Z) L^-T u, so features = K_xZ L^-T.
+        let kxz = DMatrix::from_fn(n, mc, |i, j| kernel(data.phi[i], inducing[j], ls, sv));
+        let l = chol.l();
+        let features = l
+            .solve_upper_triangular(&kxz.transpose())
+            .map(|f| f.transpose())
+            .ok_or(ClassifierError::NotPositiveDefinite)?;
+        let cost = costs(data, config.lambda_g);
+        let opts = LbfgsOptions { max_iter: config.max_iter, ..LbfgsOptions::default() };
+        let result = minimize(
+            |u, g| objective(u, &features, &cost, &data.weight, frames, config.prior_weight, g),
+            vec![0.0; frames * mc],
+            &opts,
+        )
+        .map_err(|e| ClassifierError::Optimiser(e.to_string()))?;
+        // Coefficients beta_m = L^-T u_m so that f_m(phi) = k(phi, Z) beta_m.
+        let mut coefficients = vec![0.0; frames * mc];
+        for m in 0..frames {
+            let um = DVector::from_column_slice(&result.x[m * mc..(m + 1) * mc]);
+            let beta = l.transpose().solve_upper_triangular(&um).ok_or(ClassifierError::NotPositiveDefinite)?;
+            coefficients[m * mc..(m + 1) * mc].copy_from_slice(beta.as_slice());
+        }
+        Ok(Classifier { frames, inducing, lengthscale: ls, signal_var: sv, coefficients })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn switching_data(n: usize) -> RelevanceData {
+        // Frame 0 explains the first half, frame 1 the second; frame 2 never.
+        let mut d = RelevanceData::default();
+        for i in 0..n {
+            let phi = i as f64 / (n - 1) as f64;
+            d.phi.push(phi);
+            let first = phi < 0.5;
+            d.similarity.extend([if first { 0.9 } else { 0.1 }, if first { 0.2 } else { 0.95 }, -0.3]);
+            d.variance_sign.extend([if first { -1.0 } else { 1.0 }, -1.0, 1.0]);
+            d.weight.push(1.0);
+        }
+        d
+    }
+
+    #[test]
+    fn gradient_matches_finite_differences() {
+        let d = switching_data(40);
+        let cfg = ClassifierConfig { inducing: 6, ..Default::default() };
+        let mc = cfg.inducing;
+        let inducing: Vec<f64> = (0..mc).map(|j| j as f64 / (mc - 1) as f64).collect();
+        let feats = DMatrix::from_fn(40, mc, |i, j| kernel(d.phi[i], inducing[j], 0.2, 1.0) * 0.7);
+        let cost = costs(&d, 0.5);
+        let u: Vec<f64> = (0..3 * mc).map(|i| ((i * 37 % 11) as f64 - 5.0) * 0.3).collect();
+        let mut g = vec![0.0; u.len()];
+        objective(&u, &feats, &cost, &d.weight, 3, 0.7, &mut g);
+        let mut scratch = vec![0.0; u.len()];
+        for k in 0..u.len() {
+            let h = 1e-6;
+            let mut up = u.clone();
+            up[k] += h;
+            let fp = objective(&up, &feats, &cost, &d.weight, 3, 0.7, &mut scratch);
+            up[k] -= 2.0 * h;
+            let fm = objective(&up, &feats, &cost, &d.weight, 3, 0.7, &mut scratch);
+            let fd = (fp - fm) / (2.0 * h);
+            assert!((fd - g[k]).abs() < 1e-6 * (1.0 + fd.abs()), "param {k}: fd {fd} vs {}", g[k]);
+        }
+    }
+
+    #[test]
+    fn learns_a_switch_and_weights_sum_to_one() {
+        let d = switching_data(200);
+        let c = Classifier::fit(&d, 3, &ClassifierConfig::default()).unwrap();
+        let mut a = [0.0; 3];
+        c.weights(0.15, &mut a);
+        assert!(a[0] > 0.9, "{a:?}");
+        c.weights(0.85, &mut a);
+        assert!(a[1] > 0.9, "{a:?}");
+        for k in 0..=100 {
+            c.weights(k as f64 / 100.0, &mut a);
+            assert!((a.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+            assert!(a[2] < 0.05, "irrelevant frame weight {} at phi {}", a[2], k);
+        }
+    }
+
+    #[test]
+    fn rejects_bad_data() {
+        let mut d = switching_data(10);
+        d.weight.pop();
+        assert!(matches!(
+            Classifier::fit(&d, 3, &ClassifierConfig::default()),
+            Err(ClassifierError::Shape { what: "weight", .. })
+        ));
+        let mut d = switching_data(10);
+        d.phi[3] = f64::NAN;
+        assert!(matches!(
+            Classifier::fit(&d, 3, &ClassifierConfig::default()),
+            Err(ClassifierError::NonFinite { what: "phi", index: 3 })
+        ));
     }
 }

@@ -1,6 +1,13 @@
 //! The trained model: everything a policy needs, and its versioned file format.
 //!
-//! INTERFACE DRAFT: the layout is the contract; the file format is being written.
+//! A model file is JSON: `{"format": "tpgp-model", "version": 1, "model": {...}}`. Every f64
+//! round-trips exactly (serde_json's `float_roundtrip`); matrices are flat row-major arrays whose
+//! shapes follow from the sizes stored beside them and are checked on load, so a loaded model
+//! can never make the policy index out of bounds. Files are written to a temporary file in the
+//! same directory and renamed, so a crash never leaves a half-written model in place.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
@@ -68,4 +75,251 @@ impl Model {
     pub fn train_points(&self) -> usize {
         self.local_policies.first().map_or(0, |l| l.inputs.len() / (self.dim + 1))
     }
+}
+
+/// Name written in every model file.
+pub const FORMAT_NAME: &str = "tpgp-model";
+/// Version of the model file format this build writes and reads.
+pub const FORMAT_VERSION: u32 = 1;
+
+/// Errors reading or writing a model file.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    /// The file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// Not JSON, truncated or with missing fields.
+    #[error("{path}: not a valid tpgp model file ({message})")]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// What the parser said.
+        message: String,
+    },
+    /// Another kind of file.
+    #[error("{path}: format is '{found}', expected '{FORMAT_NAME}'")]
+    WrongFormat {
+        /// The file.
+        path: PathBuf,
+        /// Format name found.
+        found: String,
+    },
+    /// A format version this build cannot read.
+    #[error("{path}: model file format version {found}, this tpgp reads version {FORMAT_VERSION}")]
+    UnsupportedVersion {
+        /// The file.
+        path: PathBuf,
+        /// Version found.
+        found: u64,
+    },
+    /// Parsed, but the contents are inconsistent.
+    #[error("{path}: invalid model: {message}")]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+#[derive(Serialize)]
+struct FileOut<'a> {
+    format: &'static str,
+    version: u32,
+    model: &'a Model,
+}
+
+#[derive(Deserialize)]
+struct Header {
+    format: Option<String>,
+    version: Option<u64>,
+}
+
+#[derive(Deserialize)]
+struct FileIn {
+    model: Model,
+}
+
+fn expect_len(what: &str, got: usize, expected: usize) -> Result<(), String> {
+    if got == expected {
+        Ok(())
+    } else {
+        Err(format!("{what} has {got} values, expected {expected}"))
+    }
+}
+
+fn expect_finite(what: &str, v: &[f64]) -> Result<(), String> {
+    match v.iter().position(|x| !x.is_finite()) {
+        Some(i) => Err(format!("{what}[{i}] is not finite")),
+        None => Ok(()),
+    }
+}
+
+impl Model {
+    /// Check every size and value a policy relies on.
+    pub fn validate(&self) -> Result<(), String> {
+        let d = self.dim;
+        if d != 2 && d != 3 {
+            return Err(format!("dim must be 2 or 3, got {d}"));
+        }
+        let m = self.frame_names.len();
+        if m == 0 {
+            return Err("the model has no frames".into());
+        }
+        expect_len("local_policies", self.local_policies.len(), m)?;
+        let n = self.train_points();
+        if n == 0 {
+            return Err("the model has no training points".into());
+        }
+        for (f, lp) in self.local_policies.iter().enumerate() {
+            let gp = &lp.gp;
+            let name = &self.frame_names[f];
+            if gp.input_dim != d + 1 || gp.output_dim != d {
+                return Err(format!(
+                    "local policy '{name}' maps {} -> {} values, expected {} -> {d}",
+                    gp.input_dim,
+                    gp.output_dim,
+                    d + 1
+                ));
+            }
+            let mi = gp.num_inducing();
+            if mi == 0 {
+                return Err(format!("local policy '{name}' has no inducing points"));
+            }
+            expect_len(&format!("{name}.inputs"), lp.inputs.len(), n * (d + 1))?;
+            expect_len(&format!("{name}.lengthscales"), gp.lengthscales.len(), d + 1)?;
+            expect_len(&format!("{name}.inducing"), gp.inducing.len(), mi * (d + 1))?;
+            expect_len(&format!("{name}.weights"), gp.weights.len(), mi * d)?;
+            expect_len(&format!("{name}.var_matrix"), gp.var_matrix.len(), mi * mi)?;
+            for (what, v) in [
+                ("inputs", &lp.inputs),
+                ("lengthscales", &gp.lengthscales),
+                ("inducing", &gp.inducing),
+                ("weights", &gp.weights),
+                ("var_matrix", &gp.var_matrix),
+            ] {
+                expect_finite(&format!("{name}.{what}"), v)?;
+            }
+            if gp.lengthscales.iter().any(|l| *l <= 0.0) {
+                return Err(format!("{name}.lengthscales must be positive"));
+            }
+            for (what, v) in [("signal_var", gp.signal_var), ("output_scale", gp.output_scale)] {
+                if !(v.is_finite() && v > 0.0) {
+                    return Err(format!("{name}.{what} must be positive, got {v}"));
+                }
+            }
+        }
+        let c = &self.classifier;
+        expect_len("classifier.frames", c.frames, m)?;
+        if c.inducing.is_empty() {
+            return Err("classifier has no inducing points".into());
+        }
+        expect_len("classifier.coefficients", c.coefficients.len(), m * c.inducing.len())?;
+        expect_finite("classifier.coefficients", &c.coefficients)?;
+        expect_finite("classifier.inducing", &c.inducing)?;
+        if !(c.lengthscale.is_finite() && c.lengthscale > 0.0 && c.signal_var.is_finite()) {
+            return Err("classifier lengthscale must be positive and signal_var finite".into());
+        }
+        let g = &self.gains;
+        if !(g.p_v.is_finite() && g.p_phi.is_finite() && g.c_phi.is_finite() && g.c_phi > 0.0) {
+            return Err("gains must be finite with c_phi > 0".into());
+        }
+        if g.k_corr == 0 {
+            return Err("gains.k_corr must be at least 1".into());
+        }
+        if let Some(o) = &self.auxiliary.orientations {
+            expect_len("auxiliary.orientations", o.len(), n)?;
+            expect_finite("auxiliary.orientations", o.as_flattened())?;
+        }
+        if let Some(gr) = &self.auxiliary.gripper {
+            expect_len("auxiliary.gripper", gr.len(), n)?;
+            expect_finite("auxiliary.gripper", gr)?;
+        }
+        Ok(())
+    }
+
+    /// The model file contents as a JSON string.
+    pub fn to_json(&self) -> String {
+        let file = FileOut { format: FORMAT_NAME, version: FORMAT_VERSION, model: self };
+        // Serialising plain structs of numbers and strings to a String cannot fail.
+        serde_json::to_string(&file).unwrap_or_default()
+    }
+
+    /// Parse model file contents; `path` only names the source in errors.
+    pub fn from_json(text: &str, path: &Path) -> Result<Model, ModelError> {
+        let parse = |e: serde_json::Error| ModelError::Parse {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        };
+        let header: Header = serde_json::from_str(text).map_err(parse)?;
+        match header.format.as_deref() {
+            Some(FORMAT_NAME) => {}
+            Some(other) => {
+                return Err(ModelError::WrongFormat {
+                    path: path.to_path_buf(),
+                    found: other.to_string(),
+                });
+            }
+            None => {
+                return Err(ModelError::WrongFormat {
+                    path: path.to_path_buf(),
+                    found: "(no format field)".into(),
+                });
+            }
+        }
+        match header.version {
+            Some(v) if v == u64::from(FORMAT_VERSION) => {}
+            Some(v) => return Err(ModelError::UnsupportedVersion { path: path.to_path_buf(), found: v }),
+            None => {
+                return Err(ModelError::Parse {
+                    path: path.to_path_buf(),
+                    message: "missing field `version`".into(),
+                });
+            }
+        }
+        let file: FileIn = serde_json::from_str(text).map_err(parse)?;
+        file.model
+            .validate()
+            .map_err(|message| ModelError::Invalid { path: path.to_path_buf(), message })?;
+        Ok(file.model)
+    }
+
+    /// Write the model atomically: a temporary file beside `path`, synced, then renamed.
+    pub fn save(&self, path: &Path) -> Result<(), ModelError> {
+        write_atomic(path, self.to_json().as_bytes())
+            .map_err(|source| ModelError::Io { path: path.to_path_buf(), source })
+    }
+
+    /// Read and validate a model file.
+    pub fn load(path: &Path) -> Result<Model, ModelError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| ModelError::Io { path: path.to_path_buf(), source })?;
+        Self::from_json(&text, path)
+    }
+}
+
+/// Write `bytes` to `path` via a temporary file in the same directory and a rename, so readers
+/// see either the old file or the complete new one. The temporary file is removed on failure.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
+    let result = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
 }

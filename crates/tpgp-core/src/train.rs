@@ -1,1 +1,403 @@
-//! (in progress)
+//! The training pipeline (paper Fig. 2): align -> local policies -> relevance classifier.
+//!
+//! Deterministic for a given [`TrainConfig::seed`].
+
+use std::time::Instant;
+
+use nalgebra::Vector3;
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::align::{self, AlignConfig, AlignError, Alignment};
+use crate::classifier::{Classifier, ClassifierConfig, ClassifierError, RelevanceData};
+use crate::demo::{DemoError, Demonstration, validate_set};
+use crate::gp::{GpError, SparseGp, SparseGpConfig};
+use crate::model::{Auxiliary, Gains, LocalPolicy, Model};
+
+/// How the demonstrations are shared between the local policies and the classifier.
+///
+/// The paper feeds the classifier local-policy predictions on demonstrations the local policies
+/// were not trained on, without saying how many. [`Split::CrossFit`] uses every demonstration for
+/// both: the local GPs' posteriors are refitted without each fold to predict on that fold.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Split {
+    /// K-fold cross-fitting; the final local policies use all demonstrations.
+    CrossFit {
+        /// Number of folds (clamped to the number of demonstrations).
+        folds: usize,
+    },
+    /// The paper's disjoint split: local policies on one part, the classifier on the rest.
+    Disjoint {
+        /// Share of the demonstrations given to the classifier.
+        classifier_share: f64,
+    },
+}
+
+/// Gains of the rollout; `c_phi` follows from the phi grid.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct GainsConfig {
+    /// Variance-minimisation gain p_v (eq. 10).
+    pub p_v: f64,
+    /// Progress-correction gain p_phi (eq. 11).
+    pub p_phi: f64,
+    /// Number of most correlated training points for phi_corr.
+    pub k_corr: usize,
+}
+
+impl Default for GainsConfig {
+    fn default() -> Self {
+        Self { p_v: 1.0, p_phi: 2.0, k_corr: 10 }
+    }
+}
+
+/// Everything that controls training.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct TrainConfig {
+    /// Seed for every random choice (inducing initialisation, fold assignment).
+    pub seed: u64,
+    /// Alignment (LCSS) settings.
+    pub align: AlignConfig,
+    /// Samples per demonstration on the uniform phi grid; c_phi = 1 / (phi_grid - 1).
+    pub phi_grid: usize,
+    /// Local-policy GP settings.
+    pub gp: SparseGpConfig,
+    /// Classifier settings.
+    pub classifier: ClassifierConfig,
+    /// Data split between local policies and classifier.
+    pub split: Split,
+    /// Rollout gains stored in the model.
+    pub gains: GainsConfig,
+    /// Rollout step cap as a multiple of the phi grid length.
+    pub max_steps_factor: f64,
+    /// Samples slower than this share of the demonstration's median speed carry no direction
+    /// (dwells) and are left out of the classifier's loss.
+    pub dwell_speed_share: f64,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            seed: 0,
+            align: AlignConfig::default(),
+            phi_grid: 100,
+            gp: SparseGpConfig::default(),
+            classifier: ClassifierConfig::default(),
+            split: Split::CrossFit { folds: 5 },
+            gains: GainsConfig::default(),
+            max_steps_factor: 3.0,
+            dwell_speed_share: 0.2,
+        }
+    }
+}
+
+/// Errors from training.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    /// The demonstrations are unusable.
+    #[error(transparent)]
+    Demo(#[from] DemoError),
+    /// Alignment failed.
+    #[error("alignment: {0}")]
+    Align(#[from] AlignError),
+    /// A local policy could not be fitted.
+    #[error("local policy of frame '{frame}': {source}")]
+    LocalPolicy {
+        /// Frame name.
+        frame: String,
+        /// Cause.
+        source: GpError,
+    },
+    /// The classifier could not be trained.
+    #[error("relevance classifier: {0}")]
+    Classifier(#[from] ClassifierError),
+    /// Bad configuration or arguments.
+    #[error("{0}")]
+    Config(String),
+}
+
+/// What happened during training, for summaries and benchmarks.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct TrainReport {
+    /// Wall time per stage, in order: ("alignment", s), ("local policy <frame>", s), ...
+    pub stages: Vec<(String, f64)>,
+    /// Number of demonstrations.
+    pub demos: usize,
+    /// Number of training samples per frame.
+    pub samples: usize,
+    /// Collapsed bound per training point of each frame's GP.
+    pub bound_per_frame: Vec<f64>,
+    /// Frames with no alignment point (no demonstration visits them).
+    pub unvisited_frames: Vec<String>,
+}
+
+/// One demonstration resampled on the uniform phi grid.
+struct GridDemo {
+    positions: Vec<Vector3<f64>>,
+    gripper: Option<Vec<f64>>,
+    orientations: Option<Vec<[f64; 4]>>,
+}
+
+fn to_grid(demo: &Demonstration, alignment: &Alignment, index: usize, grid: usize) -> GridDemo {
+    let warp = &alignment.warps[index];
+    let times: Vec<f64> =
+        (0..grid).map(|g| warp.time_at(g as f64 / (grid - 1) as f64)).collect();
+    let positions = times.iter().map(|&t| align::interpolate(demo.times(), demo.positions(), t)).collect();
+    let nearest = |t: f64| -> usize {
+        let ts = demo.times();
+        let i = ts.partition_point(|&x| x < t).min(ts.len() - 1);
+        if i > 0 && (t - ts[i - 1]).abs() <= (ts[i] - t).abs() { i - 1 } else { i }
+    };
+    // Auxiliary channels are commands replayed as recorded: take the nearest sample, not a blend
+    // (a half-closed gripper was never demonstrated).
+    let gripper = demo.gripper().map(|g| times.iter().map(|&t| g[nearest(t)]).collect());
+    let orientations = demo.orientations().map(|o| {
+        times
+            .iter()
+            .map(|&t| {
+                let q = o[nearest(t)].into_inner();
+                [q.i, q.j, q.k, q.w]
+            })
+            .collect()
+    });
+    GridDemo { positions, gripper, orientations }
+}
+
+/// Frame-local GP inputs and outputs of a set of grid demonstrations.
+struct LocalData {
+    x: Vec<f64>,
+    y: Vec<f64>,
+}
+
+fn local_data(dim: usize, grid: &[&GridDemo], demos: &[&Demonstration], frame: usize) -> LocalData {
+    let mut x = Vec::new();
+    let mut y = Vec::new();
+    for (g, d) in grid.iter().zip(demos) {
+        let pose = &d.frames()[frame];
+        let n = g.positions.len();
+        for i in 0..n {
+            let q = pose.point_to_local(&g.positions[i]);
+            // The last grid point's label is zero: at phi = 1 the skill rests.
+            let dy = if i + 1 < n { g.positions[i + 1] - g.positions[i] } else { Vector3::zeros() };
+            let dl = pose.vector_to_local(&dy);
+            x.extend_from_slice(&q.as_slice()[..dim]);
+            x.push(i as f64 / (n - 1) as f64);
+            y.extend_from_slice(&dl.as_slice()[..dim]);
+        }
+    }
+    LocalData { x, y }
+}
+
+fn cosine(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
+    let na = a.norm();
+    let nb = b.norm();
+    if na < 1e-12 || nb < 1e-12 { 0.0 } else { a.dot(b) / (na * nb) }
+}
+
+/// Relevance data (eqs. 12-14) for `demos`, with one GP per frame that was not fitted on them.
+fn relevance_data(
+    dim: usize,
+    gps: &[SparseGp],
+    grid: &[&GridDemo],
+    demos: &[&Demonstration],
+    dwell_share: f64,
+    out: &mut RelevanceData,
+) {
+    let frames = gps.len();
+    let mut mean = vec![0.0; dim];
+    let mut x = vec![0.0; dim + 1];
+    for (g, d) in grid.iter().zip(demos) {
+        let n = g.positions.len();
+        let labels: Vec<Vector3<f64>> = (0..n - 1).map(|i| g.positions[i + 1] - g.positions[i]).collect();
+        let mut speeds: Vec<f64> = labels.iter().map(|l| l.norm()).collect();
+        speeds.sort_by(f64::total_cmp);
+        let median = speeds[speeds.len() / 2];
+        // Variance of every frame's GP along the demonstration, for the sign g (eq. 14).
+        let mut var = vec![vec![0.0; n]; frames];
+        let mut predictions = vec![vec![Vector3::zeros(); n]; frames];
+        for (m, gp) in gps.iter().enumerate() {
+            let pose = &d.frames()[m];
+            for i in 0..n {
+                let q = pose.point_to_local(&g.positions[i]);
+                x[..dim].copy_from_slice(&q.as_slice()[..dim]);
+                x[dim] = i as f64 / (n - 1) as f64;
+                var[m][i] = gp.predict(&x, &mut mean);
+                let mut local = Vector3::zeros();
+                local.as_mut_slice()[..dim].copy_from_slice(&mean);
+                predictions[m][i] = pose.vector_to_world(&local);
+            }
+        }
+        for (i, label) in labels.iter().enumerate() {
+            out.phi.push(i as f64 / (n - 1) as f64);
+            out.weight.push(if label.norm() < dwell_share * median { 0.0 } else { 1.0 });
+            for m in 0..frames {
+                out.similarity.push(cosine(&predictions[m][i], label));
+                out.variance_sign.push((var[m][i + 1] - var[m][i]).signum());
+            }
+        }
+    }
+}
+
+/// Default frame names `frame1`, `frame2`, ... for `n` frames.
+pub fn default_frame_names(n: usize) -> Vec<String> {
+    (1..=n).map(|i| format!("frame{i}")).collect()
+}
+
+fn check_config(c: &TrainConfig) -> Result<(), TrainError> {
+    if c.phi_grid < 10 {
+        return Err(TrainError::Config(format!("phi_grid must be at least 10, got {}", c.phi_grid)));
+    }
+    let g = &c.gains;
+    for (name, v) in [("gains.p_v", g.p_v), ("gains.p_phi", g.p_phi)] {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(TrainError::Config(format!("{name} must be finite and >= 0, got {v}")));
+        }
+    }
+    if g.k_corr == 0 {
+        return Err(TrainError::Config("gains.k_corr must be at least 1".into()));
+    }
+    if !(c.max_steps_factor.is_finite() && c.max_steps_factor >= 1.0) {
+        return Err(TrainError::Config(format!(
+            "max_steps_factor must be >= 1, got {}",
+            c.max_steps_factor
+        )));
+    }
+    match c.split {
+        Split::CrossFit { folds } if folds < 2 => {
+            Err(TrainError::Config(format!("split.cross_fit.folds must be >= 2, got {folds}")))
+        }
+        Split::Disjoint { classifier_share } if !(classifier_share > 0.0 && classifier_share < 1.0) => {
+            Err(TrainError::Config(format!(
+                "split.disjoint.classifier_share must be in (0, 1), got {classifier_share}"
+            )))
+        }
+        _ => Ok(()),
+    }
+}
+
+/// Train a TPGP model on `demos` whose frames are named `frame_names` (in pose order).
+pub fn train(
+    demos: &[Demonstration],
+    frame_names: &[String],
+    config: &TrainConfig,
+) -> Result<(Model, TrainReport), TrainError> {
+    validate_set(demos, 2)?;
+    check_config(config)?;
+    let dim = demos[0].dim();
+    let frames = demos[0].frames().len();
+    if frame_names.len() != frames {
+        return Err(TrainError::Config(format!(
+            "{} frame names given ({}) but the demonstrations have {frames} frames",
+            frame_names.len(),
+            frame_names.join(", ")
+        )));
+    }
+    let mut report = TrainReport { demos: demos.len(), ..Default::default() };
+    let mut clock = Instant::now();
+    let mut lap = |report: &mut TrainReport, name: String| {
+        report.stages.push((name, clock.elapsed().as_secs_f64()));
+        clock = Instant::now();
+    };
+
+    let alignment = align::align(demos, &config.align)?;
+    report.unvisited_frames = alignment
+        .knot_phi
+        .iter()
+        .zip(frame_names)
+        .filter(|(k, _)| k.is_none())
+        .map(|(_, n)| n.clone())
+        .collect();
+    let grid: Vec<GridDemo> =
+        (0..demos.len()).map(|i| to_grid(&demos[i], &alignment, i, config.phi_grid)).collect();
+    lap(&mut report, "alignment".into());
+
+    // Which demonstrations train the local policies and which feed the classifier.
+    let mut order: Vec<usize> = (0..demos.len()).collect();
+    order.shuffle(&mut ChaCha8Rng::seed_from_u64(config.seed));
+    let (policy_set, folds): (Vec<usize>, Vec<Vec<usize>>) = match config.split {
+        Split::CrossFit { folds } => {
+            let k = folds.min(demos.len());
+            let f = (0..k).map(|j| order.iter().skip(j).step_by(k).copied().collect()).collect();
+            ((0..demos.len()).collect(), f)
+        }
+        Split::Disjoint { classifier_share } => {
+            let n_c = ((demos.len() as f64 * classifier_share).round() as usize).clamp(1, demos.len() - 1);
+            let held: Vec<usize> = order[..n_c].to_vec();
+            let mut rest: Vec<usize> = order[n_c..].to_vec();
+            rest.sort_unstable();
+            (rest, vec![held])
+        }
+    };
+    let pick = |set: &[usize]| -> (Vec<&GridDemo>, Vec<&Demonstration>) {
+        (set.iter().map(|&i| &grid[i]).collect(), set.iter().map(|&i| &demos[i]).collect())
+    };
+
+    let (pg, pd) = pick(&policy_set);
+    let mut local_policies = Vec::with_capacity(frames);
+    for (m, name) in frame_names.iter().enumerate() {
+        let data = local_data(dim, &pg, &pd, m);
+        let cfg = SparseGpConfig { seed: config.gp.seed ^ config.seed.wrapping_add(m as u64), ..config.gp.clone() };
+        let gp = SparseGp::fit(&data.x, &data.y, dim + 1, dim, &cfg)
+            .map_err(|source| TrainError::LocalPolicy { frame: name.clone(), source })?;
+        report.bound_per_frame.push(gp.bound_per_point);
+        local_policies.push(LocalPolicy { gp, inputs: data.x });
+        lap(&mut report, format!("local policy {name}"));
+    }
+    report.samples = local_policies.first().map_or(0, |l| l.inputs.len() / (dim + 1));
+
+    let mut relevance = RelevanceData::default();
+    for fold in &folds {
+        let (fg, fd) = pick(fold);
+        let gps: Vec<SparseGp> = match config.split {
+            Split::CrossFit { .. } => {
+                let rest: Vec<usize> = policy_set.iter().copied().filter(|i| !fold.contains(i)).collect();
+                let (rg, rd) = pick(&rest);
+                local_policies
+                    .iter()
+                    .enumerate()
+                    .map(|(m, lp)| {
+                        let data = local_data(dim, &rg, &rd, m);
+                        lp.gp.refit(&data.x, &data.y).map_err(|source| TrainError::LocalPolicy {
+                            frame: frame_names[m].clone(),
+                            source,
+                        })
+                    })
+                    .collect::<Result<_, _>>()?
+            }
+            Split::Disjoint { .. } => local_policies.iter().map(|lp| lp.gp.clone()).collect(),
+        };
+        relevance_data(dim, &gps, &fg, &fd, config.dwell_speed_share, &mut relevance);
+    }
+    let classifier = Classifier::fit(&relevance, frames, &config.classifier)?;
+    lap(&mut report, "classifier".into());
+
+    let policy_grid: Vec<&GridDemo> = policy_set.iter().map(|&i| &grid[i]).collect();
+    let auxiliary = Auxiliary {
+        gripper: demos[0]
+            .gripper()
+            .map(|_| policy_grid.iter().flat_map(|g| g.gripper.clone().unwrap_or_default()).collect()),
+        orientations: demos[0].orientations().map(|_| {
+            policy_grid.iter().flat_map(|g| g.orientations.clone().unwrap_or_default()).collect()
+        }),
+    };
+    let c_phi = 1.0 / (config.phi_grid - 1) as f64;
+    let model = Model {
+        dim,
+        frame_names: frame_names.to_vec(),
+        local_policies,
+        classifier,
+        gains: Gains {
+            p_v: config.gains.p_v,
+            p_phi: config.gains.p_phi,
+            k_corr: config.gains.k_corr,
+            c_phi,
+        },
+        max_steps: (config.max_steps_factor * config.phi_grid as f64).ceil() as usize,
+        auxiliary,
+    };
+    Ok((model, report))
+}
