@@ -1,0 +1,22 @@
+#!/usr/bin/env bash
+# Every check CI runs: formatting, lints, docs, the Rust tests and the Python wheel's tests.
+# Needs only Rust and Python 3.11 with pip; everything else is installed by the steps below.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+echo "== cargo fmt --check"
+cargo fmt --all -- --check
+
+echo "== cargo clippy (all targets, warnings are errors)"
+cargo clippy --workspace --all-targets -- -D warnings
+
+echo "== cargo doc (warnings are errors)"
+RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --quiet
+
+echo "== cargo test"
+cargo test --workspace
+
+if [ -x scripts/test-python.sh ]; then
+  echo "== python wheel tests"
+  scripts/test-python.sh
+fi

@@ -1,0 +1,76 @@
+//! End-to-end: train on the synthetic training demonstrations, roll out on held-out frame
+//! configurations, and check the skill reaches every goal in order (issue 2's acceptance bar).
+
+use tpgp_core::model::Model;
+use tpgp_core::rollout::{RolloutOptions, rollout};
+use tpgp_core::synth::{Task, TaskSet, generate};
+use tpgp_core::train::{TrainConfig, train};
+use tpgp_core::{metrics, synth};
+
+/// Seed of the shipped evaluation sets; the thresholds below come from an independent reference.
+const SEED: u64 = 7;
+
+fn fit(set: &TaskSet, config: &TrainConfig) -> Model {
+    train(&set.train, &set.frame_names, config).expect("training succeeds").0
+}
+
+/// Share of held-out configurations where the rollout reaches every goal in order.
+fn held_out_success(model: &Model, set: &TaskSet) -> f64 {
+    let mut ok = 0;
+    for demo in &set.test {
+        let traj = rollout(model, &demo.positions()[0], demo.frames(), &RolloutOptions::default())
+            .expect("rollout succeeds");
+        let goals = set.world_goals(demo.frames());
+        if metrics::ordered_success(&traj.positions, &goals, set.tolerance) {
+            ok += 1;
+        }
+    }
+    ok as f64 / set.test.len() as f64
+}
+
+#[test]
+fn two_frame_reaches_held_out_goals() {
+    let set = generate(Task::TwoFrame, 10, 20, SEED);
+    let model = fit(&set, &TrainConfig::default());
+    let s = held_out_success(&model, &set);
+    assert!(s >= 0.90, "two_frame held-out success {s:.2} < 0.90");
+}
+
+#[test]
+fn three_frame_reaches_held_out_goals() {
+    let set = generate(Task::ThreeFrame, 10, 20, SEED);
+    let model = fit(&set, &TrainConfig::default());
+    let s = held_out_success(&model, &set);
+    assert!(s >= 0.85, "three_frame held-out success {s:.2} < 0.85");
+}
+
+#[test]
+fn irrelevant_frame_gets_no_weight() {
+    let set = generate(Task::TwoFrameIrrelevant, 10, 20, SEED);
+    let model = fit(&set, &TrainConfig::default());
+    let irrelevant = set.frame_names.iter().position(|n| n == "frame3").expect("frame3 exists");
+    let mut alpha = vec![0.0; model.frames()];
+    for k in 0..=200 {
+        let phi = k as f64 / 200.0;
+        model.classifier.weights(phi, &mut alpha);
+        assert!(alpha[irrelevant] < 0.05, "irrelevant weight {} at phi {phi}", alpha[irrelevant]);
+    }
+}
+
+#[test]
+fn variance_minimisation_matters() {
+    let set = generate(Task::TwoFrame, 10, 20, SEED);
+    let with = fit(&set, &TrainConfig::default());
+    let mut without = with.clone();
+    without.gains.p_v = 0.0;
+    let (a, b) = (held_out_success(&with, &set), held_out_success(&without, &set));
+    assert!(a >= b + 0.15, "p_v = 0 should lower held-out success: with {a:.2}, without {b:.2}");
+}
+
+#[test]
+fn training_is_deterministic() {
+    let set = synth::generate(Task::TwoFrame, 6, 1, 3);
+    let a = fit(&set, &TrainConfig::default());
+    let b = fit(&set, &TrainConfig::default());
+    assert_eq!(a.to_json(), b.to_json());
+}
