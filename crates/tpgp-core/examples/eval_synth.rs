@@ -1,0 +1,82 @@
+//! Train on a synthetic task and report training and held-out metrics.
+//!
+//! `cargo run --release -p tpgp-core --example eval_synth -- TASK [SEED] [key=value ...]`
+//!
+//! Keys: p_v, p_phi, k_corr, inducing, gp_iter, lambda_g, cls_ls, prior, grid, folds,
+//! disjoint (classifier share), threshold, settle (tolerance). Used to choose defaults on a
+//! validation seed, never on the seed of the shipped test sets.
+
+use tpgp_core::metrics::{frechet, goal_distances, ordered_success};
+use tpgp_core::rollout::{RolloutOptions, Settle, rollout};
+use tpgp_core::synth::{Task, TaskSet, generate};
+use tpgp_core::train::{Split, TrainConfig, train};
+
+fn evaluate(model: &tpgp_core::model::Model, set: &TaskSet, test: bool, opts: &RolloutOptions) {
+    let demos = if test { &set.test } else { &set.train };
+    let mut ok = 0;
+    let mut dist = vec![0.0; set.goals.len()];
+    let mut fr = 0.0;
+    let mut fails = Vec::new();
+    for (i, d) in demos.iter().enumerate() {
+        let traj = rollout(model, &d.positions()[0], d.frames(), opts).expect("rollout");
+        let goals = set.world_goals(d.frames());
+        let s = ordered_success(&traj.positions, &goals, set.tolerance);
+        ok += s as usize;
+        let gd = goal_distances(&traj.positions, &goals);
+        if !s {
+            fails.push(format!("{i}:{:?}", gd.iter().map(|v| (v * 100.0).round() / 100.0).collect::<Vec<_>>()));
+        }
+        for (a, b) in dist.iter_mut().zip(&gd) {
+            *a += b / demos.len() as f64;
+        }
+        fr += frechet(&traj.positions, d.positions()) / demos.len() as f64;
+    }
+    println!(
+        "{} success={:.2} goal_dist={:?} frechet={fr:.3} fails={}",
+        if test { "test " } else { "train" },
+        ok as f64 / demos.len() as f64,
+        dist.iter().map(|v| (v * 1000.0).round() / 1000.0).collect::<Vec<_>>(),
+        fails.join(" ")
+    );
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let task: Task = args.first().map_or("two_frame", String::as_str).parse().expect("task");
+    let seed: u64 = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(1);
+    let mut c = TrainConfig::default();
+    let mut opts = RolloutOptions::default();
+    for kv in args.iter().skip(2) {
+        let (k, v) = kv.split_once('=').expect("key=value");
+        let f: f64 = v.parse().expect("number");
+        match k {
+            "p_v" => c.gains.p_v = f,
+            "p_phi" => c.gains.p_phi = f,
+            "k_corr" => c.gains.k_corr = f as usize,
+            "inducing" => c.gp.inducing = f as usize,
+            "gp_iter" => c.gp.max_iter = f as usize,
+            "lambda_g" => c.classifier.lambda_g = f,
+            "cls_ls" => c.classifier.lengthscale = f,
+            "prior" => c.classifier.prior_weight = f,
+            "grid" => c.phi_grid = f as usize,
+            "folds" => c.split = Split::CrossFit { folds: f as usize },
+            "disjoint" => c.split = Split::Disjoint { classifier_share: f },
+            "threshold" => c.align.threshold = f,
+            "settle" => opts.settle = Some(Settle { tolerance: f, max_steps: 200 }),
+            _ => panic!("unknown key {k}"),
+        }
+    }
+    let set = generate(task, 10, 20, seed);
+    let t = std::time::Instant::now();
+    let (model, report) = train(&set.train, &set.frame_names, &c).expect("train");
+    println!("trained in {:.2}s unvisited={:?}", t.elapsed().as_secs_f64(), report.unvisited_frames);
+    let mut a = vec![0.0; model.frames()];
+    let mut line = String::new();
+    for k in 0..=10 {
+        model.classifier.weights(k as f64 / 10.0, &mut a);
+        line += &format!(" {:.1}:{:?}", k as f64 / 10.0, a.iter().map(|v| (v * 100.0).round() / 100.0).collect::<Vec<_>>());
+    }
+    println!("alpha{line}");
+    evaluate(&model, &set, false, &opts);
+    evaluate(&model, &set, true, &opts);
+}
