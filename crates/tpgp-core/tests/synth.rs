@@ -242,15 +242,15 @@ fn pick_place_grasps_from_above_and_carries() {
         let closed = g.iter().position(|v| *v >= 0.5).unwrap();
         let opened = closed + g[closed..].iter().position(|v| *v < 0.5).unwrap();
         assert!(g[closed..opened].iter().all(|v| *v >= 0.5));
-        assert!(g.iter().any(|v| *v == 1.0));
+        assert!(g.contains(&1.0));
         // Closing happens at the object, opening at the place.
         assert!((p[closed] - object.translation).norm() <= s.tolerance);
         assert!((p[opened] - place.translation).norm() <= s.tolerance);
         // Straight down from the pre-grasp point: every sample within 10 cm of the object in
         // height before the grasp is within 1 cm of it horizontally.
-        for k in 0..closed {
-            if p[k].z - object.translation.z < 0.095 {
-                assert!((p[k] - object.translation).xy().norm() < 0.01, "sample {k}");
+        for (k, v) in p[..closed].iter().enumerate() {
+            if v.z - object.translation.z < 0.095 {
+                assert!((v - object.translation).xy().norm() < 0.01, "sample {k}");
             }
         }
         // Gripper points down throughout; yaw is the object's while grasping, the place's at
