@@ -670,11 +670,8 @@ fn letter(rng: &mut impl Rng, dt: f64, frames: &[Pose]) -> Recorder {
     for (k, (stroke, (lo, hi))) in strokes.iter().zip(durations).enumerate() {
         let start = rec.here();
         let planned_start = canvas.point_to_world(&stroke.at(0.0));
-        let mut end = canvas.point_to_world(&stroke.at(1.0));
-        if k == last {
-            end = landing(rng, end, PLANAR_TOLERANCE);
-        }
         let planned_end = canvas.point_to_world(&stroke.at(1.0));
+        let end = if k == last { landing(rng, planned_end, PLANAR_TOLERANCE) } else { planned_end };
         // Follow the planned stroke, blending out the difference between where the pen is and
         // where the stroke starts, and in the landing error at its end.
         let curve = |s: f64| {
