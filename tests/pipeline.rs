@@ -30,7 +30,7 @@ fn held_out_success(model: &Model, set: &TaskSet) -> f64 {
 
 #[test]
 fn two_frame_reaches_held_out_goals() {
-    let set = generate(Task::TwoFrame, 10, 20, SEED);
+    let set = generate(Task::TwoFrame, 10, 20, SEED).unwrap();
     let model = fit(&set, &TrainConfig::default());
     let s = held_out_success(&model, &set);
     assert!(s >= 0.90, "two_frame held-out success {s:.2} < 0.90");
@@ -38,7 +38,7 @@ fn two_frame_reaches_held_out_goals() {
 
 #[test]
 fn three_frame_reaches_held_out_goals() {
-    let set = generate(Task::ThreeFrame, 10, 20, SEED);
+    let set = generate(Task::ThreeFrame, 10, 20, SEED).unwrap();
     let model = fit(&set, &TrainConfig::default());
     let s = held_out_success(&model, &set);
     assert!(s >= 0.85, "three_frame held-out success {s:.2} < 0.85");
@@ -46,7 +46,7 @@ fn three_frame_reaches_held_out_goals() {
 
 #[test]
 fn irrelevant_frame_gets_no_weight() {
-    let set = generate(Task::TwoFrameIrrelevant, 10, 20, SEED);
+    let set = generate(Task::TwoFrameIrrelevant, 10, 20, SEED).unwrap();
     let model = fit(&set, &TrainConfig::default());
     let irrelevant = set.frame_names.iter().position(|n| n == "frame3").expect("frame3 exists");
     let mut alpha = vec![0.0; model.frames()];
@@ -59,7 +59,7 @@ fn irrelevant_frame_gets_no_weight() {
 
 #[test]
 fn variance_minimisation_matters() {
-    let set = generate(Task::TwoFrame, 10, 20, SEED);
+    let set = generate(Task::TwoFrame, 10, 20, SEED).unwrap();
     let with = fit(&set, &TrainConfig::default());
     let mut without = with.clone();
     without.gains.p_v = 0.0;
@@ -69,7 +69,7 @@ fn variance_minimisation_matters() {
 
 #[test]
 fn training_is_deterministic() {
-    let set = synth::generate(Task::TwoFrame, 6, 1, 3);
+    let set = synth::generate(Task::TwoFrame, 6, 1, 3).unwrap();
     let a = fit(&set, &TrainConfig::default());
     let b = fit(&set, &TrainConfig::default());
     assert_eq!(a.to_json(), b.to_json());

@@ -26,7 +26,7 @@ fn main() {
     let scaling = std::env::args().any(|a| a == "--scaling");
     let config = TrainConfig::default();
     for task in [Task::TwoFrame, Task::ThreeFrame] {
-        let set = generate(task, 10, 0, 7);
+        let set = generate(task, 10, 0, 7).unwrap();
         let start = Instant::now();
         let (_, report) = train(&set.train, &set.frame_names, &config).expect("training");
         let total = start.elapsed().as_secs_f64();
@@ -37,7 +37,7 @@ fn main() {
     }
     if scaling {
         for n_demos in [25, 50, 100] {
-            let set = generate(Task::TwoFrame, n_demos, 0, 7);
+            let set = generate(Task::TwoFrame, n_demos, 0, 7).unwrap();
             let demos: Vec<Demonstration> = set.train.iter().map(|d| upsample(d, 2000)).collect();
             let start = Instant::now();
             let (_, report) = train(&demos, &set.frame_names, &config).expect("training");

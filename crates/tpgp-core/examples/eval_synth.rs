@@ -66,7 +66,7 @@ fn main() {
             _ => panic!("unknown key {k}"),
         }
     }
-    let set = generate(task, 10, 20, seed);
+    let set = generate(task, 10, 20, seed).unwrap();
     let t = std::time::Instant::now();
     let (model, report) = train(&set.train, &set.frame_names, &c).expect("train");
     println!("trained in {:.2}s unvisited={:?}", t.elapsed().as_secs_f64(), report.unvisited_frames);

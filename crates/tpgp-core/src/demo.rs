@@ -384,7 +384,7 @@ mod tests {
         let a = Demonstration::uniform(2, 0.1, line(10), f1).unwrap();
         let b = Demonstration::uniform(2, 0.1, line(10), f2).unwrap();
         assert_eq!(validate_set(&[], 1), Err(DemoError::Empty));
-        assert!(matches!(validate_set(&[a.clone()], 2), Err(DemoError::TooFew { .. })));
+        assert!(matches!(validate_set(std::slice::from_ref(&a), 2), Err(DemoError::TooFew { .. })));
         assert!(matches!(
             validate_set(&[a.clone(), b], 2),
             Err(DemoError::Inconsistent { index: 1, what: "frame count", .. })

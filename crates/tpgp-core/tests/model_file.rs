@@ -7,7 +7,7 @@ use tpgp_core::synth::{Task, generate};
 use tpgp_core::train::{TrainConfig, train};
 
 fn small_model() -> Model {
-    let set = generate(Task::TwoFrame, 3, 0, 11);
+    let set = generate(Task::TwoFrame, 3, 0, 11).unwrap();
     let mut c = TrainConfig::default();
     c.gp.max_iter = 20;
     c.gp.inducing = 15;

@@ -25,14 +25,14 @@ fn empty_set_is_an_error() {
 
 #[test]
 fn one_demo_is_an_error() {
-    let set = generate(Task::TwoFrame, 1, 0, 1);
+    let set = generate(Task::TwoFrame, 1, 0, 1).unwrap();
     let err = train(&set.train, &set.frame_names, &quick()).unwrap_err();
     assert!(matches!(err, TrainError::Demo(DemoError::TooFew { got: 1, .. })), "{err}");
 }
 
 #[test]
 fn mismatched_frames_are_an_error() {
-    let set = generate(Task::TwoFrame, 3, 0, 1);
+    let set = generate(Task::TwoFrame, 3, 0, 1).unwrap();
     let mut demos = set.train.clone();
     let d = &demos[1];
     demos[1] =
@@ -56,7 +56,7 @@ fn nan_is_rejected_at_construction() {
 /// duplicate points) and the skill reproduces the demonstration for its own frames.
 #[test]
 fn identical_demos_train_and_reproduce() {
-    let set = generate(Task::TwoFrame, 1, 0, 5);
+    let set = generate(Task::TwoFrame, 1, 0, 5).unwrap();
     let demos = vec![set.train[0].clone(), set.train[0].clone()];
     let (model, _) = train(&demos, &set.frame_names, &quick()).expect("identical demos train");
     let d = &demos[0];
@@ -72,7 +72,7 @@ fn identical_demos_train_and_reproduce() {
 /// training succeeds and the weights split between them, which leaves the skill unchanged.
 #[test]
 fn coincident_frames_train() {
-    let set = generate(Task::TwoFrame, 4, 0, 9);
+    let set = generate(Task::TwoFrame, 4, 0, 9).unwrap();
     let demos: Vec<Demonstration> = set
         .train
         .iter()
@@ -91,7 +91,7 @@ fn coincident_frames_train() {
 
 #[test]
 fn bad_config_names_the_field() {
-    let set = generate(Task::TwoFrame, 3, 0, 1);
+    let set = generate(Task::TwoFrame, 3, 0, 1).unwrap();
     let mut c = quick();
     c.gains.p_v = f64::NAN;
     let err = train(&set.train, &set.frame_names, &c).unwrap_err();
