@@ -21,6 +21,8 @@
 //! - Warps are piecewise linear through the knots, strictly monotone with a minimum gap; a
 //!   demonstration whose points are out of order drops the fewest knots needed.
 
+use std::ops::Range;
+
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
@@ -449,10 +451,11 @@ fn partner_offsets(nd: usize) -> Vec<usize> {
     (1..=half).map(|k| k * step).collect()
 }
 
-/// Alignment point from the support profile (how many partners matched each index): the
-/// first index of the best-supported run of indices matched by at least `required` partners.
-fn pick_point(support: &[u32], required: u32) -> Option<usize> {
-    let mut best: Option<(u64, u32, usize)> = None; // (sum, peak, start)
+/// The best-supported run of a support profile (how many partners matched each index): the
+/// contiguous indices matched by at least `required` partners with the largest total support
+/// (ties to the earliest). `None` when no index reaches `required`.
+fn best_run(support: &[u32], required: u32) -> Option<Range<usize>> {
+    let mut best: Option<(u64, Range<usize>)> = None;
     let mut k = 0;
     while k < support.len() {
         if support[k] < required {
@@ -460,21 +463,38 @@ fn pick_point(support: &[u32], required: u32) -> Option<usize> {
             continue;
         }
         let start = k;
-        let (mut sum, mut peak) = (0u64, 0u32);
+        let mut sum = 0u64;
         while k < support.len() && support[k] >= required {
             sum += u64::from(support[k]);
-            peak = peak.max(support[k]);
             k += 1;
         }
-        if best.is_none_or(|(s, _, _)| sum > s) {
-            best = Some((sum, peak, start));
+        if best.as_ref().is_none_or(|(s, _)| sum > *s) {
+            best = Some((sum, start..k));
         }
     }
-    let (_, peak, start) = best?;
-    // Approach samples at the edge of the threshold are matched by only some partners; the
-    // arrival is where the run first reaches most of its peak support.
-    let level = required.max(peak - peak / 4);
-    (start..support.len()).find(|&i| support[i] >= level)
+    best.map(|(_, run)| run)
+}
+
+/// Fraction of the match threshold within which a sample counts as arrived at the run's
+/// densest point. The run starts as soon as a demo comes within the match threshold of the others,
+/// which for a slowing approach is several samples before it gets there.
+const ARRIVAL_FRACTION: f64 = 0.25;
+
+/// The arrival inside a matched run: the first sample within `r = ARRIVAL_FRACTION *
+/// threshold` of the run's slowest sample (inside the dwell when there is one, the slowest
+/// part of the passage when there is none). A median or mean of the run would be dragged onto
+/// the approach when the dwell is short.
+fn arrival(run: Range<usize>, local: &[Vector3<f64>], threshold: f64) -> Option<usize> {
+    let pts = local.get(run.clone())?;
+    let speed = |i: usize| {
+        let a = local[i.saturating_sub(1)];
+        let b = local[(i + 1).min(local.len() - 1)];
+        (b - a).norm_squared()
+    };
+    let slowest = run.clone().min_by(|&a, &b| speed(a).total_cmp(&speed(b)))?;
+    let c = local[slowest];
+    let r2 = (ARRIVAL_FRACTION * threshold).powi(2);
+    pts.iter().position(|p| (p - c).norm_squared() <= r2).map(|i| run.start + i)
 }
 
 /// Keep the most knots `(phi, time)` (sorted by phi) that form a strictly increasing chain
@@ -611,7 +631,11 @@ pub fn align(demos: &[Demonstration], config: &AlignConfig) -> Result<Alignment,
                 }
             }
         }
-        let picked: Vec<Option<usize>> = support.iter().map(|s| pick_point(s, required)).collect();
+        let picked: Vec<Option<usize>> = support
+            .iter()
+            .zip(&local)
+            .map(|(s, x)| best_run(s, required).and_then(|run| arrival(run, x, threshold)))
+            .collect();
         let found = picked.iter().filter(|p| p.is_some()).count();
         if 2 * found < nd {
             continue;
@@ -689,11 +713,19 @@ mod tests {
     }
 
     #[test]
-    fn pick_point_takes_arrival_of_best_run() {
-        // A weak early run and a strong later one whose support ramps up then plateaus.
+    fn best_run_and_arrival() {
+        // A weak early run and a strong later one.
         let s = [0, 3, 3, 0, 0, 2, 5, 8, 8, 8, 8, 7, 8, 1, 0];
-        assert_eq!(pick_point(&s, 2), Some(7));
-        assert_eq!(pick_point(&s, 9), None);
+        assert_eq!(best_run(&s, 2), Some(5..13));
+        assert_eq!(best_run(&s, 9), None);
+        // Slowing approach to the origin along x, dwell, leave along y.
+        let mut x: Vec<Vector3<f64>> =
+            [1.0, 0.5, 0.25, 0.12, 0.06, 0.02].iter().map(|&v| Vector3::new(v, 0.0, 0.0)).collect();
+        x.extend(std::iter::repeat_n(Vector3::zeros(), 6));
+        x.extend([0.1, 0.3].iter().map(|&v| Vector3::new(0.0, v, 0.0)));
+        // Threshold 0.3: run from index 2; arrival = first within 0.075 of the dwell.
+        assert_eq!(arrival(2..14, &x, 0.3), Some(4));
+        assert_eq!(arrival(2..14, &x, 0.01), Some(6));
     }
 
     #[test]
