@@ -265,7 +265,7 @@ impl Classifier {
         let kxz = DMatrix::from_fn(n, mc, |i, j| kernel(data.phi[i], inducing[j], ls, sv));
         let l = chol.l();
         let features = l
-            .solve_upper_triangular(&kxz.transpose())
+            .solve_lower_triangular(&kxz.transpose())
             .map(|f| f.transpose())
             .ok_or(ClassifierError::NotPositiveDefinite)?;
         let cost = costs(data, config.lambda_g);
@@ -276,6 +276,7 @@ impl Classifier {
             &opts,
         )
         .map_err(|e| ClassifierError::Optimiser(e.to_string()))?;
+        if std::env::var("TPGP_DEBUG").is_ok() { eprintln!("classifier iters={} conv={} f={}", result.iterations, result.converged, result.f); }
         // Coefficients beta_m = L^-T u_m so that f_m(phi) = k(phi, Z) beta_m.
         let mut coefficients = vec![0.0; frames * mc];
         for m in 0..frames {

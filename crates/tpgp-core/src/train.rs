@@ -231,12 +231,26 @@ fn relevance_data(
                 predictions[m][i] = pose.vector_to_world(&local);
             }
         }
-        for (i, label) in labels.iter().enumerate() {
+        // During a dwell the label has no direction, so cosine similarity and the variance
+        // change are noise. The frame that mattered on arrival still matters while the robot
+        // rests there: a slow sample takes the costs of the nearest moving sample of the same
+        // demonstration (the previous one, or the next for a slow start). Without this the
+        // classifier has no data at the final dwell and its weights relax toward uniform there.
+        let moving: Vec<bool> = labels.iter().map(|l| l.norm() >= dwell_share * median).collect();
+        let source = |i: usize| -> Option<usize> {
+            if moving[i] {
+                return Some(i);
+            }
+            (0..i).rev().find(|&j| moving[j]).or_else(|| (i + 1..moving.len()).find(|&j| moving[j]))
+        };
+        for i in 0..labels.len() {
             out.phi.push(i as f64 / (n - 1) as f64);
-            out.weight.push(if label.norm() < dwell_share * median { 0.0 } else { 1.0 });
+            let src = source(i);
+            out.weight.push(if src.is_some() { 1.0 } else { 0.0 });
+            let j = src.unwrap_or(i);
             for m in 0..frames {
-                out.similarity.push(cosine(&predictions[m][i], label));
-                out.variance_sign.push((var[m][i + 1] - var[m][i]).signum());
+                out.similarity.push(cosine(&predictions[m][j], &labels[j]));
+                out.variance_sign.push((var[m][j + 1] - var[m][j]).signum());
             }
         }
     }
@@ -371,6 +385,21 @@ pub fn train(
             Split::Disjoint { .. } => local_policies.iter().map(|lp| lp.gp.clone()).collect(),
         };
         relevance_data(dim, &gps, &fg, &fd, config.dwell_speed_share, &mut relevance);
+    }
+    if std::env::var("TPGP_DEBUG").is_ok() {
+        let bins = 10;
+        for b in 0..bins {
+            let mut cnt = 0.0;
+            let mut cs = vec![0.0; frames];
+            let mut gs = vec![0.0; frames];
+            for i in 0..relevance.phi.len() {
+                let bi = ((relevance.phi[i] * bins as f64) as usize).min(bins - 1);
+                if bi != b || relevance.weight[i] == 0.0 { continue; }
+                cnt += 1.0;
+                for m in 0..frames { cs[m] += relevance.similarity[i*frames+m]; gs[m] += relevance.variance_sign[i*frames+m]; }
+            }
+            eprintln!("bin {b} n={cnt} cs={:?} g={:?}", cs.iter().map(|v| (v/cnt*100.0).round()/100.0).collect::<Vec<_>>(), gs.iter().map(|v| (v/cnt*100.0).round()/100.0).collect::<Vec<_>>());
+        }
     }
     let classifier = Classifier::fit(&relevance, frames, &config.classifier)?;
     lap(&mut report, "classifier".into());
