@@ -39,7 +39,7 @@ impl Default for ClassifierConfig {
             lengthscale: 0.08,
             signal_var: 1.0,
             lambda_g: 1.0,
-            prior_weight: 1.0,
+            prior_weight: 0.1,
             max_iter: 300,
         }
     }

@@ -50,7 +50,7 @@ pub struct GainsConfig {
 
 impl Default for GainsConfig {
     fn default() -> Self {
-        Self { p_v: 1.0, p_phi: 2.0, k_corr: 10 }
+        Self { p_v: 2.0, p_phi: 10.0, k_corr: 10 }
     }
 }
 
@@ -85,7 +85,7 @@ impl Default for TrainConfig {
             seed: 0,
             align: AlignConfig::default(),
             phi_grid: 100,
-            gp: SparseGpConfig::default(),
+            gp: SparseGpConfig { inducing: 100, ..SparseGpConfig::default() },
             classifier: ClassifierConfig::default(),
             split: Split::CrossFit { folds: 5 },
             gains: GainsConfig::default(),
