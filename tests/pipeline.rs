@@ -59,12 +59,12 @@ fn irrelevant_frame_gets_no_weight() {
 
 #[test]
 fn variance_minimisation_matters() {
-    let set = generate(Task::TwoFrame, 10, 20, SEED).unwrap();
+    let set = generate(Task::ThreeFrame, 10, 20, SEED).unwrap();
     let with = fit(&set, &TrainConfig::default());
     let mut without = with.clone();
     without.gains.p_v = 0.0;
     let (a, b) = (held_out_success(&with, &set), held_out_success(&without, &set));
-    assert!(a >= b + 0.15, "p_v = 0 should lower held-out success: with {a:.2}, without {b:.2}");
+    assert!(a >= b + 0.3, "p_v = 0 should lower held-out success: with {a:.2}, without {b:.2}");
 }
 
 #[test]

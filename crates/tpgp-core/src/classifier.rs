@@ -276,7 +276,6 @@ impl Classifier {
             &opts,
         )
         .map_err(|e| ClassifierError::Optimiser(e.to_string()))?;
-        if std::env::var("TPGP_DEBUG").is_ok() { eprintln!("classifier iters={} conv={} f={}", result.iterations, result.converged, result.f); }
         // Coefficients beta_m = L^-T u_m so that f_m(phi) = k(phi, Z) beta_m.
         let mut coefficients = vec![0.0; frames * mc];
         for m in 0..frames {
@@ -344,6 +343,36 @@ mod tests {
             assert!((a.iter().sum::<f64>() - 1.0).abs() < 1e-12);
             assert!(a[2] < 0.05, "irrelevant frame weight {} at phi {}", a[2], k);
         }
+    }
+
+    /// The stored coefficients must be the optimum of the objective the classifier states:
+    /// rebuild the whitened parameters `u = L^T beta`, build the features with an explicit
+    /// inverse of `L`, and check the gradient there vanishes.
+    #[test]
+    fn stored_coefficients_are_the_optimum() {
+        let d = switching_data(60);
+        let cfg = ClassifierConfig { inducing: 8, max_iter: 2000, ..Default::default() };
+        let c = Classifier::fit(&d, 3, &cfg).unwrap();
+        let mc = cfg.inducing;
+        let kzz = DMatrix::from_fn(mc, mc, |a, b| {
+            kernel(c.inducing[a], c.inducing[b], c.lengthscale, c.signal_var)
+                + if a == b { 1e-6 * c.signal_var } else { 0.0 }
+        });
+        let l = kzz.cholesky().unwrap().l();
+        let l_inv = l.clone().try_inverse().unwrap();
+        let kxz = DMatrix::from_fn(60, mc, |i, j| {
+            kernel(d.phi[i], c.inducing[j], c.lengthscale, c.signal_var)
+        });
+        let features = &kxz * l_inv.transpose();
+        let mut u = vec![0.0; 3 * mc];
+        for m in 0..3 {
+            let beta = DVector::from_column_slice(&c.coefficients[m * mc..(m + 1) * mc]);
+            u[m * mc..(m + 1) * mc].copy_from_slice((l.transpose() * beta).as_slice());
+        }
+        let mut g = vec![0.0; u.len()];
+        objective(&u, &features, &costs(&d, cfg.lambda_g), &d.weight, 3, cfg.prior_weight, &mut g);
+        let worst = g.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+        assert!(worst < 1e-4, "gradient at the stored coefficients: {worst}");
     }
 
     #[test]

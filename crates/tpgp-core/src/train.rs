@@ -386,21 +386,6 @@ pub fn train(
         };
         relevance_data(dim, &gps, &fg, &fd, config.dwell_speed_share, &mut relevance);
     }
-    if std::env::var("TPGP_DEBUG").is_ok() {
-        let bins = 10;
-        for b in 0..bins {
-            let mut cnt = 0.0;
-            let mut cs = vec![0.0; frames];
-            let mut gs = vec![0.0; frames];
-            for i in 0..relevance.phi.len() {
-                let bi = ((relevance.phi[i] * bins as f64) as usize).min(bins - 1);
-                if bi != b || relevance.weight[i] == 0.0 { continue; }
-                cnt += 1.0;
-                for m in 0..frames { cs[m] += relevance.similarity[i*frames+m]; gs[m] += relevance.variance_sign[i*frames+m]; }
-            }
-            eprintln!("bin {b} n={cnt} cs={:?} g={:?}", cs.iter().map(|v| (v/cnt*100.0).round()/100.0).collect::<Vec<_>>(), gs.iter().map(|v| (v/cnt*100.0).round()/100.0).collect::<Vec<_>>());
-        }
-    }
     let classifier = Classifier::fit(&relevance, frames, &config.classifier)?;
     lap(&mut report, "classifier".into());
 
