@@ -34,7 +34,9 @@ pub const MAX_SAMPLES: usize = 4096;
 /// With more demonstrations than this plus one, each demonstration is compared against this
 /// many others (spread evenly over the set) instead of all of them: the cost is then linear,
 /// not quadratic, in the number of demonstrations, and the vote is still over many partners.
-pub const MAX_PARTNERS: usize = 20;
+/// All pairs of 100 demonstrations (3 frames, n = 100) take about 0.3 s, so up to 101 every
+/// pair is compared.
+pub const MAX_PARTNERS: usize = 100;
 
 /// Settings of the alignment step.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -137,6 +139,29 @@ pub enum AlignError {
     },
 }
 
+/// Whether element pair `(p, q)` lies inside the band: `|p ny / nx - q| <= band`, in
+/// integers `|p ny - q nx| <= band nx`.
+fn in_band(p: usize, q: usize, nx: usize, ny: usize, band: Option<usize>) -> bool {
+    band.is_none_or(|b| {
+        (p as u128 * ny as u128).abs_diff(q as u128 * nx as u128) <= b as u128 * nx as u128
+    })
+}
+
+/// Columns `lo..hi` of row `p` inside the band (see [`in_band`]).
+fn band_columns(p: usize, nx: usize, ny: usize, band: Option<usize>) -> (usize, usize) {
+    let Some(b) = band else { return (0, ny) };
+    if nx == ny {
+        // The common case needs no division (which for u128 costs more than a row of cells).
+        return (p.saturating_sub(b).min(ny), p.saturating_add(b).saturating_add(1).min(ny));
+    }
+    let (centre, reach, nx128) = (p as u128 * ny as u128, b as u128 * nx as u128, nx as u128);
+    let lo = if centre > reach { (centre - reach).div_ceil(nx128) } else { 0 };
+    let hi = (centre + reach) / nx128 + 1;
+    // Both are at most about ny + band, so they fit back into usize.
+    let fit = |v: u128| usize::try_from(v).unwrap_or(usize::MAX).min(ny);
+    (fit(lo), fit(hi))
+}
+
 /// Result of an LCSS: its length and the matched index pairs.
 #[derive(Debug, Clone, PartialEq, Eq, Default)]
 pub struct Lcss {
@@ -147,16 +172,15 @@ pub struct Lcss {
     pub path: Vec<(usize, usize)>,
 }
 
-/// Flag bit of a DP cell whose pair matched; the low bits hold the LCSS length, which never
-/// reaches 2^31 for a table that fits in memory.
-const MATCHED: u32 = 1 << 31;
-
 /// The LCSS dynamic-programming table, kept between pairs so it is allocated once.
 #[derive(Debug, Default)]
 struct Table {
     cells: Vec<u32>,
+    /// Scratch: the matching columns of the current row.
+    hits: Vec<usize>,
     nx: usize,
     ny: usize,
+    band: Option<usize>,
 }
 
 impl Table {
@@ -169,42 +193,73 @@ impl Table {
         band: Option<usize>,
         mut matches: impl FnMut(usize, usize) -> bool,
     ) -> bool {
-        self.nx = 0;
-        self.ny = 0;
-        self.cells.clear();
-        let Some(size) = (nx + 1).checked_mul(ny + 1) else { return false };
-        if self.cells.try_reserve(size).is_err() {
+        self.fill_rows(nx, ny, band, |p, cols, hits| hits.extend(cols.filter(|&q| matches(p, q))))
+    }
+
+    /// [`Table::fill`] with the matches given a row at a time: `row_hits(p, cols, hits)` pushes
+    /// onto `hits`, in increasing order, every `q` in `cols` for which element `p` of X matches
+    /// element `q` of Y (so a caller can test a whole row at once).
+    fn fill_rows(
+        &mut self,
+        nx: usize,
+        ny: usize,
+        band: Option<usize>,
+        mut row_hits: impl FnMut(usize, Range<usize>, &mut Vec<usize>),
+    ) -> bool {
+        let Some(size) = (nx + 1).checked_mul(ny + 1) else {
+            self.clear();
             return false;
+        };
+        if self.cells.len() != size {
+            self.clear();
+            if self.cells.try_reserve(size).is_err() {
+                return false;
+            }
+            self.cells.resize(size, 0);
         }
-        self.cells.resize(size, 0);
-        self.nx = nx;
-        self.ny = ny;
+        (self.nx, self.ny, self.band) = (nx, ny, band);
         let w = ny + 1;
-        // In integers: |p ny - q nx| <= band nx  <=>  |p ny / nx - q| <= band.
-        let reach = band.map(|b| (b as u128) * (nx as u128));
+        // Every cell but row 0 and column 0 is overwritten below.
+        self.cells[..w].fill(0);
+        let mut hits = std::mem::take(&mut self.hits);
         for i in 1..=nx {
-            let p = (i - 1) as u128 * ny as u128;
-            for j in 1..=ny {
-                let in_band = reach.is_none_or(|r| p.abs_diff((j - 1) as u128 * nx as u128) <= r);
-                let cell = if in_band && matches(i - 1, j - 1) {
-                    ((self.cells[(i - 1) * w + j - 1] & !MATCHED) + 1) | MATCHED
-                } else {
-                    let up = self.cells[(i - 1) * w + j] & !MATCHED;
-                    let left = self.cells[i * w + j - 1] & !MATCHED;
-                    up.max(left)
-                };
-                self.cells[i * w + j] = cell;
+            let (lo, hi) = band_columns(i - 1, nx, ny, band);
+            hits.clear();
+            row_hits(i - 1, lo..hi, &mut hits);
+            let (done, rest) = self.cells.split_at_mut(i * w);
+            let prev = &done[(i - 1) * w..];
+            let cur = &mut rest[..w];
+            cur[0] = 0;
+            // Cell j holds the prefixes of lengths (i, j): elements (i - 1, j - 1). Off a match
+            // L[i][j] = max(L[i-1][j], L[i][j-1]); rows never decrease along j and grow by at
+            // most one per row, so that is max(L[i-1][j], value at the last match of this row)
+            // and only the matches need a sequential step.
+            let mut last = 0;
+            let mut from = 1;
+            for &q in &hits {
+                let j = q + 1;
+                for (c, &u) in cur[from..j].iter_mut().zip(&prev[from..j]) {
+                    *c = u.max(last);
+                }
+                last = prev[j - 1] + 1;
+                cur[j] = last;
+                from = j + 1;
+            }
+            for (c, &u) in cur[from..].iter_mut().zip(&prev[from..]) {
+                *c = u.max(last);
             }
         }
+        self.hits = hits;
         true
     }
 
-    fn value(&self, i: usize, j: usize) -> u32 {
-        self.cells[i * (self.ny + 1) + j] & !MATCHED
+    fn clear(&mut self) {
+        self.cells.clear();
+        (self.nx, self.ny) = (0, 0);
     }
 
-    fn matched(&self, i: usize, j: usize) -> bool {
-        self.cells[i * (self.ny + 1) + j] & MATCHED != 0
+    fn value(&self, i: usize, j: usize) -> u32 {
+        self.cells[i * (self.ny + 1) + j]
     }
 
     /// LCSS length of the filled table.
@@ -212,19 +267,25 @@ impl Table {
         if self.cells.is_empty() { 0 } else { self.value(self.nx, self.ny) as usize }
     }
 
-    /// Traceback (Algorithm 1, lines 19-30) into `path`, increasing.
+    /// Traceback (Algorithm 1, lines 19-30) into `path`, increasing; `matches` must be the
+    /// predicate the table was filled with (re-evaluated on the path, as the paper does).
     ///
     /// With `transposed`, trace the table as if it had been filled for `(Y, X)`: the table of
     /// LCSS(Y, X) is the transpose of that of LCSS(X, Y) (the band is symmetric when
     /// `nx == ny`), and only the tie rule of the traceback differs. Pairs are then `(j, i)`.
-    fn trace(&self, transposed: bool, path: &mut Vec<(usize, usize)>) {
+    fn trace(
+        &self,
+        transposed: bool,
+        mut matches: impl FnMut(usize, usize) -> bool,
+        path: &mut Vec<(usize, usize)>,
+    ) {
         path.clear();
         if self.cells.is_empty() {
             return;
         }
         let (mut i, mut j) = (self.nx, self.ny);
         while i > 0 && j > 0 {
-            if self.matched(i, j) {
+            if in_band(i - 1, j - 1, self.nx, self.ny, self.band) && matches(i - 1, j - 1) {
                 path.push(if transposed { (j - 1, i - 1) } else { (i - 1, j - 1) });
                 i -= 1;
                 j -= 1;
@@ -252,18 +313,67 @@ impl Table {
 /// propagates the maximum through them), so the result is still a valid common subsequence;
 /// `None` is the paper's full algorithm. The traceback steps diagonally on a match, else up
 /// if `L[i-1][j] > L[i][j-1]`, else left. Memory is `(nx + 1)(ny + 1)` u32; if that cannot be
-/// allocated the result is empty.
+/// allocated the result is empty. `matches` is called once per cell inside the band and again
+/// along the traceback.
 pub fn lcss(
     nx: usize,
     ny: usize,
     band: Option<usize>,
-    matches: impl FnMut(usize, usize) -> bool,
+    mut matches: impl FnMut(usize, usize) -> bool,
 ) -> Lcss {
     let mut table = Table::default();
-    table.fill(nx, ny, band, matches);
+    table.fill(nx, ny, band, &mut matches);
     let mut path = Vec::new();
-    table.trace(false, &mut path);
+    table.trace(false, &mut matches, &mut path);
     Lcss { length: table.length(), path }
+}
+
+/// A point sequence stored by coordinate, so the distances from one point to a run of them
+/// vectorise.
+#[derive(Debug, Default)]
+struct Track {
+    x: Vec<f64>,
+    y: Vec<f64>,
+    z: Vec<f64>,
+}
+
+impl Track {
+    fn new<'a>(points: impl Iterator<Item = &'a Vector3<f64>> + Clone) -> Self {
+        Self {
+            x: points.clone().map(|p| p.x).collect(),
+            y: points.clone().map(|p| p.y).collect(),
+            z: points.map(|p| p.z).collect(),
+        }
+    }
+
+    /// Push onto `hits` every `q` in `cols` within `sqrt(threshold_sq)` of `a`; `d2` is scratch.
+    fn hits(
+        &self,
+        a: &Vector3<f64>,
+        cols: Range<usize>,
+        threshold_sq: f64,
+        d2: &mut Vec<f64>,
+        hits: &mut Vec<usize>,
+    ) {
+        let (Some(x), Some(y), Some(z)) =
+            (self.x.get(cols.clone()), self.y.get(cols.clone()), self.z.get(cols.clone()))
+        else {
+            return;
+        };
+        let len = x.len().min(y.len()).min(z.len());
+        d2.clear();
+        d2.resize(len, 0.0);
+        let (x, y, z, d) = (&x[..len], &y[..len], &z[..len], &mut d2[..len]);
+        for k in 0..len {
+            let (dx, dy, dz) = (a.x - x[k], a.y - y[k], a.z - z[k]);
+            d[k] = dx * dx + dy * dy + dz * dz;
+        }
+        for (k, &v) in d.iter().enumerate() {
+            if v <= threshold_sq {
+                hits.push(cols.start + k);
+            }
+        }
+    }
 }
 
 fn within(a: &Vector3<f64>, b: &Vector3<f64>, threshold_sq: f64) -> bool {
@@ -437,18 +547,21 @@ fn index_time(times: &[f64], idx: usize, n: usize) -> f64 {
     t0 + (t1 - t0) * idx as f64 / (n - 1).max(1) as f64
 }
 
-/// Offsets of the partners of each demonstration: all others for small sets, else
-/// `MAX_PARTNERS` spread evenly (`+-s, +-2s, ...`), so the partner relation is symmetric and
-/// every unordered pair is filled once.
-fn partner_offsets(nd: usize) -> Vec<usize> {
-    if nd <= MAX_PARTNERS + 1 {
-        return (1..nd).collect();
+/// The unordered pairs of demonstrations to compare, and how many partners each demonstration
+/// gets: all pairs when `nd <= max + 1`, else each demonstration `i` meets `i +- k s (mod nd)`
+/// for `k = 1..=max/2` with the stride `s = nd / (max + 1)` spreading partners over the set
+/// (recordings in order drift; neighbours alone would be too alike).
+fn partner_pairs(nd: usize, max: usize) -> (Vec<(usize, usize)>, usize) {
+    if nd <= max + 1 {
+        let pairs = (0..nd).flat_map(|i| (i + 1..nd).map(move |j| (i, j))).collect();
+        return (pairs, nd.saturating_sub(1));
     }
-    let half = MAX_PARTNERS / 2;
-    let step = (nd / (MAX_PARTNERS + 1)).max(1);
-    // Offsets d and nd - d are the same unordered pairs seen from either end; keep d <= nd/2
-    // and let the pair loop use both directions.
-    (1..=half).map(|k| k * step).collect()
+    let half = (max / 2).max(1);
+    let step = (nd / (max + 1)).max(1);
+    // Every offset is below nd / 2 (half * step <= nd / 2 - ...), so (i, i + d) and
+    // (j, j + d') never name the same unordered pair.
+    let pairs = (0..nd).flat_map(|i| (1..=half).map(move |k| (i, (i + k * step) % nd))).collect();
+    (pairs, 2 * half)
 }
 
 /// The best-supported run of a support profile (how many partners matched each index): the
@@ -568,13 +681,13 @@ pub fn align(demos: &[Demonstration], config: &AlignConfig) -> Result<Alignment,
     let threshold = config.threshold * median;
     let t2 = threshold * threshold;
 
-    let offsets = partner_offsets(nd);
-    let partners = if nd <= MAX_PARTNERS + 1 { nd - 1 } else { 2 * offsets.len() };
+    let (pairs, partners) = partner_pairs(nd, MAX_PARTNERS);
     // Validated min_share in (0, 1]; at least one partner must agree.
     let required = ((config.min_share * partners as f64).ceil() as u32).max(1);
 
     let mut table = Table::default();
     let mut path = Vec::new();
+    let mut d2 = Vec::with_capacity(n);
     let mut points = vec![vec![None; nf]; nd];
     let mut knot_phi = vec![None; nf];
     // covered[i][j]: stamp of the last (pair, direction) that marked index j of demo i, so a
@@ -591,34 +704,27 @@ pub fn align(demos: &[Demonstration], config: &AlignConfig) -> Result<Alignment,
                 r.iter().map(|p| pose.point_to_local(p)).collect()
             })
             .collect();
+        let backward: Vec<Vec<Vector3<f64>>> =
+            local.iter().map(|x| x.iter().rev().copied().collect()).collect();
+        let tracks: Vec<Track> = local.iter().map(|x| Track::new(x.iter())).collect();
+        let tracks_back: Vec<Track> = backward.iter().map(|x| Track::new(x.iter())).collect();
         support.iter_mut().for_each(|s| s.fill(0));
         stamp.iter_mut().for_each(|s| s.fill(usize::MAX));
 
-        let mut pairs: Vec<(usize, usize)> = Vec::new();
-        for i in 0..nd {
-            for &d in &offsets {
-                let j = (i + d) % nd;
-                // For the full set, each unordered pair once; for the strided subset, offsets
-                // stay below nd/2 so (i, i+d) never repeats as (j, j+d').
-                if nd <= MAX_PARTNERS + 1 && j < i {
-                    continue;
-                }
-                pairs.push((i, j));
-            }
-        }
         for (pair_id, &(a, b)) in pairs.iter().enumerate() {
-            let (xa, xb) = (&local[a], &local[b]);
             for reversed in [false, true] {
-                let filled = if reversed {
-                    table.fill(n, n, band, |p, q| within(&xa[n - 1 - p], &xb[n - 1 - q], t2))
-                } else {
-                    table.fill(n, n, band, |p, q| within(&xa[p], &xb[q], t2))
-                };
+                let (xa, xb) =
+                    if reversed { (&backward[a], &backward[b]) } else { (&local[a], &local[b]) };
+                let close = |p: usize, q: usize| within(&xa[p], &xb[q], t2);
+                let track = if reversed { &tracks_back[b] } else { &tracks[b] };
+                let filled = table.fill_rows(n, n, band, |p, cols, hits| {
+                    track.hits(&xa[p], cols, t2, &mut d2, hits);
+                });
                 if !filled {
                     continue;
                 }
                 for transposed in [false, true] {
-                    table.trace(transposed, &mut path);
+                    table.trace(transposed, close, &mut path);
                     // First elements index the demo this ordered pair is about.
                     let who = if transposed { b } else { a };
                     for &(p, _) in &path {
@@ -703,7 +809,7 @@ mod tests {
             let mut t = Table::default();
             assert!(t.fill(n, n, band, |i, j| x[i] == y[j]));
             let mut path = Vec::new();
-            t.trace(true, &mut path);
+            t.trace(true, |i, j| x[i] == y[j], &mut path);
             let swapped = lcss(n, n, band, |i, j| y[i] == x[j]);
             assert_eq!(path, swapped.path);
             if band.is_none() {
@@ -726,6 +832,23 @@ mod tests {
         // Threshold 0.3: run from index 2; arrival = first within 0.075 of the dwell.
         assert_eq!(arrival(2..14, &x, 0.3), Some(4));
         assert_eq!(arrival(2..14, &x, 0.01), Some(6));
+    }
+
+    #[test]
+    fn partner_pairs_are_distinct_and_balanced() {
+        for (nd, max) in [(2, 100), (10, 100), (10, 4), (11, 4), (50, 6), (103, 100), (500, 20)] {
+            let (pairs, partners) = partner_pairs(nd, max);
+            let mut seen = std::collections::HashSet::new();
+            let mut count = vec![0; nd];
+            for &(a, b) in &pairs {
+                assert_ne!(a, b);
+                assert!(seen.insert((a.min(b), a.max(b))), "pair {a},{b} twice");
+                count[a] += 1;
+                count[b] += 1;
+            }
+            assert!(count.iter().all(|&c| c == partners), "{nd} {max}: {count:?}");
+            assert_eq!(partners, if nd <= max + 1 { nd - 1 } else { max });
+        }
     }
 
     #[test]

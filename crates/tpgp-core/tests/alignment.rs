@@ -226,8 +226,8 @@ fn warps_are_monotone_and_align_arrivals() {
             assert!(t > last);
             last = t;
         }
-        for k in 0..2 {
-            arrival_phi[k].push(w.phi_at(s.arrival[k]));
+        for (phis, &t) in arrival_phi.iter_mut().zip(&s.arrival) {
+            phis.push(w.phi_at(t));
         }
     }
     for (k, phis) in arrival_phi.iter().enumerate() {
@@ -282,4 +282,35 @@ fn errors_name_the_problem() {
         align(&odd, &ok),
         Err(AlignError::Demo(DemoError::Inconsistent { index: 1, .. }))
     ));
+}
+
+/// On-CPU time of this thread in seconds (Linux), so a loaded machine does not inflate it.
+fn cpu_seconds() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    Some(s.split_whitespace().next()?.parse::<f64>().ok()? * 1e-9)
+}
+
+/// Cost of the whole alignment (no assertion on time): run with
+/// `cargo test --release -p tpgp-core --test alignment timing -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn timing() {
+    for nd in [10, 30, 100] {
+        let set = synth_set(21, nd);
+        let demos: Vec<_> = set.iter().map(|s| s.demo.clone()).collect();
+        for band in [0.3, 1.0] {
+            let config = AlignConfig { band, ..AlignConfig::default() };
+            let (wall, cpu) = (std::time::Instant::now(), cpu_seconds());
+            let reps = if nd <= 10 { 50 } else { 3 };
+            for _ in 0..reps {
+                let a = align(&demos, &config).unwrap();
+                assert!(a.knot_phi[0].is_some());
+            }
+            let ms = wall.elapsed().as_secs_f64() * 1e3 / reps as f64;
+            let cpu_ms = cpu_seconds().zip(cpu).map(|(b, a)| (b - a) * 1e3 / reps as f64);
+            eprintln!(
+                "{nd} demos x 3 frames, n = 100, band {band}: {ms:.1} ms wall, {cpu_ms:.1?} ms on CPU"
+            );
+        }
+    }
 }
