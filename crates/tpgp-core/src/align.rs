@@ -10,11 +10,14 @@
 //!   a valid common subsequence.
 //! - Alignment point = *arrival*, not the paper's "most frequent index, ties -> last". The
 //!   traceback of Algorithm 1 prefers the latest indices, so inside a dwell the late samples
-//!   collect the most matches and "ties -> last" lands on the departure. We count the matches
-//!   of the LCSS of the sequences *and* of their time reversal (whose traceback prefers the
-//!   earliest indices), which removes that bias, and take the first index of the best-supported
-//!   run. Arrival is what the local policy has to reproduce (it is where the motion converges);
-//!   samples inside a dwell are stationary, so how their phi spreads costs nothing.
+//!   collect the most matches and "ties -> last" lands on the departure. We count, per index,
+//!   the partners whose LCSS path with the sequences *or* with their time reversal (whose
+//!   traceback prefers the earliest indices) contains it, which removes that bias; take the
+//!   best-supported run of indices; and within it the first sample that is within a quarter of
+//!   the threshold of the run's slowest sample (the dwell). The run itself begins as soon as
+//!   the demonstration is within the threshold of the others, several samples early on a
+//!   decelerating approach. Arrival is what the local policy must reproduce (where the motion
+//!   converges); samples inside a dwell are stationary, so how their phi spreads costs nothing.
 //! - Guard: a point is accepted only if it is matched by at least [`AlignConfig::min_share`]
 //!   of the other demonstrations; a frame for which fewer than half the demonstrations get a
 //!   point is unvisited (no knot). The paper's rule returns an arbitrary index there.
@@ -589,8 +592,9 @@ fn best_run(support: &[u32], required: u32) -> Option<Range<usize>> {
 }
 
 /// Fraction of the match threshold within which a sample counts as arrived at the run's
-/// densest point. The run starts as soon as a demo comes within the match threshold of the others,
-/// which for a slowing approach is several samples before it gets there.
+/// slowest point. The run starts as soon as a demo comes within the match threshold of the
+/// others, which for a slowing approach is several samples before it gets there; much smaller
+/// and the noise of a dwell would hide the arrival.
 const ARRIVAL_FRACTION: f64 = 0.25;
 
 /// The arrival inside a matched run: the first sample within `r = ARRIVAL_FRACTION *
@@ -690,8 +694,8 @@ pub fn align(demos: &[Demonstration], config: &AlignConfig) -> Result<Alignment,
     let mut d2 = Vec::with_capacity(n);
     let mut points = vec![vec![None; nf]; nd];
     let mut knot_phi = vec![None; nf];
-    // covered[i][j]: stamp of the last (pair, direction) that marked index j of demo i, so a
-    // partner counts once per index however many of its paths contain it.
+    // stamp[i][j]: the last pair that counted index j of demo i, so a partner counts once per
+    // index whether its forward path, its reversed path or both contain it.
     let mut support = vec![vec![0u32; n]; nd];
     let mut stamp = vec![vec![usize::MAX; n]; nd];
 

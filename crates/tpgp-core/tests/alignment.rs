@@ -7,7 +7,8 @@ use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use tpgp_core::align::{
-    AlignConfig, AlignError, Warp, align, interpolate, lcss, lcss_points, resample_uniform,
+    AlignConfig, AlignError, Alignment, Warp, align, interpolate, lcss, lcss_points,
+    resample_uniform,
 };
 use tpgp_core::{DemoError, Demonstration, Pose};
 
@@ -26,25 +27,29 @@ fn smoothstep(u: f64) -> f64 {
 /// Start somewhere, move (smoothly) to the origin of frame 0, dwell, move to the origin of frame
 /// 1, dwell until the end. Frame 2 is a distractor placed at random and never visited. Frame
 /// poses, durations, dwells and the sampling rate all vary per demonstration; sample times are
-/// jittered.
-fn synth(rng: &mut ChaCha8Rng) -> Synth {
+/// jittered. `dim` is 2 (planar poses, z = 0) or 3 (any rotation).
+fn synth(rng: &mut ChaCha8Rng, dim: usize) -> Synth {
+    let z = |rng: &mut ChaCha8Rng, r: f64| if dim == 3 { rng.random_range(-r..r) } else { 0.0 };
     let pose = |rng: &mut ChaCha8Rng| {
-        Pose::planar(
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-PI..PI),
-        )
-        .unwrap()
+        let (x, y, zz) = (rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), z(rng, 1.0));
+        if dim == 3 {
+            let q = [0; 4].map(|_| rng.random_range(-1.0..1.0));
+            Pose::spatial([x, y, zz], q).unwrap()
+        } else {
+            Pose::planar(x, y, rng.random_range(-PI..PI)).unwrap()
+        }
     };
     let frames = vec![pose(rng), pose(rng), pose(rng)];
-    let start = Vector3::new(rng.random_range(-2.0..2.0), rng.random_range(-2.0..-1.5), 0.0);
+    let start =
+        Vector3::new(rng.random_range(-2.0..2.0), rng.random_range(-2.0..-1.5), z(rng, 1.0));
     // Goals a little off the frame origins, as a human would grasp.
     let goal = |f: &Pose, rng: &mut ChaCha8Rng| {
-        f.point_to_world(&Vector3::new(
-            rng.random_range(-0.01..0.01),
-            rng.random_range(-0.01..0.01),
-            0.0,
-        ))
+        let off = Vector3::new(rng.random_range(-0.01..0.01), rng.random_range(-0.01..0.01), 0.0);
+        let mut g = f.point_to_world(&off);
+        if dim == 2 {
+            g.z = 0.0;
+        }
+        g
     };
     let (g0, g1) = (goal(&frames[0], rng), goal(&frames[1], rng));
     let scale = rng.random_range(0.6..1.8);
@@ -74,15 +79,36 @@ fn synth(rng: &mut ChaCha8Rng) -> Synth {
             } else {
                 g0 + (g1 - g0) * smoothstep((t - a0 - dwell0) / move1)
             };
-            p + Vector3::new(rng.random_range(-1e-3..1e-3), rng.random_range(-1e-3..1e-3), 0.0)
+            let noise = Vector3::new(
+                rng.random_range(-1e-3..1e-3),
+                rng.random_range(-1e-3..1e-3),
+                z(rng, 1e-3),
+            );
+            p + noise
         })
         .collect();
-    Synth { demo: Demonstration::new(2, times, positions, frames).unwrap(), arrival: [a0, a1] }
+    Synth { demo: Demonstration::new(dim, times, positions, frames).unwrap(), arrival: [a0, a1] }
 }
 
 fn synth_set(seed: u64, n: usize) -> Vec<Synth> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    (0..n).map(|_| synth(&mut rng)).collect()
+    (0..n).map(|_| synth(&mut rng, 2)).collect()
+}
+
+/// The same demonstration with other frame poses.
+fn with_frames(d: &Demonstration, frames: Vec<Pose>) -> Demonstration {
+    Demonstration::new(d.dim(), d.times().to_vec(), d.positions().to_vec(), frames).unwrap()
+}
+
+/// Largest minus smallest.
+fn spread(v: &[f64]) -> f64 {
+    v.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+        - v.iter().cloned().fold(f64::INFINITY, f64::min)
+}
+
+/// Phi each warp gives the true arrival at frame `k`.
+fn arrival_phis(set: &[Synth], a: &Alignment, k: usize) -> Vec<f64> {
+    set.iter().zip(&a.warps).map(|(s, w)| w.phi_at(s.arrival[k])).collect()
 }
 
 #[test]
@@ -231,8 +257,7 @@ fn warps_are_monotone_and_align_arrivals() {
         }
     }
     for (k, phis) in arrival_phi.iter().enumerate() {
-        let spread = phis.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
-            - phis.iter().cloned().fold(f64::INFINITY, f64::min);
+        let warped = spread(phis);
         // Unwarped (phi = time / duration) the arrivals spread far more.
         let raw: Vec<f64> = set
             .iter()
@@ -241,11 +266,10 @@ fn warps_are_monotone_and_align_arrivals() {
                 s.arrival[k] / t[t.len() - 1]
             })
             .collect();
-        let raw_spread = raw.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
-            - raw.iter().cloned().fold(f64::INFINITY, f64::min);
-        eprintln!("frame {k}: arrival phi spread {spread:.4} (unwarped {raw_spread:.4})");
-        assert!(spread < 0.05, "frame {k}: arrival phi spread {spread}");
-        assert!(spread < raw_spread / 2.0);
+        let raw_spread = spread(&raw);
+        eprintln!("frame {k}: arrival phi spread {warped:.4} (unwarped {raw_spread:.4})");
+        assert!(warped < 0.05, "frame {k}: arrival phi spread {warped}");
+        assert!(warped < raw_spread / 2.0);
     }
 }
 
@@ -282,6 +306,102 @@ fn errors_name_the_problem() {
         align(&odd, &ok),
         Err(AlignError::Demo(DemoError::Inconsistent { index: 1, .. }))
     ));
+}
+
+#[test]
+fn frame_visited_by_few_demos_is_unvisited() {
+    // Three of ten demonstrations have frame 2 where they pick (so they do visit it): they
+    // match each other, but 2 of 9 partners is below min_share 0.5.
+    let set = synth_set(8, 10);
+    let demos: Vec<_> = set
+        .iter()
+        .enumerate()
+        .map(|(i, s)| {
+            let f = s.demo.frames();
+            if i < 3 { with_frames(&s.demo, vec![f[0], f[1], f[0]]) } else { s.demo.clone() }
+        })
+        .collect();
+    let a = align(&demos, &AlignConfig::default()).unwrap();
+    assert_eq!(a.knot_phi[2], None);
+    assert!(a.points.iter().all(|p| p[2].is_none()));
+    assert!(a.knot_phi[0].is_some() && a.knot_phi[1].is_some());
+    // With every demonstration picking at frame 2 it is as visited as frame 0.
+    let all: Vec<_> = set
+        .iter()
+        .map(|s| {
+            let f = s.demo.frames();
+            with_frames(&s.demo, vec![f[0], f[1], f[0]])
+        })
+        .collect();
+    let b = align(&all, &AlignConfig::default()).unwrap();
+    assert_eq!(b.knot_phi[2], b.knot_phi[0]);
+    // Two knots at the same phi: each warp keeps one.
+    assert!(b.warps.iter().all(|w| w.knots().len() == 4));
+}
+
+#[test]
+fn out_of_order_demo_drops_a_knot_and_stays_monotone() {
+    // Demonstration 0 visits the frames in the other order (its poses are swapped). Unbanded,
+    // so LCSS can match its late visit of frame 0 with the others' early one.
+    let set = synth_set(4, 10);
+    let mut demos: Vec<_> = set.iter().map(|s| s.demo.clone()).collect();
+    let f = demos[0].frames().to_vec();
+    demos[0] = with_frames(&demos[0], vec![f[1], f[0], f[2]]);
+    let config = AlignConfig { band: 1.0, ..AlignConfig::default() };
+    let a = align(&demos, &config).unwrap();
+    let (p0, p1) = (a.knot_phi[0].unwrap(), a.knot_phi[1].unwrap());
+    assert!(p0 < p1);
+    let odd = &a.points[0];
+    assert!(odd[0].unwrap() > odd[1].unwrap(), "demo 0 reaches frame 1 first: {odd:?}");
+    // Its two knots conflict with the common order: one is dropped.
+    assert_eq!(a.warps[0].knots().len(), 3);
+    for w in &a.warps {
+        assert!(w.knots().windows(2).all(|p| p[1].0 > p[0].0 && p[1].1 > p[0].1));
+    }
+    // The others are still aligned.
+    for k in 0..2 {
+        let phis =
+            arrival_phis(&set[1..], &Alignment { warps: a.warps[1..].to_vec(), ..a.clone() }, k);
+        assert!(spread(&phis) < 0.05, "frame {k}: {phis:?}");
+    }
+}
+
+#[test]
+fn three_dimensional_demonstrations_align() {
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let set: Vec<_> = (0..8).map(|_| synth(&mut rng, 3)).collect();
+    let demos: Vec<_> = set.iter().map(|s| s.demo.clone()).collect();
+    let a = align(&demos, &AlignConfig::default()).unwrap();
+    assert_eq!(a.knot_phi[2], None);
+    for k in 0..2 {
+        assert!(a.points.iter().all(|p| p[k].is_some()));
+        let phis = arrival_phis(&set, &a, k);
+        assert!(spread(&phis) < 0.05, "frame {k}: {phis:?}");
+    }
+}
+
+#[test]
+fn large_sets_compare_a_bounded_spread_of_partners() {
+    // 103 > MAX_PARTNERS + 1 demonstrations: each meets 100 others, not all 102.
+    let set = synth_set(13, 103);
+    let demos: Vec<_> = set.iter().map(|s| s.demo.clone()).collect();
+    let a = align(&demos, &AlignConfig::default()).unwrap();
+    assert_eq!(a.knot_phi[2], None);
+    for k in 0..2 {
+        let found = a.points.iter().filter(|p| p[k].is_some()).count();
+        assert!(found >= 100, "frame {k}: {found} points");
+        assert!(spread(&arrival_phis(&set, &a, k)) < 0.08);
+    }
+}
+
+#[test]
+fn config_round_trips_and_rejects_unknown_fields() {
+    let c = AlignConfig { samples: 80, threshold: 0.05, band: 0.4, min_share: 0.6 };
+    let json = serde_json::to_string(&c).unwrap();
+    assert_eq!(serde_json::from_str::<AlignConfig>(&json).unwrap(), c);
+    let partial: AlignConfig = serde_json::from_str(r#"{"samples": 120}"#).unwrap();
+    assert_eq!(partial, AlignConfig { samples: 120, ..AlignConfig::default() });
+    assert!(serde_json::from_str::<AlignConfig>(r#"{"treshold": 0.1}"#).is_err());
 }
 
 /// On-CPU time of this thread in seconds (Linux), so a loaded machine does not inflate it.
