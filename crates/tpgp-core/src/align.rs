@@ -439,8 +439,9 @@ pub fn resample_uniform(times: &[f64], values: &[Vector3<f64>], n: usize) -> Vec
 }
 
 /// Piecewise-linear, strictly increasing map from progress phi in [0, 1] to the time (seconds)
-/// of one demonstration.
+/// of one demonstration. Serialised as its list of knots, checked again when read.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "Vec<(f64, f64)>", into = "Vec<(f64, f64)>")]
 pub struct Warp {
     knots: Vec<(f64, f64)>,
 }
@@ -492,6 +493,19 @@ impl Warp {
     }
 }
 
+impl TryFrom<Vec<(f64, f64)>> for Warp {
+    type Error = AlignError;
+    fn try_from(knots: Vec<(f64, f64)>) -> Result<Self, AlignError> {
+        Self::new(knots)
+    }
+}
+
+impl From<Warp> for Vec<(f64, f64)> {
+    fn from(w: Warp) -> Self {
+        w.knots
+    }
+}
+
 /// Evaluate the polyline through `knots` (increasing in both coordinates) at `x`, read as the
 /// second coordinate when `inverse`.
 fn piecewise(knots: &[(f64, f64)], x: f64, inverse: bool) -> f64 {
@@ -508,7 +522,8 @@ fn piecewise(knots: &[(f64, f64)], x: f64, inverse: bool) -> f64 {
     if x >= last.0 {
         return last.1;
     }
-    let k = knots.partition_point(|kn| get(kn).0 <= x);
+    // first.0 < x < last.0, so 1 <= k <= len - 1 for increasing knots (clamped regardless).
+    let k = knots.partition_point(|kn| get(kn).0 <= x).clamp(1, knots.len() - 1);
     let (a, b) = (get(&knots[k - 1]), get(&knots[k]));
     a.1 + (b.1 - a.1) * (x - a.0) / (b.0 - a.0)
 }

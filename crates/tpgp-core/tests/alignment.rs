@@ -27,8 +27,9 @@ fn smoothstep(u: f64) -> f64 {
 /// Start somewhere, move (smoothly) to the origin of frame 0, dwell, move to the origin of frame
 /// 1, dwell until the end. Frame 2 is a distractor placed at random and never visited. Frame
 /// poses, durations, dwells and the sampling rate all vary per demonstration; sample times are
-/// jittered. `dim` is 2 (planar poses, z = 0) or 3 (any rotation).
-fn synth(rng: &mut ChaCha8Rng, dim: usize) -> Synth {
+/// jittered. `dim` is 2 (planar poses, z = 0) or 3 (any rotation). With `via`, frame 0 is a
+/// via point passed at constant speed, without stopping.
+fn synth(rng: &mut ChaCha8Rng, dim: usize, via: bool) -> Synth {
     let z = |rng: &mut ChaCha8Rng, r: f64| if dim == 3 { rng.random_range(-r..r) } else { 0.0 };
     let pose = |rng: &mut ChaCha8Rng| {
         let (x, y, zz) = (rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), z(rng, 1.0));
@@ -55,8 +56,13 @@ fn synth(rng: &mut ChaCha8Rng, dim: usize) -> Synth {
     let scale = rng.random_range(0.6..1.8);
     // A person takes longer over a longer distance.
     let move0 = scale * (0.8 + 0.8 * (g0 - start).norm()) * rng.random_range(0.8..1.2);
-    let dwell0 = scale * rng.random_range(0.2..1.5);
-    let move1 = scale * (0.8 + 0.8 * (g1 - g0).norm()) * rng.random_range(0.8..1.2);
+    let mut dwell0 = scale * rng.random_range(0.2..1.5);
+    let mut move1 = scale * (0.8 + 0.8 * (g1 - g0).norm()) * rng.random_range(0.8..1.2);
+    if via {
+        dwell0 = 0.0;
+        move1 = move0 * (g1 - g0).norm() / (g0 - start).norm();
+    }
+    let profile = |u: f64| if via { u.clamp(0.0, 1.0) } else { smoothstep(u) };
     let dwell1 = scale * rng.random_range(0.3..1.0);
     let a0 = move0;
     let a1 = move0 + dwell0 + move1;
@@ -73,11 +79,11 @@ fn synth(rng: &mut ChaCha8Rng, dim: usize) -> Synth {
         .iter()
         .map(|&t| {
             let p = if t <= a0 {
-                start + (g0 - start) * smoothstep(t / move0)
+                start + (g0 - start) * profile(t / move0)
             } else if t <= a0 + dwell0 {
                 g0
             } else {
-                g0 + (g1 - g0) * smoothstep((t - a0 - dwell0) / move1)
+                g0 + (g1 - g0) * profile((t - a0 - dwell0) / move1)
             };
             let noise = Vector3::new(
                 rng.random_range(-1e-3..1e-3),
@@ -92,7 +98,7 @@ fn synth(rng: &mut ChaCha8Rng, dim: usize) -> Synth {
 
 fn synth_set(seed: u64, n: usize) -> Vec<Synth> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    (0..n).map(|_| synth(&mut rng, 2)).collect()
+    (0..n).map(|_| synth(&mut rng, 2, false)).collect()
 }
 
 /// The same demonstration with other frame poses.
@@ -195,6 +201,12 @@ fn warp_rejects_bad_knots_and_inverts() {
     for phi in [0.0, 0.1, 0.5, 0.77, 1.0] {
         assert!((w.phi_at(w.time_at(phi)) - phi).abs() < 1e-12);
     }
+    assert!(w.time_at(f64::NAN).is_nan() && w.phi_at(f64::NAN).is_nan());
+    // Serialised as its knots, and checked when read back.
+    let json = serde_json::to_string(&w).unwrap();
+    assert_eq!(json, "[[0.0,1.0],[0.5,2.0],[1.0,5.0]]");
+    assert_eq!(serde_json::from_str::<Warp>(&json).unwrap(), w);
+    assert!(serde_json::from_str::<Warp>("[[0.0,1.0],[0.7,3.0],[0.5,4.0],[1.0,5.0]]").is_err());
 }
 
 #[test]
@@ -369,7 +381,7 @@ fn out_of_order_demo_drops_a_knot_and_stays_monotone() {
 #[test]
 fn three_dimensional_demonstrations_align() {
     let mut rng = ChaCha8Rng::seed_from_u64(9);
-    let set: Vec<_> = (0..8).map(|_| synth(&mut rng, 3)).collect();
+    let set: Vec<_> = (0..8).map(|_| synth(&mut rng, 3, false)).collect();
     let demos: Vec<_> = set.iter().map(|s| s.demo.clone()).collect();
     let a = align(&demos, &AlignConfig::default()).unwrap();
     assert_eq!(a.knot_phi[2], None);
@@ -378,6 +390,37 @@ fn three_dimensional_demonstrations_align() {
         let phis = arrival_phis(&set, &a, k);
         assert!(spread(&phis) < 0.05, "frame {k}: {phis:?}");
     }
+}
+
+#[test]
+fn via_point_without_dwell_is_aligned() {
+    // Frame 0 is passed at constant speed. Over seeds 0..20 most points are within 1.5 samples
+    // of the passage, with the odd outlier (up to 14 samples) when another slow sample of the
+    // run wins; the warped spread ranged 0.013 to 0.15 against 0.15 to 0.5 unwarped.
+    let mut rng = ChaCha8Rng::seed_from_u64(17);
+    let set: Vec<_> = (0..10).map(|_| synth(&mut rng, 2, true)).collect();
+    let demos: Vec<_> = set.iter().map(|s| s.demo.clone()).collect();
+    let a = align(&demos, &AlignConfig::default()).unwrap();
+    let n = a.samples;
+    let mut errors: Vec<f64> = set
+        .iter()
+        .zip(&a.points)
+        .map(|(s, pts)| {
+            let t = s.demo.times();
+            pts[0].unwrap() as f64 - s.arrival[0] / t[t.len() - 1] * (n - 1) as f64
+        })
+        .collect();
+    errors.sort_by(f64::total_cmp);
+    assert!(errors[5].abs() <= 1.5, "median error {errors:?}");
+    let raw: Vec<f64> = set
+        .iter()
+        .map(|s| {
+            let t = s.demo.times();
+            s.arrival[0] / t[t.len() - 1]
+        })
+        .collect();
+    let warped = spread(&arrival_phis(&set, &a, 0));
+    assert!(warped < 0.08 && warped < spread(&raw) / 3.0, "{warped} vs {}", spread(&raw));
 }
 
 #[test]
