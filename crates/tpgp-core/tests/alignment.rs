@@ -458,7 +458,7 @@ fn cpu_seconds() -> Option<f64> {
 #[test]
 #[ignore]
 fn timing() {
-    for nd in [10, 30, 100] {
+    for nd in [10, 30, 100, 300] {
         let set = synth_set(21, nd);
         let demos: Vec<_> = set.iter().map(|s| s.demo.clone()).collect();
         for band in [0.3, 1.0] {
