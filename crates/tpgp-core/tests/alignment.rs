@@ -7,7 +7,8 @@ use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use tpgp_core::align::{
-    AlignConfig, AlignError, Warp, align, interpolate, lcss, lcss_points, resample_uniform,
+    AlignConfig, AlignError, Alignment, Warp, align, interpolate, lcss, lcss_points,
+    resample_uniform,
 };
 use tpgp_core::{DemoError, Demonstration, Pose};
 
@@ -26,32 +27,42 @@ fn smoothstep(u: f64) -> f64 {
 /// Start somewhere, move (smoothly) to the origin of frame 0, dwell, move to the origin of frame
 /// 1, dwell until the end. Frame 2 is a distractor placed at random and never visited. Frame
 /// poses, durations, dwells and the sampling rate all vary per demonstration; sample times are
-/// jittered.
-fn synth(rng: &mut ChaCha8Rng) -> Synth {
+/// jittered. `dim` is 2 (planar poses, z = 0) or 3 (any rotation). With `via`, frame 0 is a
+/// via point passed at constant speed, without stopping.
+fn synth(rng: &mut ChaCha8Rng, dim: usize, via: bool) -> Synth {
+    let z = |rng: &mut ChaCha8Rng, r: f64| if dim == 3 { rng.random_range(-r..r) } else { 0.0 };
     let pose = |rng: &mut ChaCha8Rng| {
-        Pose::planar(
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-PI..PI),
-        )
-        .unwrap()
+        let (x, y, zz) = (rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), z(rng, 1.0));
+        if dim == 3 {
+            let q = [0; 4].map(|_| rng.random_range(-1.0..1.0));
+            Pose::spatial([x, y, zz], q).unwrap()
+        } else {
+            Pose::planar(x, y, rng.random_range(-PI..PI)).unwrap()
+        }
     };
     let frames = vec![pose(rng), pose(rng), pose(rng)];
-    let start = Vector3::new(rng.random_range(-2.0..2.0), rng.random_range(-2.0..-1.5), 0.0);
+    let start =
+        Vector3::new(rng.random_range(-2.0..2.0), rng.random_range(-2.0..-1.5), z(rng, 1.0));
     // Goals a little off the frame origins, as a human would grasp.
     let goal = |f: &Pose, rng: &mut ChaCha8Rng| {
-        f.point_to_world(&Vector3::new(
-            rng.random_range(-0.01..0.01),
-            rng.random_range(-0.01..0.01),
-            0.0,
-        ))
+        let off = Vector3::new(rng.random_range(-0.01..0.01), rng.random_range(-0.01..0.01), 0.0);
+        let mut g = f.point_to_world(&off);
+        if dim == 2 {
+            g.z = 0.0;
+        }
+        g
     };
     let (g0, g1) = (goal(&frames[0], rng), goal(&frames[1], rng));
     let scale = rng.random_range(0.6..1.8);
     // A person takes longer over a longer distance.
     let move0 = scale * (0.8 + 0.8 * (g0 - start).norm()) * rng.random_range(0.8..1.2);
-    let dwell0 = scale * rng.random_range(0.2..1.5);
-    let move1 = scale * (0.8 + 0.8 * (g1 - g0).norm()) * rng.random_range(0.8..1.2);
+    let mut dwell0 = scale * rng.random_range(0.2..1.5);
+    let mut move1 = scale * (0.8 + 0.8 * (g1 - g0).norm()) * rng.random_range(0.8..1.2);
+    if via {
+        dwell0 = 0.0;
+        move1 = move0 * (g1 - g0).norm() / (g0 - start).norm();
+    }
+    let profile = |u: f64| if via { u.clamp(0.0, 1.0) } else { smoothstep(u) };
     let dwell1 = scale * rng.random_range(0.3..1.0);
     let a0 = move0;
     let a1 = move0 + dwell0 + move1;
@@ -68,21 +79,42 @@ fn synth(rng: &mut ChaCha8Rng) -> Synth {
         .iter()
         .map(|&t| {
             let p = if t <= a0 {
-                start + (g0 - start) * smoothstep(t / move0)
+                start + (g0 - start) * profile(t / move0)
             } else if t <= a0 + dwell0 {
                 g0
             } else {
-                g0 + (g1 - g0) * smoothstep((t - a0 - dwell0) / move1)
+                g0 + (g1 - g0) * profile((t - a0 - dwell0) / move1)
             };
-            p + Vector3::new(rng.random_range(-1e-3..1e-3), rng.random_range(-1e-3..1e-3), 0.0)
+            let noise = Vector3::new(
+                rng.random_range(-1e-3..1e-3),
+                rng.random_range(-1e-3..1e-3),
+                z(rng, 1e-3),
+            );
+            p + noise
         })
         .collect();
-    Synth { demo: Demonstration::new(2, times, positions, frames).unwrap(), arrival: [a0, a1] }
+    Synth { demo: Demonstration::new(dim, times, positions, frames).unwrap(), arrival: [a0, a1] }
 }
 
 fn synth_set(seed: u64, n: usize) -> Vec<Synth> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    (0..n).map(|_| synth(&mut rng)).collect()
+    (0..n).map(|_| synth(&mut rng, 2, false)).collect()
+}
+
+/// The same demonstration with other frame poses.
+fn with_frames(d: &Demonstration, frames: Vec<Pose>) -> Demonstration {
+    Demonstration::new(d.dim(), d.times().to_vec(), d.positions().to_vec(), frames).unwrap()
+}
+
+/// Largest minus smallest.
+fn spread(v: &[f64]) -> f64 {
+    v.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+        - v.iter().cloned().fold(f64::INFINITY, f64::min)
+}
+
+/// Phi each warp gives the true arrival at frame `k`.
+fn arrival_phis(set: &[Synth], a: &Alignment, k: usize) -> Vec<f64> {
+    set.iter().zip(&a.warps).map(|(s, w)| w.phi_at(s.arrival[k])).collect()
 }
 
 #[test]
@@ -169,6 +201,12 @@ fn warp_rejects_bad_knots_and_inverts() {
     for phi in [0.0, 0.1, 0.5, 0.77, 1.0] {
         assert!((w.phi_at(w.time_at(phi)) - phi).abs() < 1e-12);
     }
+    assert!(w.time_at(f64::NAN).is_nan() && w.phi_at(f64::NAN).is_nan());
+    // Serialised as its knots, and checked when read back.
+    let json = serde_json::to_string(&w).unwrap();
+    assert_eq!(json, "[[0.0,1.0],[0.5,2.0],[1.0,5.0]]");
+    assert_eq!(serde_json::from_str::<Warp>(&json).unwrap(), w);
+    assert!(serde_json::from_str::<Warp>("[[0.0,1.0],[0.7,3.0],[0.5,4.0],[1.0,5.0]]").is_err());
 }
 
 #[test]
@@ -226,13 +264,12 @@ fn warps_are_monotone_and_align_arrivals() {
             assert!(t > last);
             last = t;
         }
-        for k in 0..2 {
-            arrival_phi[k].push(w.phi_at(s.arrival[k]));
+        for (phis, &t) in arrival_phi.iter_mut().zip(&s.arrival) {
+            phis.push(w.phi_at(t));
         }
     }
     for (k, phis) in arrival_phi.iter().enumerate() {
-        let spread = phis.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
-            - phis.iter().cloned().fold(f64::INFINITY, f64::min);
+        let warped = spread(phis);
         // Unwarped (phi = time / duration) the arrivals spread far more.
         let raw: Vec<f64> = set
             .iter()
@@ -241,11 +278,10 @@ fn warps_are_monotone_and_align_arrivals() {
                 s.arrival[k] / t[t.len() - 1]
             })
             .collect();
-        let raw_spread = raw.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
-            - raw.iter().cloned().fold(f64::INFINITY, f64::min);
-        eprintln!("frame {k}: arrival phi spread {spread:.4} (unwarped {raw_spread:.4})");
-        assert!(spread < 0.05, "frame {k}: arrival phi spread {spread}");
-        assert!(spread < raw_spread / 2.0);
+        let raw_spread = spread(&raw);
+        eprintln!("frame {k}: arrival phi spread {warped:.4} (unwarped {raw_spread:.4})");
+        assert!(warped < 0.05, "frame {k}: arrival phi spread {warped}");
+        assert!(warped < raw_spread / 2.0);
     }
 }
 
@@ -282,4 +318,162 @@ fn errors_name_the_problem() {
         align(&odd, &ok),
         Err(AlignError::Demo(DemoError::Inconsistent { index: 1, .. }))
     ));
+}
+
+#[test]
+fn frame_visited_by_few_demos_is_unvisited() {
+    // Three of ten demonstrations have frame 2 where they pick (so they do visit it): they
+    // match each other, but 2 of 9 partners is below min_share 0.5.
+    let set = synth_set(8, 10);
+    let demos: Vec<_> = set
+        .iter()
+        .enumerate()
+        .map(|(i, s)| {
+            let f = s.demo.frames();
+            if i < 3 { with_frames(&s.demo, vec![f[0], f[1], f[0]]) } else { s.demo.clone() }
+        })
+        .collect();
+    let a = align(&demos, &AlignConfig::default()).unwrap();
+    assert_eq!(a.knot_phi[2], None);
+    assert!(a.points.iter().all(|p| p[2].is_none()));
+    assert!(a.knot_phi[0].is_some() && a.knot_phi[1].is_some());
+    // With every demonstration picking at frame 2 it is as visited as frame 0.
+    let all: Vec<_> = set
+        .iter()
+        .map(|s| {
+            let f = s.demo.frames();
+            with_frames(&s.demo, vec![f[0], f[1], f[0]])
+        })
+        .collect();
+    let b = align(&all, &AlignConfig::default()).unwrap();
+    assert_eq!(b.knot_phi[2], b.knot_phi[0]);
+    // Two knots at the same phi: each warp keeps one.
+    assert!(b.warps.iter().all(|w| w.knots().len() == 4));
+}
+
+#[test]
+fn out_of_order_demo_drops_a_knot_and_stays_monotone() {
+    // Demonstration 0 visits the frames in the other order (its poses are swapped). Unbanded,
+    // so LCSS can match its late visit of frame 0 with the others' early one.
+    let set = synth_set(4, 10);
+    let mut demos: Vec<_> = set.iter().map(|s| s.demo.clone()).collect();
+    let f = demos[0].frames().to_vec();
+    demos[0] = with_frames(&demos[0], vec![f[1], f[0], f[2]]);
+    let config = AlignConfig { band: 1.0, ..AlignConfig::default() };
+    let a = align(&demos, &config).unwrap();
+    let (p0, p1) = (a.knot_phi[0].unwrap(), a.knot_phi[1].unwrap());
+    assert!(p0 < p1);
+    let odd = &a.points[0];
+    assert!(odd[0].unwrap() > odd[1].unwrap(), "demo 0 reaches frame 1 first: {odd:?}");
+    // Its two knots conflict with the common order: one is dropped.
+    assert_eq!(a.warps[0].knots().len(), 3);
+    for w in &a.warps {
+        assert!(w.knots().windows(2).all(|p| p[1].0 > p[0].0 && p[1].1 > p[0].1));
+    }
+    // The others are still aligned.
+    for k in 0..2 {
+        let phis =
+            arrival_phis(&set[1..], &Alignment { warps: a.warps[1..].to_vec(), ..a.clone() }, k);
+        assert!(spread(&phis) < 0.05, "frame {k}: {phis:?}");
+    }
+}
+
+#[test]
+fn three_dimensional_demonstrations_align() {
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let set: Vec<_> = (0..8).map(|_| synth(&mut rng, 3, false)).collect();
+    let demos: Vec<_> = set.iter().map(|s| s.demo.clone()).collect();
+    let a = align(&demos, &AlignConfig::default()).unwrap();
+    assert_eq!(a.knot_phi[2], None);
+    for k in 0..2 {
+        assert!(a.points.iter().all(|p| p[k].is_some()));
+        let phis = arrival_phis(&set, &a, k);
+        assert!(spread(&phis) < 0.05, "frame {k}: {phis:?}");
+    }
+}
+
+#[test]
+fn via_point_without_dwell_is_aligned() {
+    // Frame 0 is passed at constant speed. Over seeds 0..20 most points are within 1.5 samples
+    // of the passage, with the odd outlier (up to 14 samples) when another slow sample of the
+    // run wins; the warped spread ranged 0.013 to 0.15 against 0.15 to 0.5 unwarped.
+    let mut rng = ChaCha8Rng::seed_from_u64(17);
+    let set: Vec<_> = (0..10).map(|_| synth(&mut rng, 2, true)).collect();
+    let demos: Vec<_> = set.iter().map(|s| s.demo.clone()).collect();
+    let a = align(&demos, &AlignConfig::default()).unwrap();
+    let n = a.samples;
+    let mut errors: Vec<f64> = set
+        .iter()
+        .zip(&a.points)
+        .map(|(s, pts)| {
+            let t = s.demo.times();
+            pts[0].unwrap() as f64 - s.arrival[0] / t[t.len() - 1] * (n - 1) as f64
+        })
+        .collect();
+    errors.sort_by(f64::total_cmp);
+    assert!(errors[5].abs() <= 1.5, "median error {errors:?}");
+    let raw: Vec<f64> = set
+        .iter()
+        .map(|s| {
+            let t = s.demo.times();
+            s.arrival[0] / t[t.len() - 1]
+        })
+        .collect();
+    let warped = spread(&arrival_phis(&set, &a, 0));
+    assert!(warped < 0.08 && warped < spread(&raw) / 3.0, "{warped} vs {}", spread(&raw));
+}
+
+#[test]
+fn large_sets_compare_a_bounded_spread_of_partners() {
+    // 103 > MAX_PARTNERS + 1 demonstrations: each meets 100 others, not all 102.
+    let set = synth_set(13, 103);
+    let demos: Vec<_> = set.iter().map(|s| s.demo.clone()).collect();
+    let a = align(&demos, &AlignConfig::default()).unwrap();
+    assert_eq!(a.knot_phi[2], None);
+    for k in 0..2 {
+        let found = a.points.iter().filter(|p| p[k].is_some()).count();
+        assert!(found >= 100, "frame {k}: {found} points");
+        assert!(spread(&arrival_phis(&set, &a, k)) < 0.08);
+    }
+}
+
+#[test]
+fn config_round_trips_and_rejects_unknown_fields() {
+    let c = AlignConfig { samples: 80, threshold: 0.05, band: 0.4, min_share: 0.6 };
+    let json = serde_json::to_string(&c).unwrap();
+    assert_eq!(serde_json::from_str::<AlignConfig>(&json).unwrap(), c);
+    let partial: AlignConfig = serde_json::from_str(r#"{"samples": 120}"#).unwrap();
+    assert_eq!(partial, AlignConfig { samples: 120, ..AlignConfig::default() });
+    assert!(serde_json::from_str::<AlignConfig>(r#"{"treshold": 0.1}"#).is_err());
+}
+
+/// On-CPU time of this thread in seconds (Linux), so a loaded machine does not inflate it.
+fn cpu_seconds() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    Some(s.split_whitespace().next()?.parse::<f64>().ok()? * 1e-9)
+}
+
+/// Cost of the whole alignment (no assertion on time): run with
+/// `cargo test --release -p tpgp-core --test alignment timing -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn timing() {
+    for nd in [10, 30, 100, 300] {
+        let set = synth_set(21, nd);
+        let demos: Vec<_> = set.iter().map(|s| s.demo.clone()).collect();
+        for band in [0.3, 1.0] {
+            let config = AlignConfig { band, ..AlignConfig::default() };
+            let (wall, cpu) = (std::time::Instant::now(), cpu_seconds());
+            let reps = if nd <= 10 { 50 } else { 3 };
+            for _ in 0..reps {
+                let a = align(&demos, &config).unwrap();
+                assert!(a.knot_phi[0].is_some());
+            }
+            let ms = wall.elapsed().as_secs_f64() * 1e3 / reps as f64;
+            let cpu_ms = cpu_seconds().zip(cpu).map(|(b, a)| (b - a) * 1e3 / reps as f64);
+            eprintln!(
+                "{nd} demos x 3 frames, n = 100, band {band}: {ms:.1} ms wall, {cpu_ms:.1?} ms on CPU"
+            );
+        }
+    }
 }
