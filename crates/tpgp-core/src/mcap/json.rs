@@ -1,0 +1,224 @@
+//! Foxglove messages in the `json` message encoding, read and written with serde_json.
+
+use serde_json::{Value, json};
+
+use super::{DecodeError, Decoded, RawPose, RawTransform};
+
+fn parse(data: &[u8]) -> Result<Value, DecodeError> {
+    serde_json::from_slice(data)
+        .map_err(|e| DecodeError::new("message", format!("a JSON document ({e})")))
+}
+
+fn number(v: &Value, key: &str, field: &'static str) -> Result<f64, DecodeError> {
+    match v.get(key) {
+        None | Some(Value::Null) => Ok(0.0),
+        Some(x) => x.as_f64().ok_or_else(|| DecodeError::new(field, format!("a number, got {x}"))),
+    }
+}
+
+fn text(v: &Value, key: &str, field: &'static str) -> Result<String, DecodeError> {
+    match v.get(key) {
+        None | Some(Value::Null) => Ok(String::new()),
+        Some(Value::String(s)) => Ok(s.clone()),
+        Some(x) => Err(DecodeError::new(field, format!("a string, got {x}"))),
+    }
+}
+
+fn timestamp(v: &Value) -> Result<Option<i64>, DecodeError> {
+    let Some(t) = v.get("timestamp").filter(|t| !t.is_null()) else { return Ok(None) };
+    let sec = number(t, "sec", "timestamp.sec")?;
+    let nsec = match t.get("nsec") {
+        Some(_) => number(t, "nsec", "timestamp.nsec")?,
+        None => number(t, "nanosec", "timestamp.nanosec")?,
+    };
+    if !sec.is_finite() || !nsec.is_finite() {
+        return Err(DecodeError::new("timestamp", "finite sec and nsec"));
+    }
+    Ok(Some((sec * 1e9 + nsec).round() as i64))
+}
+
+fn vector3(v: Option<&Value>, names: [&'static str; 3]) -> Result<[f64; 3], DecodeError> {
+    let Some(v) = v.filter(|v| !v.is_null()) else { return Ok([0.0; 3]) };
+    Ok([number(v, "x", names[0])?, number(v, "y", names[1])?, number(v, "z", names[2])?])
+}
+
+fn quaternion(
+    v: Option<&Value>,
+    names: [&'static str; 4],
+) -> Result<Option<[f64; 4]>, DecodeError> {
+    let Some(v) = v.filter(|v| !v.is_null()) else { return Ok(None) };
+    Ok(Some([
+        number(v, "x", names[0])?,
+        number(v, "y", names[1])?,
+        number(v, "z", names[2])?,
+        number(v, "w", names[3])?,
+    ]))
+}
+
+/// Decode `foxglove.PoseInFrame`.
+pub(crate) fn pose_in_frame(data: &[u8]) -> Result<Decoded<RawPose>, DecodeError> {
+    let v = parse(data)?;
+    let pose = v
+        .get("pose")
+        .ok_or_else(|| DecodeError::new("pose", "an object with position and orientation"))?;
+    let position =
+        vector3(pose.get("position"), ["pose.position.x", "pose.position.y", "pose.position.z"])?;
+    let orientation = quaternion(
+        pose.get("orientation"),
+        ["pose.orientation.x", "pose.orientation.y", "pose.orientation.z", "pose.orientation.w"],
+    )?
+    .unwrap_or([0.0, 0.0, 0.0, 1.0]);
+    Ok(Decoded {
+        stamp_ns: timestamp(&v)?,
+        value: RawPose { frame_id: text(&v, "frame_id", "frame_id")?, position, orientation },
+    })
+}
+
+fn transform_value(v: &Value) -> Result<RawTransform, DecodeError> {
+    Ok(RawTransform {
+        stamp_ns: timestamp(v)?,
+        parent: text(v, "parent_frame_id", "parent_frame_id")?,
+        child: text(v, "child_frame_id", "child_frame_id")?,
+        translation: vector3(
+            v.get("translation"),
+            ["translation.x", "translation.y", "translation.z"],
+        )?,
+        rotation: quaternion(
+            v.get("rotation"),
+            ["rotation.x", "rotation.y", "rotation.z", "rotation.w"],
+        )?,
+    })
+}
+
+/// Decode `foxglove.FrameTransform`.
+pub(crate) fn frame_transform(data: &[u8]) -> Result<RawTransform, DecodeError> {
+    transform_value(&parse(data)?)
+}
+
+/// Decode `foxglove.FrameTransforms`.
+pub(crate) fn frame_transforms(data: &[u8]) -> Result<Vec<RawTransform>, DecodeError> {
+    let v = parse(data)?;
+    let list = v
+        .get("transforms")
+        .and_then(Value::as_array)
+        .ok_or_else(|| DecodeError::new("transforms", "an array of FrameTransform objects"))?;
+    list.iter().map(transform_value).collect()
+}
+
+/// Decode a gripper message `{"value": x}` (a bare number is accepted too).
+pub(crate) fn gripper(data: &[u8]) -> Result<f64, DecodeError> {
+    let v = parse(data)?;
+    let x = if v.is_number() { Some(&v) } else { v.get("value").or_else(|| v.get("data")) };
+    x.and_then(Value::as_f64).ok_or_else(|| DecodeError::new("value", "a number in {\"value\": x}"))
+}
+
+fn stamp_json(ns: i64) -> Value {
+    json!({"sec": ns.div_euclid(1_000_000_000), "nsec": ns.rem_euclid(1_000_000_000)})
+}
+
+fn pose_json(p: [f64; 3], q: [f64; 4]) -> Value {
+    json!({
+        "position": {"x": p[0], "y": p[1], "z": p[2]},
+        "orientation": {"x": q[0], "y": q[1], "z": q[2], "w": q[3]},
+    })
+}
+
+/// Encode `foxglove.PoseInFrame`.
+pub(crate) fn encode_pose_in_frame(ns: i64, frame: &str, p: [f64; 3], q: [f64; 4]) -> Vec<u8> {
+    json!({"timestamp": stamp_json(ns), "frame_id": frame, "pose": pose_json(p, q)})
+        .to_string()
+        .into_bytes()
+}
+
+/// Encode `foxglove.PosesInFrame`.
+pub(crate) fn encode_poses_in_frame(
+    ns: i64,
+    frame: &str,
+    poses: &[([f64; 3], [f64; 4])],
+) -> Vec<u8> {
+    let poses: Vec<Value> = poses.iter().map(|(p, q)| pose_json(*p, *q)).collect();
+    json!({"timestamp": stamp_json(ns), "frame_id": frame, "poses": poses}).to_string().into_bytes()
+}
+
+/// Encode `foxglove.FrameTransforms`.
+pub(crate) fn encode_frame_transforms(ns: i64, transforms: &[RawTransform]) -> Vec<u8> {
+    let list: Vec<Value> = transforms
+        .iter()
+        .map(|t| {
+            let q = t.rotation.unwrap_or([0.0, 0.0, 0.0, 1.0]);
+            json!({
+                "timestamp": stamp_json(t.stamp_ns.unwrap_or(ns)),
+                "parent_frame_id": t.parent,
+                "child_frame_id": t.child,
+                "translation": {"x": t.translation[0], "y": t.translation[1], "z": t.translation[2]},
+                "rotation": {"x": q[0], "y": q[1], "z": q[2], "w": q[3]},
+            })
+        })
+        .collect();
+    json!({"transforms": list}).to_string().into_bytes()
+}
+
+const TIME: &str = r#"{"type":"object","title":"time","properties":{"sec":{"type":"integer","minimum":0},"nsec":{"type":"integer","minimum":0,"maximum":999999999}}}"#;
+const VECTOR3: &str = r#"{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"}}}"#;
+const QUATERNION: &str = r#"{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"},"w":{"type":"number"}}}"#;
+
+fn pose_schema() -> String {
+    format!(
+        r#"{{"type":"object","properties":{{"position":{VECTOR3},"orientation":{QUATERNION}}}}}"#
+    )
+}
+
+/// JSON schema of `foxglove.PoseInFrame`.
+pub(crate) fn pose_in_frame_schema() -> String {
+    format!(
+        r#"{{"title":"foxglove.PoseInFrame","type":"object","properties":{{"timestamp":{TIME},"frame_id":{{"type":"string"}},"pose":{}}}}}"#,
+        pose_schema()
+    )
+}
+
+/// JSON schema of `foxglove.PosesInFrame`.
+pub(crate) fn poses_in_frame_schema() -> String {
+    format!(
+        r#"{{"title":"foxglove.PosesInFrame","type":"object","properties":{{"timestamp":{TIME},"frame_id":{{"type":"string"}},"poses":{{"type":"array","items":{}}}}}}}"#,
+        pose_schema()
+    )
+}
+
+/// JSON schema of `foxglove.FrameTransforms`.
+pub(crate) fn frame_transforms_schema() -> String {
+    format!(
+        r#"{{"title":"foxglove.FrameTransforms","type":"object","properties":{{"transforms":{{"type":"array","items":{{"type":"object","properties":{{"timestamp":{TIME},"parent_frame_id":{{"type":"string"}},"child_frame_id":{{"type":"string"}},"translation":{VECTOR3},"rotation":{QUATERNION}}}}}}}}}}}"#
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn round_trips_and_rejects() {
+        let b = encode_pose_in_frame(-5, "w", [1.0, 2.0, 3.0], [0.0, 0.0, 0.6, 0.8]);
+        let d = pose_in_frame(&b).unwrap();
+        assert_eq!(d.stamp_ns, Some(-5));
+        assert_eq!(d.value.position, [1.0, 2.0, 3.0]);
+        assert_eq!(d.value.frame_id, "w");
+        let t = RawTransform {
+            stamp_ns: Some(9),
+            parent: "w".into(),
+            child: "c".into(),
+            translation: [1.0, 0.0, 0.0],
+            rotation: Some([0.0, 0.0, 0.0, 1.0]),
+        };
+        assert_eq!(
+            frame_transforms(&encode_frame_transforms(0, std::slice::from_ref(&t))).unwrap(),
+            vec![t]
+        );
+        assert_eq!(gripper(br#"{"value": 0.5}"#).unwrap(), 0.5);
+        assert!(gripper(br#"{"value": "x"}"#).is_err());
+        assert!(pose_in_frame(b"{").is_err());
+        assert!(pose_in_frame(br#"{"pose": {"position": {"x": "a"}}}"#).is_err());
+        for s in [pose_in_frame_schema(), poses_in_frame_schema(), frame_transforms_schema()] {
+            let _: Value = serde_json::from_str(&s).unwrap();
+        }
+    }
+}

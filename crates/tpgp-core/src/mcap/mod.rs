@@ -1,0 +1,337 @@
+//! Read demonstrations from MCAP files and rosbag2 directories; write demonstrations and
+//! rollouts as MCAP.
+//!
+//! One `.mcap` file, or one rosbag2 directory (a `metadata.yaml` beside one or more `.mcap`
+//! splits), is one demonstration. What is read:
+//!
+//! - **Trajectory**: `geometry_msgs/msg/PoseStamped` (`cdr`) or `foxglove.PoseInFrame`
+//!   (`protobuf` or `json`). The topic is detected when exactly one such channel exists;
+//!   otherwise [`ReadOptions::pose_topic`] must name it.
+//! - **Task frames**: `tf2_msgs/msg/TFMessage` (on `/tf_static` and `/tf`) or
+//!   `foxglove.FrameTransforms` / `foxglove.FrameTransform`. A frame is a `child_frame_id`;
+//!   its pose is the latest transform at or before the first trajectory sample (the earliest
+//!   one when all come later), chained through its parents into the trajectory's frame.
+//!   Transforms on `/tf_static` hold at every time. Default frames: every child frame of the
+//!   static transforms, sorted by name; when there are none, every child frame seen, less the
+//!   trajectory's own frame and its ancestors.
+//! - **Gripper** (optional): `std_msgs/msg/Float64` or `json` `{"value": x}` on `/gripper`,
+//!   held from each message to the next and sampled at the trajectory's times.
+//!
+//! Times come from the message's own stamp, or the log time when the stamp is absent or zero,
+//! and are sorted. Channels that play no part are skipped without decoding their payloads.
+//! With no dimension given, data whose positions have `z = 0` and whose frames turn only
+//! about `z` is read as 2D; in 3D the trajectory's orientations become the demonstration's
+//! orientation channel. Forcing 2D on spatial data projects it onto the plane (yaw kept).
+
+mod cdr;
+mod json;
+mod protobuf;
+mod read;
+#[cfg(test)]
+mod tests;
+mod write;
+
+use std::path::PathBuf;
+
+pub use read::{
+    ChannelInfo, Inventory, ReadOptions, Recording, Source, expand_inputs, inspect,
+    read_demonstration, read_demonstrations, read_source,
+};
+pub use write::{
+    Compression, FoxgloveRollout, Ros2WriteOptions, write_demonstration_ros2,
+    write_rollout_foxglove,
+};
+
+use crate::demo::DemoError;
+
+/// First four bytes of a zstd frame: rosbag2 with per-message compression puts them where a
+/// CDR encapsulation header belongs.
+pub(crate) const ZSTD_MAGIC: [u8; 4] = [0x28, 0xb5, 0x2f, 0xfd];
+
+/// What went wrong reading or writing MCAP data. Every variant names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum McapError {
+    /// The file or directory could not be read or written.
+    #[error("{}: {action}: {source}", path.display())]
+    Io {
+        /// The path.
+        path: PathBuf,
+        /// What was being done ("cannot read", "cannot create temporary file", ...).
+        action: &'static str,
+        /// The operating system's error.
+        source: std::io::Error,
+    },
+    /// The MCAP container is damaged or cut short.
+    #[error("{}: not a readable MCAP file (truncated or corrupt): {source}", path.display())]
+    Corrupt {
+        /// The file.
+        path: PathBuf,
+        /// The MCAP library's error.
+        source: ::mcap::McapError,
+    },
+    /// An input path holds nothing to read.
+    #[error("{}: {what}", path.display())]
+    NoInputs {
+        /// The path given.
+        path: PathBuf,
+        /// What was expected there.
+        what: String,
+    },
+    /// A rosbag2 directory that cannot be read as MCAP.
+    #[error("{}: rosbag2 directory: {what}", path.display())]
+    Rosbag {
+        /// The bag directory.
+        path: PathBuf,
+        /// What is wrong.
+        what: String,
+    },
+    /// No trajectory channel at all.
+    #[error(
+        "{}: no trajectory topic: expected a channel of geometry_msgs/msg/PoseStamped (cdr) or foxglove.PoseInFrame (protobuf or json); channels present: {topics}",
+        path.display()
+    )]
+    NoPoseTopic {
+        /// The file or bag.
+        path: PathBuf,
+        /// The channels present, as `topic [schema]`.
+        topics: String,
+    },
+    /// More than one trajectory channel and none chosen.
+    #[error(
+        "{}: {} possible trajectory topics ({}); choose one with --pose-topic",
+        path.display(), candidates.len(), candidates.join(", ")
+    )]
+    AmbiguousPoseTopic {
+        /// The file or bag.
+        path: PathBuf,
+        /// The candidate topics.
+        candidates: Vec<String>,
+    },
+    /// The chosen trajectory topic is not in the file.
+    #[error("{}: trajectory topic {topic} not found; channels present: {topics}", path.display())]
+    PoseTopicNotFound {
+        /// The file or bag.
+        path: PathBuf,
+        /// The topic asked for.
+        topic: String,
+        /// The channels present.
+        topics: String,
+    },
+    /// A selected topic carries a schema or encoding tpgp cannot decode.
+    #[error(
+        "{}: topic {topic} has schema '{schema}' with message encoding '{encoding}'; expected {expected}",
+        path.display()
+    )]
+    UnsupportedSchema {
+        /// The file.
+        path: PathBuf,
+        /// The topic.
+        topic: String,
+        /// Its schema name (empty when it has none).
+        schema: String,
+        /// Its message encoding.
+        encoding: String,
+        /// What would have been accepted.
+        expected: &'static str,
+    },
+    /// A message payload does not decode as its schema says.
+    #[error(
+        "{}: topic {topic} ({schema}), message {index}: field {field}: expected {expected}",
+        path.display()
+    )]
+    Decode {
+        /// The file.
+        path: PathBuf,
+        /// The topic.
+        topic: String,
+        /// The schema name.
+        schema: String,
+        /// Index of the message on its topic (0-based).
+        index: usize,
+        /// The field being read.
+        field: &'static str,
+        /// What was expected there.
+        expected: String,
+    },
+    /// rosbag2 compressed each payload on its own ("compression_mode: message").
+    #[error(
+        "{}: topic {topic}: message payloads are zstd-compressed one by one (rosbag2 per-message compression); tpgp reads chunk-compressed MCAP only: convert with `ros2 bag convert` or record with `--compression-mode file` / storage compression",
+        path.display()
+    )]
+    CompressedPayload {
+        /// The file.
+        path: PathBuf,
+        /// The topic.
+        topic: String,
+    },
+    /// The trajectory topic has no messages.
+    #[error("{}: trajectory topic {topic} has no messages", path.display())]
+    EmptyTrajectory {
+        /// The file or bag.
+        path: PathBuf,
+        /// The topic.
+        topic: String,
+    },
+    /// NaN or infinity in a pose.
+    #[error("{}: topic {topic}, message {index}: {field} is not finite ({value})", path.display())]
+    NonFinite {
+        /// The file.
+        path: PathBuf,
+        /// The topic.
+        topic: String,
+        /// Index of the message on its topic.
+        index: usize,
+        /// The field.
+        field: String,
+        /// The value.
+        value: f64,
+    },
+    /// A quaternion of zero length.
+    #[error(
+        "{}: topic {topic}, message {index}: {field} is the zero quaternion; expected a unit quaternion",
+        path.display()
+    )]
+    ZeroQuaternion {
+        /// The file.
+        path: PathBuf,
+        /// The topic.
+        topic: String,
+        /// Index of the message on its topic.
+        index: usize,
+        /// The field.
+        field: String,
+    },
+    /// The trajectory switches frame mid-way.
+    #[error(
+        "{}: topic {topic}: message {index} is in frame '{got}' but the first message is in '{expected}'",
+        path.display()
+    )]
+    MixedTrajectoryFrames {
+        /// The file or bag.
+        path: PathBuf,
+        /// The topic.
+        topic: String,
+        /// Index of the (time-sorted) message.
+        index: usize,
+        /// Its frame.
+        got: String,
+        /// The first message's frame.
+        expected: String,
+    },
+    /// A requested task frame has no transform.
+    #[error("{}: frame '{frame}' not found; frames in the transforms: {}", path.display(), list_or_none(available))]
+    FrameNotFound {
+        /// The file or bag.
+        path: PathBuf,
+        /// The frame asked for.
+        frame: String,
+        /// The child frames that exist.
+        available: Vec<String>,
+    },
+    /// No task frame could be chosen.
+    #[error(
+        "{}: no task frames: expected transforms on /tf_static or /tf (tf2_msgs/msg/TFMessage) or foxglove.FrameTransforms; frames in the transforms: {}",
+        path.display(), list_or_none(available)
+    )]
+    NoFrames {
+        /// The file or bag.
+        path: PathBuf,
+        /// The child frames that exist (none of them usable as a task frame).
+        available: Vec<String>,
+    },
+    /// A task frame's transform chain does not reach the trajectory's frame.
+    #[error(
+        "{}: frame '{frame}' is not connected to the trajectory frame '{trajectory_frame}' (its chain: {chain})",
+        path.display()
+    )]
+    FrameNotConnected {
+        /// The file or bag.
+        path: PathBuf,
+        /// The task frame.
+        frame: String,
+        /// The trajectory's frame.
+        trajectory_frame: String,
+        /// The chain of parents that was followed.
+        chain: String,
+    },
+    /// Dimension other than 2 or 3 requested.
+    #[error("dimension must be 2 or 3, got {0}")]
+    BadDimension(usize),
+    /// The data read does not form a valid demonstration.
+    #[error("{}: {source}", path.display())]
+    Demo {
+        /// The file or bag.
+        path: PathBuf,
+        /// What is wrong with it.
+        source: DemoError,
+    },
+    /// Recordings of one set disagree.
+    #[error("{}: {what}", path.display())]
+    Inconsistent {
+        /// The odd recording.
+        path: PathBuf,
+        /// How it differs from the first.
+        what: String,
+    },
+    /// Arguments to a writer that do not fit together.
+    #[error("{}: {what}", path.display())]
+    InvalidInput {
+        /// The output path.
+        path: PathBuf,
+        /// What is wrong.
+        what: String,
+    },
+    /// The MCAP writer failed.
+    #[error("{}: writing MCAP failed: {source}", path.display())]
+    Write {
+        /// The output path.
+        path: PathBuf,
+        /// The MCAP library's error.
+        source: ::mcap::McapError,
+    },
+}
+
+fn list_or_none(v: &[String]) -> String {
+    if v.is_empty() { "(none)".to_string() } else { v.join(", ") }
+}
+
+/// A payload that does not decode; the reader adds file, topic and schema.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) enum DecodeError {
+    /// A zstd frame where a CDR header belongs.
+    Compressed,
+    /// A field that is missing or malformed.
+    Field { field: &'static str, expected: String },
+}
+
+impl DecodeError {
+    pub(crate) fn new(field: &'static str, expected: impl Into<String>) -> Self {
+        Self::Field { field, expected: expected.into() }
+    }
+}
+
+/// A decoded value and the stamp it carried, if any.
+pub(crate) struct Decoded<T> {
+    pub(crate) stamp_ns: Option<i64>,
+    pub(crate) value: T,
+}
+
+/// A pose as it appears in a message, before validation.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct RawPose {
+    pub(crate) frame_id: String,
+    pub(crate) position: [f64; 3],
+    /// `[x, y, z, w]`.
+    pub(crate) orientation: [f64; 4],
+}
+
+/// One parent -> child transform as it appears in a message.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct RawTransform {
+    pub(crate) stamp_ns: Option<i64>,
+    pub(crate) parent: String,
+    pub(crate) child: String,
+    pub(crate) translation: [f64; 3],
+    /// `[x, y, z, w]`; `None` when the message left it out (identity).
+    pub(crate) rotation: Option<[f64; 4]>,
+}
