@@ -1,6 +1,110 @@
-//! The `tpgp` command line tool.
+//! The `tpgp` command line tool: train TPGP skills from MCAP demonstration logs, roll them
+//! out, evaluate them, inspect logs and generate synthetic sets.
+//!
+//! Exit codes: 0 success, 1 runtime error (bad file, failed training, ...), 2 usage error.
 
-fn main() -> anyhow::Result<()> {
-    println!("tpgp {}", env!("CARGO_PKG_VERSION"));
-    Ok(())
+mod bench;
+mod eval;
+mod frame_spec;
+mod inspect;
+mod output;
+mod progress;
+mod rollout;
+mod synth;
+mod train;
+
+use std::process::ExitCode;
+
+use clap::{Args, Parser, Subcommand};
+
+/// An error in how the command was called (exit code 2), found after argument parsing.
+#[derive(Debug)]
+pub struct UsageError(pub String);
+
+impl std::fmt::Display for UsageError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for UsageError {}
+
+/// Return a usage error (exit code 2) from the current function.
+#[macro_export]
+macro_rules! usage {
+    ($($arg:tt)*) => {
+        return Err(anyhow::Error::new($crate::UsageError(format!($($arg)*))))
+    };
+}
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "tpgp",
+    version,
+    about = "Task-Parameterised Gaussian Processes: learn multi-frame skills from MCAP demonstrations"
+)]
+struct Cli {
+    /// No progress bars (they are also off when stderr is not a terminal).
+    #[arg(short, long, global = true)]
+    quiet: bool,
+    #[command(subcommand)]
+    command: Command,
+}
+
+/// Where demonstrations come from and how to read them.
+#[derive(Debug, Clone, Args)]
+pub struct ReadArgs {
+    /// Trajectory topic (needed when a file has several PoseStamped / PoseInFrame topics).
+    #[arg(long, value_name = "TOPIC")]
+    pub pose_topic: Option<String>,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Train a model from demonstrations (.mcap files, rosbag2 directories or folders of them).
+    Train(train::TrainArgs),
+    /// Roll a model out for given frames and start; write CSV, JSON or MCAP.
+    Rollout(rollout::RolloutArgs),
+    /// Roll out for each recording's frames and start, and compare with the recording.
+    Eval(eval::EvalArgs),
+    /// List topics, schemas, message counts and duration, and what tpgp would read.
+    Inspect(inspect::InspectArgs),
+    /// Write a synthetic task's train/ and test/ sets as ROS 2 MCAP files.
+    Synth(synth::SynthArgs),
+    /// Benchmarks.
+    Bench {
+        #[command(subcommand)]
+        which: bench::BenchCommand,
+    },
+}
+
+fn run(cli: Cli) -> anyhow::Result<()> {
+    let quiet = cli.quiet;
+    match cli.command {
+        Command::Train(a) => train::run(&a, quiet),
+        Command::Rollout(a) => rollout::run(&a),
+        Command::Eval(a) => eval::run(&a, quiet),
+        Command::Inspect(a) => inspect::run(&a),
+        Command::Synth(a) => synth::run(&a, quiet),
+        Command::Bench { which } => bench::run(&which),
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        // clap prints help/version to stdout (exit 0) and usage errors to stderr (exit 2).
+        Err(e) => e.exit(),
+    };
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            if e.downcast_ref::<UsageError>().is_some() {
+                ExitCode::from(2)
+            } else {
+                ExitCode::from(1)
+            }
+        }
+    }
 }

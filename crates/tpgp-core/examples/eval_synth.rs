@@ -24,7 +24,10 @@ fn evaluate(model: &tpgp_core::model::Model, set: &TaskSet, test: bool, opts: &R
         ok += s as usize;
         let gd = goal_distances(&traj.positions, &goals);
         if !s {
-            fails.push(format!("{i}:{:?}", gd.iter().map(|v| (v * 100.0).round() / 100.0).collect::<Vec<_>>()));
+            fails.push(format!(
+                "{i}:{:?}",
+                gd.iter().map(|v| (v * 100.0).round() / 100.0).collect::<Vec<_>>()
+            ));
         }
         for (a, b) in dist.iter_mut().zip(&gd) {
             *a += b / demos.len() as f64;
@@ -69,12 +72,20 @@ fn main() {
     let set = generate(task, 10, 20, seed).unwrap();
     let t = std::time::Instant::now();
     let (model, report) = train(&set.train, &set.frame_names, &c).expect("train");
-    println!("trained in {:.2}s unvisited={:?}", t.elapsed().as_secs_f64(), report.unvisited_frames);
+    println!(
+        "trained in {:.2}s unvisited={:?}",
+        t.elapsed().as_secs_f64(),
+        report.unvisited_frames
+    );
     let mut a = vec![0.0; model.frames()];
     let mut line = String::new();
     for k in 0..=10 {
         model.classifier.weights(k as f64 / 10.0, &mut a);
-        line += &format!(" {:.1}:{:?}", k as f64 / 10.0, a.iter().map(|v| (v * 100.0).round() / 100.0).collect::<Vec<_>>());
+        line += &format!(
+            " {:.1}:{:?}",
+            k as f64 / 10.0,
+            a.iter().map(|v| (v * 100.0).round() / 100.0).collect::<Vec<_>>()
+        );
     }
     println!("alpha{line}");
     evaluate(&model, &set, false, &opts);

@@ -70,7 +70,9 @@ pub enum ClassifierError {
     #[error("classifier config: {0}")]
     Config(String),
     /// The kernel matrix could not be factorised.
-    #[error("classifier kernel matrix is not positive definite; increase `lengthscale` or lower `inducing`")]
+    #[error(
+        "classifier kernel matrix is not positive definite; increase `lengthscale` or lower `inducing`"
+    )]
     NotPositiveDefinite,
     /// The optimiser failed.
     #[error("classifier optimisation failed: {0}")]
@@ -280,7 +282,10 @@ impl Classifier {
         let mut coefficients = vec![0.0; frames * mc];
         for m in 0..frames {
             let um = DVector::from_column_slice(&result.x[m * mc..(m + 1) * mc]);
-            let beta = l.transpose().solve_upper_triangular(&um).ok_or(ClassifierError::NotPositiveDefinite)?;
+            let beta = l
+                .transpose()
+                .solve_upper_triangular(&um)
+                .ok_or(ClassifierError::NotPositiveDefinite)?;
             coefficients[m * mc..(m + 1) * mc].copy_from_slice(beta.as_slice());
         }
         Ok(Classifier { frames, inducing, lengthscale: ls, signal_var: sv, coefficients })
@@ -298,7 +303,11 @@ mod tests {
             let phi = i as f64 / (n - 1) as f64;
             d.phi.push(phi);
             let first = phi < 0.5;
-            d.similarity.extend([if first { 0.9 } else { 0.1 }, if first { 0.2 } else { 0.95 }, -0.3]);
+            d.similarity.extend([
+                if first { 0.9 } else { 0.1 },
+                if first { 0.2 } else { 0.95 },
+                -0.3,
+            ]);
             d.variance_sign.extend([if first { -1.0 } else { 1.0 }, -1.0, 1.0]);
             d.weight.push(1.0);
         }

@@ -274,7 +274,9 @@ impl Model {
         }
         match header.version {
             Some(v) if v == u64::from(FORMAT_VERSION) => {}
-            Some(v) => return Err(ModelError::UnsupportedVersion { path: path.to_path_buf(), found: v }),
+            Some(v) => {
+                return Err(ModelError::UnsupportedVersion { path: path.to_path_buf(), found: v });
+            }
             None => {
                 return Err(ModelError::Parse {
                     path: path.to_path_buf(),

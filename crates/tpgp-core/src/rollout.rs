@@ -181,8 +181,8 @@ pub fn step(
         displacement += alpha[f] * pose.vector_to_world(&local);
         let near = nearest_training_points(&lp.inputs, &x, &lp.gp.lengthscales, g.k_corr);
         if !near.is_empty() {
-            let phi_corr =
-                near.iter().map(|&i| lp.inputs[i * (dim + 1) + dim]).sum::<f64>() / near.len() as f64;
+            let phi_corr = near.iter().map(|&i| lp.inputs[i * (dim + 1) + dim]).sum::<f64>()
+                / near.len() as f64;
             dphi += alpha[f] * g.p_phi * g.c_phi * (phi_corr - phi);
         }
         if alpha[f] > alpha[best_frame] {

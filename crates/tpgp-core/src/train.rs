@@ -144,9 +144,9 @@ struct GridDemo {
 
 fn to_grid(demo: &Demonstration, alignment: &Alignment, index: usize, grid: usize) -> GridDemo {
     let warp = &alignment.warps[index];
-    let times: Vec<f64> =
-        (0..grid).map(|g| warp.time_at(g as f64 / (grid - 1) as f64)).collect();
-    let positions = times.iter().map(|&t| align::interpolate(demo.times(), demo.positions(), t)).collect();
+    let times: Vec<f64> = (0..grid).map(|g| warp.time_at(g as f64 / (grid - 1) as f64)).collect();
+    let positions =
+        times.iter().map(|&t| align::interpolate(demo.times(), demo.positions(), t)).collect();
     let nearest = |t: f64| -> usize {
         let ts = demo.times();
         let i = ts.partition_point(|&x| x < t).min(ts.len() - 1);
@@ -212,7 +212,8 @@ fn relevance_data(
     let mut x = vec![0.0; dim + 1];
     for (g, d) in grid.iter().zip(demos) {
         let n = g.positions.len();
-        let labels: Vec<Vector3<f64>> = (0..n - 1).map(|i| g.positions[i + 1] - g.positions[i]).collect();
+        let labels: Vec<Vector3<f64>> =
+            (0..n - 1).map(|i| g.positions[i + 1] - g.positions[i]).collect();
         let mut speeds: Vec<f64> = labels.iter().map(|l| l.norm()).collect();
         speeds.sort_by(f64::total_cmp);
         let median = speeds[speeds.len() / 2];
@@ -249,7 +250,10 @@ pub fn default_frame_names(n: usize) -> Vec<String> {
 
 fn check_config(c: &TrainConfig) -> Result<(), TrainError> {
     if c.phi_grid < 10 {
-        return Err(TrainError::Config(format!("phi_grid must be at least 10, got {}", c.phi_grid)));
+        return Err(TrainError::Config(format!(
+            "phi_grid must be at least 10, got {}",
+            c.phi_grid
+        )));
     }
     let g = &c.gains;
     for (name, v) in [("gains.p_v", g.p_v), ("gains.p_phi", g.p_phi)] {
@@ -270,7 +274,9 @@ fn check_config(c: &TrainConfig) -> Result<(), TrainError> {
         Split::CrossFit { folds } if folds < 2 => {
             Err(TrainError::Config(format!("split.cross_fit.folds must be >= 2, got {folds}")))
         }
-        Split::Disjoint { classifier_share } if !(classifier_share > 0.0 && classifier_share < 1.0) => {
+        Split::Disjoint { classifier_share }
+            if !(classifier_share > 0.0 && classifier_share < 1.0) =>
+        {
             Err(TrainError::Config(format!(
                 "split.disjoint.classifier_share must be in (0, 1), got {classifier_share}"
             )))
@@ -325,7 +331,8 @@ pub fn train(
             ((0..demos.len()).collect(), f)
         }
         Split::Disjoint { classifier_share } => {
-            let n_c = ((demos.len() as f64 * classifier_share).round() as usize).clamp(1, demos.len() - 1);
+            let n_c = ((demos.len() as f64 * classifier_share).round() as usize)
+                .clamp(1, demos.len() - 1);
             let held: Vec<usize> = order[..n_c].to_vec();
             let mut rest: Vec<usize> = order[n_c..].to_vec();
             rest.sort_unstable();
@@ -340,7 +347,10 @@ pub fn train(
     let mut local_policies = Vec::with_capacity(frames);
     for (m, name) in frame_names.iter().enumerate() {
         let data = local_data(dim, &pg, &pd, m);
-        let cfg = SparseGpConfig { seed: config.gp.seed ^ config.seed.wrapping_add(m as u64), ..config.gp.clone() };
+        let cfg = SparseGpConfig {
+            seed: config.gp.seed ^ config.seed.wrapping_add(m as u64),
+            ..config.gp.clone()
+        };
         let gp = SparseGp::fit(&data.x, &data.y, dim + 1, dim, &cfg)
             .map_err(|source| TrainError::LocalPolicy { frame: name.clone(), source })?;
         report.bound_per_frame.push(gp.bound_per_point);
@@ -354,7 +364,8 @@ pub fn train(
         let (fg, fd) = pick(fold);
         let gps: Vec<SparseGp> = match config.split {
             Split::CrossFit { .. } => {
-                let rest: Vec<usize> = policy_set.iter().copied().filter(|i| !fold.contains(i)).collect();
+                let rest: Vec<usize> =
+                    policy_set.iter().copied().filter(|i| !fold.contains(i)).collect();
                 let (rg, rd) = pick(&rest);
                 local_policies
                     .iter()
@@ -377,9 +388,9 @@ pub fn train(
 
     let policy_grid: Vec<&GridDemo> = policy_set.iter().map(|&i| &grid[i]).collect();
     let auxiliary = Auxiliary {
-        gripper: demos[0]
-            .gripper()
-            .map(|_| policy_grid.iter().flat_map(|g| g.gripper.clone().unwrap_or_default()).collect()),
+        gripper: demos[0].gripper().map(|_| {
+            policy_grid.iter().flat_map(|g| g.gripper.clone().unwrap_or_default()).collect()
+        }),
         orientations: demos[0].orientations().map(|_| {
             policy_grid.iter().flat_map(|g| g.orientations.clone().unwrap_or_default()).collect()
         }),

@@ -46,7 +46,8 @@ fn mismatched_frames_are_an_error() {
 
 #[test]
 fn nan_is_rejected_at_construction() {
-    let mut positions: Vec<Vector3<f64>> = (0..10).map(|i| Vector3::new(i as f64, 0.0, 0.0)).collect();
+    let mut positions: Vec<Vector3<f64>> =
+        (0..10).map(|i| Vector3::new(i as f64, 0.0, 0.0)).collect();
     positions[3].x = f64::NAN;
     let err = Demonstration::uniform(2, 0.1, positions, vec![Pose::identity()]).unwrap_err();
     assert!(err.to_string().contains("not finite"), "{err}");
@@ -78,8 +79,13 @@ fn coincident_frames_train() {
         .iter()
         .map(|d| {
             let f = d.frames();
-            Demonstration::new(2, d.times().to_vec(), d.positions().to_vec(), vec![f[0], f[1], f[1]])
-                .unwrap()
+            Demonstration::new(
+                2,
+                d.times().to_vec(),
+                d.positions().to_vec(),
+                vec![f[0], f[1], f[1]],
+            )
+            .unwrap()
         })
         .collect();
     let (model, _) = train(&demos, &names(3), &quick()).expect("coincident frames train");

@@ -35,7 +35,7 @@ use std::path::PathBuf;
 
 pub use read::{
     ChannelInfo, Inventory, ReadOptions, Recording, Source, expand_inputs, inspect,
-    read_demonstration, read_demonstrations, read_source,
+    read_demonstration, read_demonstrations, read_demonstrations_with, read_source,
 };
 pub use write::{
     Compression, FoxgloveRollout, Ros2WriteOptions, write_demonstration_ros2,
@@ -43,6 +43,42 @@ pub use write::{
 };
 
 use crate::demo::DemoError;
+use crate::geometry::Pose;
+
+/// `ros2msg` schema text of `geometry_msgs/msg/PoseStamped`, dependencies appended.
+pub const POSE_STAMPED_SCHEMA: &str = cdr::POSE_STAMPED_MSG;
+/// `ros2msg` schema text of `tf2_msgs/msg/TFMessage`, dependencies appended.
+pub const TF_MESSAGE_SCHEMA: &str = cdr::TF_MESSAGE_MSG;
+
+/// CDR payload of a `geometry_msgs/msg/PoseStamped` (little endian); `orientation` is
+/// `[x, y, z, w]`.
+pub fn encode_pose_stamped(
+    stamp_ns: i64,
+    frame_id: &str,
+    position: [f64; 3],
+    orientation: [f64; 4],
+) -> Vec<u8> {
+    cdr::encode_pose_stamped(stamp_ns, frame_id, position, orientation)
+}
+
+/// CDR payload of a `tf2_msgs/msg/TFMessage` holding one transform `parent -> name` per
+/// frame, all stamped `stamp_ns`.
+pub fn encode_tf_message(stamp_ns: i64, parent: &str, frames: &[(String, Pose)]) -> Vec<u8> {
+    let t: Vec<RawTransform> = frames
+        .iter()
+        .map(|(name, f)| {
+            let q = f.rotation.quaternion();
+            RawTransform {
+                stamp_ns: Some(stamp_ns),
+                parent: parent.to_string(),
+                child: name.clone(),
+                translation: [f.translation.x, f.translation.y, f.translation.z],
+                rotation: Some([q.i, q.j, q.k, q.w]),
+            }
+        })
+        .collect();
+    cdr::encode_tf_message(stamp_ns, &t)
+}
 
 /// First four bytes of a zstd frame: rosbag2 with per-message compression puts them where a
 /// CDR encapsulation header belongs.

@@ -895,14 +895,25 @@ pub fn read_demonstrations(
     inputs: &[PathBuf],
     options: &ReadOptions,
 ) -> Result<Vec<Recording>, McapError> {
+    read_demonstrations_with(inputs, options, &mut |_, _, _| {})
+}
+
+/// [`read_demonstrations`] that reports each recording before reading it, as
+/// `(index, total, path)` (for progress bars).
+pub fn read_demonstrations_with(
+    inputs: &[PathBuf],
+    options: &ReadOptions,
+    progress: &mut dyn FnMut(usize, usize, &Path),
+) -> Result<Vec<Recording>, McapError> {
     let sources = expand_inputs(inputs)?;
     let mut out = Vec::with_capacity(sources.len());
-    for s in &sources {
+    for (i, s) in sources.iter().enumerate() {
+        progress(i, sources.len(), &s.path);
         out.push(read_source(s, options)?);
     }
     if options.dim.is_none() && out.iter().any(|r| r.demo.dim() != out[0].demo.dim()) {
         let spatial = ReadOptions { dim: Some(3), ..options.clone() };
-        return read_demonstrations(inputs, &spatial);
+        return read_demonstrations_with(inputs, &spatial, progress);
     }
     if let Some(first) = out.first() {
         for r in &out[1..] {

@@ -1,0 +1,156 @@
+//! `tpgp rollout`: run a model for given frames and start, write the result.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use clap::Args;
+use nalgebra::Vector3;
+use tpgp_core::Pose;
+use tpgp_core::mcap::{ReadOptions, Recording, read_demonstration};
+use tpgp_core::model::Model;
+use tpgp_core::rollout::{RolloutOptions, Settle, rollout};
+
+use crate::frame_spec::{FrameSpec, parse_frame, parse_start};
+use crate::output::{Format, write_trajectory};
+use crate::{ReadArgs, usage};
+
+/// Arguments of `tpgp rollout`.
+#[derive(Debug, Args)]
+pub struct RolloutArgs {
+    /// Model file written by `tpgp train`.
+    #[arg(value_name = "MODEL")]
+    pub model: PathBuf,
+    /// Take the frames and the start from this recording (.mcap or rosbag2 directory).
+    #[arg(long, value_name = "DEMO", conflicts_with = "frames")]
+    pub frames_from: Option<PathBuf>,
+    /// A task frame: NAME=x,y[,yaw] or NAME=x,y,z,qx,qy,qz,qw (one per model frame).
+    #[arg(long = "frame", value_name = "NAME=POSE", value_parser = parse_frame)]
+    pub frames: Vec<FrameSpec>,
+    /// Start position x,y[,z] (default with --frames-from: the recording's first sample).
+    #[arg(long, value_parser = parse_start, allow_hyphen_values = true)]
+    pub start: Option<Vector3<f64>>,
+    /// Step cap (default: the model's).
+    #[arg(long, value_name = "N")]
+    pub max_steps: Option<usize>,
+    /// After phi reaches 1, keep stepping (phi held at 1) for at most N steps until the step
+    /// is shorter than --settle-tolerance.
+    #[arg(long, value_name = "N")]
+    pub settle: Option<usize>,
+    /// Step length that ends the settle phase (world units).
+    #[arg(long, default_value_t = 1e-3, value_name = "LENGTH")]
+    pub settle_tolerance: f64,
+    /// Seconds per step, for the time stamps of an MCAP output.
+    #[arg(long, default_value_t = 0.01)]
+    pub dt: f64,
+    #[command(flatten)]
+    pub read: ReadArgs,
+    /// Output: .csv, .json or .mcap (Foxglove).
+    #[arg(short, long, value_name = "OUT")]
+    pub output: PathBuf,
+}
+
+/// Load a model file.
+pub fn load_model(path: &Path) -> anyhow::Result<Model> {
+    Ok(Model::load(path)?)
+}
+
+/// Read a recording with the model's frames and dimension.
+pub fn read_for_model(
+    path: &Path,
+    model: &Model,
+    pose_topic: Option<String>,
+) -> anyhow::Result<Recording> {
+    let options =
+        ReadOptions { pose_topic, frames: Some(model.frame_names.clone()), dim: Some(model.dim) };
+    Ok(read_demonstration(path, &options)?)
+}
+
+/// Order `--frame` values as the model's frames, checking names, count and planarity.
+pub fn frames_from_specs(model: &Model, specs: &[FrameSpec]) -> anyhow::Result<Vec<Pose>> {
+    let names = model.frame_names.join(", ");
+    for (i, s) in specs.iter().enumerate() {
+        if !model.frame_names.contains(&s.name) {
+            usage!(
+                "--frame {}: the model has no frame '{}'; its frames are {names}",
+                s.name,
+                s.name
+            );
+        }
+        if specs[..i].iter().any(|o| o.name == s.name) {
+            usage!("--frame {}: given twice", s.name);
+        }
+        if model.dim == 2 && !s.pose.is_planar(1e-9) {
+            usage!(
+                "--frame {}: the model is 2D but this pose is not planar (z = 0, yaw only)",
+                s.name
+            );
+        }
+    }
+    let mut out = Vec::with_capacity(model.frame_names.len());
+    for n in &model.frame_names {
+        match specs.iter().find(|s| &s.name == n) {
+            Some(s) => out.push(s.pose),
+            None => usage!("--frame {n}=... is missing; the model needs every frame: {names}"),
+        }
+    }
+    Ok(out)
+}
+
+/// Rollout options from the command line.
+pub fn rollout_options(
+    max_steps: Option<usize>,
+    settle: Option<usize>,
+    tol: f64,
+) -> RolloutOptions {
+    RolloutOptions {
+        max_steps,
+        settle: settle.map(|max_steps| Settle { tolerance: tol, max_steps }),
+    }
+}
+
+/// Run `tpgp rollout`.
+pub fn run(args: &RolloutArgs) -> anyhow::Result<()> {
+    let format = Format::from_path(&args.output)?;
+    crate::train::check_output(&args.output)?;
+    if !(args.dt.is_finite() && args.dt > 0.0) {
+        usage!("--dt must be a positive number of seconds, got {}", args.dt);
+    }
+    if !(args.settle_tolerance.is_finite() && args.settle_tolerance >= 0.0) {
+        usage!("--settle-tolerance must be >= 0, got {}", args.settle_tolerance);
+    }
+    let model = load_model(&args.model)?;
+    let (frames, recorded_start) = match &args.frames_from {
+        Some(demo) => {
+            let r = read_for_model(demo, &model, args.read.pose_topic.clone())?;
+            let start = r.demo.positions().first().copied();
+            (r.demo.frames().to_vec(), start)
+        }
+        None if args.frames.is_empty() => {
+            usage!(
+                "give the frames: --frames-from DEMO or --frame NAME=POSE for each of {}",
+                model.frame_names.join(", ")
+            )
+        }
+        None => (frames_from_specs(&model, &args.frames)?, None),
+    };
+    let start = match (args.start, recorded_start) {
+        (Some(s), _) => s,
+        (None, Some(s)) => s,
+        (None, None) => usage!("give the start position with --start x,y[,z]"),
+    };
+    if model.dim == 2 && start.z != 0.0 {
+        usage!("--start has z = {} but the model is 2D", start.z);
+    }
+    let options = rollout_options(args.max_steps, args.settle, args.settle_tolerance);
+    let traj = rollout(&model, &start, &frames, &options).context("rollout failed")?;
+    write_trajectory(&args.output, format, &model, &frames, &traj, args.dt)?;
+    let last = traj.positions.last().copied().unwrap_or(start);
+    println!(
+        "{} steps, final phi {:.3}, end at ({}) -> {}",
+        traj.positions.len().saturating_sub(1),
+        traj.phi.last().copied().unwrap_or(0.0),
+        (0..model.dim).map(|k| format!("{:.4}", last[k])).collect::<Vec<_>>().join(", "),
+        args.output.display()
+    );
+    Ok(())
+}
