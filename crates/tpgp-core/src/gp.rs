@@ -123,6 +123,9 @@ pub struct SparseGpConfig {
     pub jitter: f64,
     /// How often the jitter is multiplied by 10 when a Cholesky factorisation fails.
     pub max_jitter_tries: usize,
+    /// When N exceeds twice this, the first `max_iter` iterations run on a random subset of
+    /// this many points and `max_iter / 3` more on all points (0: always all points).
+    pub optimise_subset: usize,
 }
 
 impl Default for SparseGpConfig {
@@ -134,6 +137,7 @@ impl Default for SparseGpConfig {
             seed: 0,
             jitter: 1e-6,
             max_jitter_tries: 5,
+            optimise_subset: 512,
         }
     }
 }
@@ -259,10 +263,64 @@ fn sandwich_inverse(l: MatRef<'_, f64>, x: Mat<f64>) -> Mat<f64> {
     t
 }
 
+/// exp(x) for x <= 709 (0 below -708), accurate to about 1 ulp. Branch-free so the kernel
+/// loops vectorise; the libm call it replaces dominated the cost of an evaluation.
+#[inline(always)]
+fn exp_fast(x: f64) -> f64 {
+    // ln 2 split as in fdlibm: the high part has trailing zero bits, so n * LN2_HI is exact.
+    const LN2_HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000);
+    const LN2_LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76);
+    // 1.5 * 2^52: adding it rounds to an integer held in the low mantissa bits.
+    const SHIFT: f64 = 6_755_399_441_055_744.0;
+    let xc = x.clamp(-708.0, 709.0);
+    let t = xc * std::f64::consts::LOG2_E + SHIFT;
+    let nf = t - SHIFT;
+    let r = xc - nf * LN2_HI - nf * LN2_LO;
+    // Taylor series to degree 13 on |r| <= ln2 / 2: truncation below 1e-17.
+    let mut q = 1.0 / 6_227_020_800.0;
+    for c in [
+        1.0 / 479_001_600.0,
+        1.0 / 39_916_800.0,
+        1.0 / 3_628_800.0,
+        1.0 / 362_880.0,
+        1.0 / 40_320.0,
+        1.0 / 5_040.0,
+        1.0 / 720.0,
+        1.0 / 120.0,
+        1.0 / 24.0,
+        1.0 / 6.0,
+        0.5,
+        1.0,
+        1.0,
+    ] {
+        q = q * r + c;
+    }
+    let n = (t.to_bits() as i64).wrapping_sub(SHIFT.to_bits() as i64);
+    let scale = f64::from_bits(((n + 1023) as u64) << 52);
+    if x < -708.0 { 0.0 } else { q * scale }
+}
+
+/// Buffers of the size of the data reused across evaluations of one fit.
+struct Workspace {
+    /// K(Z, X), M x N.
+    kuf: Mat<f64>,
+    /// dF/dKuf o Kuf, M x N.
+    hmat: Mat<f64>,
+    /// Scaled inducing inputs z_jk / l_k, dimension-major (D x M).
+    zt: Vec<f64>,
+}
+
+impl Workspace {
+    fn new(m: usize, n: usize, d: usize) -> Self {
+        Self { kuf: Mat::zeros(m, n), hmat: Mat::zeros(m, n), zt: vec![0.0; m * d] }
+    }
+}
+
 /// Evaluate the collapsed bound F at centred inducing inputs `z`, and optionally its gradient.
 /// Returns None where a Cholesky factorisation fails or the value is not finite.
 fn evaluate(
     pb: &Problem,
+    ws: &mut Workspace,
     h: &Hyperparameters,
     z: &[f64],
     jitter: f64,
@@ -270,30 +328,43 @@ fn evaluate(
 ) -> Option<Predictive> {
     let (n, d, p) = (pb.n, pb.d, pb.p);
     let m = z.len() / d;
+    if ws.kuf.nrows() != m || ws.kuf.ncols() != n || ws.zt.len() != m * d {
+        *ws = Workspace::new(m, n, d);
+    }
     let s2 = h.signal_var;
     let sn2 = h.noise_var;
     let inv_l: Vec<f64> = h.lengthscales.iter().map(|l| 1.0 / l).collect();
-    let zs: Vec<f64> = z.iter().enumerate().map(|(i, v)| v * inv_l[i % d]).collect();
+    for (k, ztk) in ws.zt.chunks_exact_mut(m).enumerate() {
+        for (j, v) in ztk.iter_mut().enumerate() {
+            *v = z[j * d + k] * inv_l[k];
+        }
+    }
+    let zt = &ws.zt;
 
     // K(Z,Z) without the s^2 factor; the jitter scales with s^2 so d/d log s^2 of Kuu is Kuu.
     let kuu0 = Mat::from_fn(m, m, |i, j| {
-        let r2: f64 = (0..d).map(|k| (zs[i * d + k] - zs[j * d + k]).powi(2)).sum();
+        let r2: f64 = (0..d).map(|k| (zt[k * m + i] - zt[k * m + j]).powi(2)).sum();
         (-0.5 * r2).exp()
     });
     let kuu = Mat::from_fn(m, m, |i, j| s2 * (kuu0[(i, j)] + if i == j { jitter } else { 0.0 }));
     let l = cholesky(kuu.as_ref())?;
 
-    let mut kuf = Mat::<f64>::zeros(m, n);
-    let mut xs = vec![0.0; d];
+    let kuf = &mut ws.kuf;
     for (col, row) in pb.x.chunks_exact(d).enumerate() {
-        for ((xk, v), il) in xs.iter_mut().zip(row).zip(&inv_l) {
-            *xk = v * il;
+        let kc = kuf.col_as_slice_mut(col);
+        kc.fill(0.0);
+        for ((ztk, xv), il) in zt.chunks_exact(m).zip(row).zip(&inv_l) {
+            let xs = xv * il;
+            for (o, zv) in kc.iter_mut().zip(ztk) {
+                let t = zv - xs;
+                *o += t * t;
+            }
         }
-        for (j, zj) in zs.chunks_exact(d).enumerate() {
-            let r2: f64 = zj.iter().zip(&xs).map(|(a, b)| (a - b) * (a - b)).sum();
-            kuf[(j, col)] = s2 * (-0.5 * r2).exp();
+        for o in kc.iter_mut() {
+            *o = s2 * exp_fast(-0.5 * *o);
         }
     }
+    let kuf = &ws.kuf;
 
     let mut kk = Mat::<f64>::zeros(m, m);
     matmul(kk.as_mut(), Accum::Replace, kuf.as_ref(), kuf.transpose(), 1.0, Par::Seq);
@@ -305,10 +376,8 @@ fn evaluate(
     solve_lower_triangular_in_place(l.as_ref(), t2.as_mut(), Par::Seq);
     let mut t2 = t2.transpose().to_owned();
     solve_lower_triangular_in_place(l.as_ref(), t2.as_mut(), Par::Seq);
-    let b = Mat::from_fn(m, m, |i, j| {
-        let v = 0.5 * (t2[(i, j)] + t2[(j, i)]) / sn2;
-        if i == j { v + 1.0 } else { v }
-    });
+    let t2 = Mat::from_fn(m, m, |i, j| 0.5 * (t2[(i, j)] + t2[(j, i)]));
+    let b = Mat::from_fn(m, m, |i, j| t2[(i, j)] / sn2 + f64::from(u8::from(i == j)));
     let lb = cholesky(b.as_ref())?;
     let log_det_b: f64 = (0..m).map(|i| 2.0 * lb[(i, i)].ln()).sum();
     let tr_t2: f64 = (0..m).map(|i| t2[(i, i)]).sum();
@@ -358,43 +427,46 @@ fn evaluate(
         g.noise_var = 0.5 * tr_w + 0.5 * pf * trace_term / (sn2 * sn2);
 
         // dF/dKuu = -1/2 v v^T + P/2 L^-T (I - B^-1 - T2 / sigma^2) L^-1.
-        let inner =
-            Mat::from_fn(m, m, |i, j| i_minus_binv[(i, j)] - 0.5 * (t2[(i, j)] + t2[(j, i)]) / sn2);
+        let inner = Mat::from_fn(m, m, |i, j| i_minus_binv[(i, j)] - t2[(i, j)] / sn2);
         let guu_part = sandwich_inverse(l.as_ref(), inner);
         let guu = Mat::from_fn(m, m, |i, j| {
             let vv: f64 = (0..p).map(|k| v[(i, k)] * v[(j, k)]).sum();
             -0.5 * vv + 0.25 * pf * (guu_part[(i, j)] + guu_part[(j, i)])
         });
 
-        // dF/dKuf = (P / sigma^2) R Kuf + v alpha^T; H = dF/dKuf o Kuf.
-        let mut hmat = Mat::<f64>::zeros(m, n);
+        // H = dF/dKuf o Kuf with dF/dKuf = (P / sigma^2) R Kuf + v alpha^T.
+        let hmat = &mut ws.hmat;
         matmul(hmat.as_mut(), Accum::Replace, r.as_ref(), kuf.as_ref(), pf / sn2, Par::Seq);
-        matmul(hmat.as_mut(), Accum::Add, v.as_ref(), alpha.transpose(), 1.0, Par::Seq);
-        for col in 0..n {
-            for j in 0..m {
-                hmat[(j, col)] *= kuf[(j, col)];
-            }
-        }
-        let mut hx = Mat::<f64>::zeros(m, d);
-        matmul(hx.as_mut(), Accum::Replace, hmat.as_ref(), pb.xm.as_ref(), 1.0, Par::Seq);
         let mut col_sum = Mat::<f64>::zeros(n, 1);
         let mut row_sum = vec![0.0; m];
         for col in 0..n {
+            let hcol = hmat.col_as_slice_mut(col);
+            for k in 0..p {
+                let a = alpha[(col, k)];
+                for (hv, vv) in hcol.iter_mut().zip(v.col_as_slice(k)) {
+                    *hv += a * vv;
+                }
+            }
             let mut s = 0.0;
-            for (j, rs) in row_sum.iter_mut().enumerate() {
-                let hv = hmat[(j, col)];
-                s += hv;
-                *rs += hv;
+            for ((hv, kv), rs) in hcol.iter_mut().zip(kuf.col_as_slice(col)).zip(&mut row_sum) {
+                *hv *= kv;
+                s += *hv;
+                *rs += *hv;
             }
             col_sum[(col, 0)] = s;
         }
+        let mut hx = Mat::<f64>::zeros(m, d);
+        matmul(hx.as_mut(), Accum::Replace, hmat.as_ref(), pb.xm.as_ref(), 1.0, Par::Seq);
         let mut x2c = Mat::<f64>::zeros(d, 1);
         matmul(x2c.as_mut(), Accum::Replace, pb.x2.transpose(), col_sum.as_ref(), 1.0, Par::Seq);
 
         let h_total: f64 = row_sum.iter().sum();
-        let guu_kuu: f64 = (0..m)
-            .flat_map(|i| (0..m).map(move |j| (i, j)))
-            .fold(0.0, |acc, (i, j)| acc + guu[(i, j)] * kuu[(i, j)]);
+        let mut guu_kuu = 0.0;
+        for j in 0..m {
+            for i in 0..m {
+                guu_kuu += guu[(i, j)] * kuu[(i, j)];
+            }
+        }
         g.log_signal_var = h_total + guu_kuu - 0.5 * pf * nf * s2 / sn2;
 
         g.inducing.clear();
@@ -539,7 +611,9 @@ pub fn collapsed_bound(
         noise_var: 0.0,
         inducing: vec![],
     };
-    let bound = objective(&pb, params, &pb.centre(z), fixed_inducing.is_some(), jitter, &mut g)
+    let mut ws = Workspace::new(z.len() / d, pb.n, d);
+    let fixed = fixed_inducing.is_some();
+    let bound = objective(&pb, &mut ws, params, &pb.centre(z), fixed, jitter, &mut g)
         .ok_or(GpError::Cholesky { matrix: "K(Z,Z) or B", jitter })?;
     Ok((bound.0, bound.1))
 }
@@ -548,6 +622,7 @@ pub fn collapsed_bound(
 /// inputs (used only when `fixed` is true; otherwise read from `params` and centred here).
 fn objective(
     pb: &Problem,
+    ws: &mut Workspace,
     params: &[f64],
     z_fixed: &[f64],
     fixed: bool,
@@ -564,7 +639,7 @@ fn objective(
         zc = pb.centre(&params[nh..]);
         &zc
     };
-    let pred = evaluate(pb, &h, z, jitter, Some(g))?;
+    let pred = evaluate(pb, ws, &h, z, jitter, Some(g))?;
     let mut out = Vec::with_capacity(params.len());
     out.push(g.log_signal_var + g.noise_var * NOISE_FLOOR * h.signal_var);
     out.extend_from_slice(&g.log_lengthscales);
@@ -648,16 +723,79 @@ fn predictive_with_jitter(
     jitter: f64,
     tries: usize,
 ) -> Result<(Predictive, f64), GpError> {
+    let mut ws = Workspace::new(z.len() / pb.d, pb.n, pb.d);
     let mut j = jitter;
     for t in 0..tries.max(1) {
         if t > 0 {
             j = if j > 0.0 { j * 10.0 } else { 1e-10 };
         }
-        if let Some(pred) = evaluate(pb, h, z, j, None) {
+        if let Some(pred) = evaluate(pb, &mut ws, h, z, j, None) {
             return Ok((pred, j));
         }
     }
     Err(GpError::Cholesky { matrix: "K(Z,Z) + jitter s^2 I", jitter: j })
+}
+
+/// Maximise the bound on `pb` from `theta` with L-BFGS; returns the best parameters.
+/// `z_fixed` (raw, uncentred) are the inducing inputs when `fixed`.
+fn optimise(
+    pb: &Problem,
+    theta: Vec<f64>,
+    z_fixed: &[f64],
+    fixed: bool,
+    jitter: f64,
+    max_iter: usize,
+) -> Result<Vec<f64>, GpError> {
+    let d = pb.d;
+    let zc = pb.centre(z_fixed);
+    let mut g = BoundGrad {
+        log_signal_var: 0.0,
+        log_lengthscales: vec![],
+        noise_var: 0.0,
+        inducing: vec![],
+    };
+    let nf = pb.n as f64;
+    let opts = LbfgsOptions { max_iter, memory: 10, grad_tol: 1e-6, f_tol: 1e-9 };
+    let mut ws = Workspace::new(z_fixed.len() / d, pb.n, d);
+    // Scaled per point so that the tolerances do not depend on N.
+    let min = minimize(
+        |th, grad| match objective(pb, &mut ws, th, &zc, fixed, jitter, &mut g) {
+            Some((f, gr)) => {
+                for (o, v) in grad.iter_mut().zip(&gr) {
+                    *o = -v / nf;
+                }
+                -f / nf
+            }
+            None => f64::NAN,
+        },
+        theta,
+        &opts,
+    )?;
+    Ok(min.x)
+}
+
+/// `size` distinct training points drawn without replacement, deterministically for a seed.
+fn random_subset(
+    x: &[f64],
+    y: &[f64],
+    d: usize,
+    p: usize,
+    size: usize,
+    seed: u64,
+) -> (Vec<f64>, Vec<f64>) {
+    let n = x.len() / d;
+    let mut idx: Vec<usize> = (0..n).collect();
+    // Partial Fisher-Yates shuffle; the stream is offset from the k-means++ seeding.
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5EED_5B5E_7000_0001);
+    for i in 0..size.min(n) {
+        let j = rng.random_range(i..n);
+        idx.swap(i, j);
+    }
+    idx.truncate(size.min(n));
+    idx.sort_unstable();
+    let xs = idx.iter().flat_map(|&i| x[i * d..(i + 1) * d].iter().copied()).collect();
+    let ys = idx.iter().flat_map(|&i| y[i * p..(i + 1) * p].iter().copied()).collect();
+    (xs, ys)
 }
 
 /// Row-major copy of a faer matrix.
@@ -711,32 +849,21 @@ impl SparseGp {
             config.max_jitter_tries,
         )?;
         let fixed = !config.learn_inducing;
-        let x0 = pack_params(&h0, (!fixed).then_some(&z0[..]))?;
-        let z0c = pb.centre(&z0);
-        let mut g = BoundGrad {
-            log_signal_var: 0.0,
-            log_lengthscales: vec![],
-            noise_var: 0.0,
-            inducing: vec![],
-        };
-        let nf = n as f64;
-        let opts =
-            LbfgsOptions { max_iter: config.max_iter, memory: 10, grad_tol: 1e-6, f_tol: 1e-9 };
-        let min = minimize(
-            |theta, grad| match objective(&pb, theta, &z0c, fixed, jitter, &mut g) {
-                Some((f, gr)) => {
-                    for (o, v) in grad.iter_mut().zip(&gr) {
-                        *o = -v / nf;
-                    }
-                    -f / nf
-                }
-                None => f64::NAN,
-            },
-            x0,
-            &opts,
-        )?;
-        let h = unpack(&min.x, d);
-        let z = if fixed { z0 } else { min.x[num_hyper(d)..].to_vec() };
+        let mut theta = pack_params(&h0, (!fixed).then_some(&z0[..]))?;
+        // Most iterations on a random subset: the hyperparameters and inducing inputs it
+        // finds are close to the full-data optimum, which a few full iterations then polish.
+        let subset = config.optimise_subset;
+        let mut full_iter = config.max_iter;
+        if subset > 0 && n > 2 * subset {
+            let (xs, ys) = random_subset(x, &yn, d, output_dim, subset, config.seed);
+            let sub = Problem::new(&xs, &ys, d, output_dim);
+            theta = optimise(&sub, theta, &z0, fixed, jitter, config.max_iter)?;
+            full_iter = config.max_iter.div_ceil(3);
+        }
+        theta = optimise(&pb, theta, &z0, fixed, jitter, full_iter)?;
+        let min_x = theta;
+        let h = unpack(&min_x, d);
+        let z = if fixed { z0 } else { min_x[num_hyper(d)..].to_vec() };
         Self::from_optimum(&pb, h, z, scale, jitter, config.max_jitter_tries)
     }
 
@@ -928,9 +1055,13 @@ impl SparseGp {
                     self.kernel_block(x, b0, &mut kb[..nb]);
                     &kb[..nb]
                 };
-                for (i, q) in qk[..na].iter_mut().enumerate() {
-                    let row = &self.var_matrix[(a0 + i) * m + b0..(a0 + i) * m + b0 + nb];
-                    *q += row.iter().zip(kbv).map(|(r, k)| r * k).sum::<f64>();
+                // Q is symmetric: accumulate rows of Q (axpy, which vectorises) rather than
+                // dot products (a serial floating-point reduction).
+                for (j, kj) in kbv.iter().enumerate() {
+                    let row = &self.var_matrix[(b0 + j) * m + a0..(b0 + j) * m + a0 + na];
+                    for (q, r) in qk[..na].iter_mut().zip(row) {
+                        *q += kj * r;
+                    }
                 }
             }
             quad += ka[..na].iter().zip(&qk[..na]).map(|(k, q)| k * q).sum::<f64>();
@@ -973,6 +1104,21 @@ mod tests {
         let mut pts: Vec<(i64, i64)> = z.chunks(2).map(|c| (c[0] as i64, c[1] as i64)).collect();
         pts.sort();
         assert_eq!(pts, vec![(0, 0), (1, 1), (2, 2)]);
+    }
+
+    #[test]
+    fn exp_fast_matches_std() {
+        let mut worst = 0.0_f64;
+        for i in 0..200_001 {
+            let x = -708.0 + 717.0 * i as f64 / 200_000.0;
+            let (a, b) = (exp_fast(x), x.exp());
+            worst = worst.max(((a - b) / b).abs());
+        }
+        assert!(worst < 4.0 * f64::EPSILON, "worst relative error {worst:e}");
+        assert_eq!(exp_fast(0.0), 1.0);
+        assert_eq!(exp_fast(-800.0), 0.0);
+        assert_eq!(exp_fast(f64::NEG_INFINITY), 0.0);
+        assert!(exp_fast(f64::NAN).is_nan());
     }
 
     #[test]

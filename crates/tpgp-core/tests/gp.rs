@@ -144,6 +144,10 @@ fn sparse_bound_is_below_the_exact_marginal_likelihood() {
 }
 
 fn fitted() -> (SparseGp, Vec<f64>, Vec<f64>) {
+    fitted_with(SparseGpConfig { inducing: 30, ..Default::default() })
+}
+
+fn fitted_with(cfg: SparseGpConfig) -> (SparseGp, Vec<f64>, Vec<f64>) {
     let n = 300;
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     let mut x = Vec::new();
@@ -157,7 +161,6 @@ fn fitted() -> (SparseGp, Vec<f64>, Vec<f64>) {
             10.0 * x1.cos() + 0.01 * rng.random_range(-1.0..1.0),
         ]);
     }
-    let cfg = SparseGpConfig { inducing: 30, ..Default::default() };
     (SparseGp::fit(&x, &y, 3, 2, &cfg).unwrap(), x, y)
 }
 
@@ -198,8 +201,10 @@ fn predict_with_grad_matches_finite_differences() {
     let h = hyper(3);
     let gp = SparseGp::with_hyperparameters(&x, &y, 3, 2, &h, &x[..15 * 3], 1e-6).unwrap();
     check_prediction_gradient(&gp, 32);
-    // More inducing points than one prediction block: exercises the blocked path.
-    let gp = SparseGp::with_hyperparameters(&x, &y, 3, 2, &h, &x[..150 * 3], 1e-6).unwrap();
+    // More inducing points than one prediction block: exercises the blocked path. Short
+    // lengthscales keep K(Z,Z) well conditioned with 150 points in the cube.
+    let short = Hyperparameters { lengthscales: vec![0.3, 0.35, 0.4], ..h };
+    let gp = SparseGp::with_hyperparameters(&x, &y, 3, 2, &short, &x[..150 * 3], 1e-6).unwrap();
     assert_eq!(gp.num_inducing(), 150);
     check_prediction_gradient(&gp, 33);
 }
@@ -241,9 +246,7 @@ fn variance_gradient_points_away_from_data() {
     assert!(gp.predict(&xs, &mut mean) > var);
 }
 
-#[test]
-fn fit_recovers_a_smooth_function() {
-    let (gp, x, y) = fitted();
+fn test_rmse(gp: &SparseGp) -> f64 {
     let mut rng = ChaCha8Rng::seed_from_u64(13);
     let mut se = 0.0;
     let mut count = 0.0;
@@ -257,7 +260,13 @@ fn fit_recovers_a_smooth_function() {
         se += (mean[0] - truth[0]).powi(2) + (mean[1] - truth[1]).powi(2);
         count += 2.0;
     }
-    let rmse = (se / count).sqrt();
+    (se / count).sqrt()
+}
+
+#[test]
+fn fit_recovers_a_smooth_function() {
+    let (gp, x, y) = fitted();
+    let rmse = test_rmse(&gp);
     assert!(rmse < 0.1, "test RMSE {rmse} on outputs of size ~10");
     assert!(gp.noise_var < 1e-3, "noise {} (normalised) for nearly noise-free data", gp.noise_var);
 
@@ -279,6 +288,18 @@ fn fit_recovers_a_smooth_function() {
     // Deterministic for a seed.
     let (again, _, _) = fitted();
     assert_eq!(again, gp);
+}
+
+#[test]
+fn subset_stage_fits_as_well() {
+    // 300 points > 2 x 100: most iterations run on 100 points, the rest on all 300.
+    let cfg = SparseGpConfig { inducing: 30, optimise_subset: 100, ..Default::default() };
+    let (gp, _, _) = fitted_with(cfg.clone());
+    let rmse = test_rmse(&gp);
+    assert!(rmse < 0.1, "test RMSE {rmse} on outputs of size ~10");
+    let (full, _, _) = fitted();
+    assert_ne!(gp, full, "the subset stage should have run");
+    assert_eq!(fitted_with(cfg).0, gp, "deterministic for a seed");
 }
 
 #[test]
