@@ -37,8 +37,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::optim::{LbfgsOptions, OptimError, minimize};
 
-/// Lower bound on the noise variance relative to the signal variance. The collapsed bound can
-/// otherwise grow without limit by interpolating the data with a vanishing noise.
+/// Lower bound on the noise variance in normalised output units (outputs have unit RMS, so
+/// this is relative to the data). The collapsed bound can otherwise grow without limit by
+/// interpolating the data with a vanishing noise, or, for constant outputs, by shrinking
+/// signal and noise together.
 pub const NOISE_FLOOR: f64 = 1e-6;
 
 /// Errors from fitting or evaluating a sparse GP.
@@ -510,23 +512,23 @@ fn unpack(params: &[f64], d: usize) -> Hyperparameters {
     Hyperparameters {
         signal_var,
         lengthscales: params[1..=d].iter().map(|v| v.exp()).collect(),
-        noise_var: params[d + 1].exp() + NOISE_FLOOR * signal_var,
+        noise_var: params[d + 1].exp() + NOISE_FLOOR,
     }
 }
 
-/// Flat parameter vector `[ln s^2, ln l_1 .. ln l_D, ln(sigma^2 - NOISE_FLOOR s^2), Z]` used by
+/// Flat parameter vector `[ln s^2, ln l_1 .. ln l_D, ln(sigma^2 - NOISE_FLOOR), Z]` used by
 /// [`collapsed_bound`]; Z (M x D row-major) is appended when given.
 pub fn pack_params(h: &Hyperparameters, inducing: Option<&[f64]>) -> Result<Vec<f64>, GpError> {
     check_positive("signal_var", h.signal_var)?;
     for &l in &h.lengthscales {
         check_positive("lengthscales", l)?;
     }
-    let excess = h.noise_var - NOISE_FLOOR * h.signal_var;
+    let excess = h.noise_var - NOISE_FLOOR;
     if !(excess > 0.0 && excess.is_finite()) {
         return Err(GpError::InvalidParameter {
             name: "noise_var",
             value: h.noise_var,
-            expected: "finite and above NOISE_FLOOR * signal_var",
+            expected: "finite and above NOISE_FLOOR",
         });
     }
     let mut out = vec![h.signal_var.ln()];
@@ -641,9 +643,9 @@ fn objective(
     };
     let pred = evaluate(pb, ws, &h, z, jitter, Some(g))?;
     let mut out = Vec::with_capacity(params.len());
-    out.push(g.log_signal_var + g.noise_var * NOISE_FLOOR * h.signal_var);
+    out.push(g.log_signal_var);
     out.extend_from_slice(&g.log_lengthscales);
-    out.push(g.noise_var * (h.noise_var - NOISE_FLOOR * h.signal_var));
+    out.push(g.noise_var * (h.noise_var - NOISE_FLOOR));
     if !fixed {
         out.extend_from_slice(&g.inducing);
     }
@@ -810,6 +812,11 @@ const BLOCK: usize = 64;
 impl SparseGp {
     /// Fit on `x` (N x input_dim row-major) and `y` (N x output_dim row-major) by maximising the
     /// collapsed (Titsias) bound over hyperparameters and inducing locations.
+    ///
+    /// Inducing inputs start at a k-means++ selection of the inputs, lengthscales at the
+    /// per-dimension spread, s^2 = 1 and sigma^2 = 0.05 (outputs normalised to unit RMS).
+    /// If every output is zero the hyperparameters stay at that initialisation. Deterministic
+    /// for a seed on a given machine (the dense algebra picks SIMD kernels at run time).
     pub fn fit(
         x: &[f64],
         y: &[f64],
@@ -853,17 +860,19 @@ impl SparseGp {
         // Most iterations on a random subset: the hyperparameters and inducing inputs it
         // finds are close to the full-data optimum, which a few full iterations then polish.
         let subset = config.optimise_subset;
-        let mut full_iter = config.max_iter;
-        if subset > 0 && n > 2 * subset {
+        // All-zero outputs carry no information about the kernel, and the bound then runs
+        // off to s^2 -> 0; keep the initial hyperparameters instead.
+        let informative = pb.yy > 0.0;
+        let mut full_iter = if informative { config.max_iter } else { 0 };
+        if informative && subset > 0 && n > 2 * subset {
             let (xs, ys) = random_subset(x, &yn, d, output_dim, subset, config.seed);
             let sub = Problem::new(&xs, &ys, d, output_dim);
             theta = optimise(&sub, theta, &z0, fixed, jitter, config.max_iter)?;
             full_iter = config.max_iter.div_ceil(3);
         }
         theta = optimise(&pb, theta, &z0, fixed, jitter, full_iter)?;
-        let min_x = theta;
-        let h = unpack(&min_x, d);
-        let z = if fixed { z0 } else { min_x[num_hyper(d)..].to_vec() };
+        let h = unpack(&theta, d);
+        let z = if fixed { z0 } else { theta[num_hyper(d)..].to_vec() };
         Self::from_optimum(&pb, h, z, scale, jitter, config.max_jitter_tries)
     }
 

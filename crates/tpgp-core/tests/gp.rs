@@ -369,3 +369,16 @@ fn duplicated_inputs_fit() {
     gp.predict(&[2.0, 0.5], &mut mean);
     assert!((mean[0] - 2.0).abs() < 0.05, "{mean:?}");
 }
+
+#[test]
+fn zero_outputs_keep_the_initial_kernel() {
+    let x: Vec<f64> =
+        (0..100).flat_map(|i| [i as f64 / 10.0, (i % 7) as f64, i as f64 / 99.0]).collect();
+    let gp = SparseGp::fit(&x, &[0.0; 200], 3, 2, &SparseGpConfig::default()).unwrap();
+    assert_eq!(gp.signal_var, 1.0);
+    assert!(gp.weights.iter().all(|w| *w == 0.0));
+    let mut mean = [1.0; 2];
+    let var = gp.predict(&[5.0, 3.0, 0.5], &mut mean);
+    assert_eq!(mean, [0.0, 0.0]);
+    assert!(var > 0.0 && var < 1.0, "{var}");
+}
