@@ -24,17 +24,33 @@ fn text(v: &Value, key: &str, field: &'static str) -> Result<String, DecodeError
     }
 }
 
+/// An integer field of a timestamp; integers stay exact (seconds times 1e9 exceeds f64's 53
+/// bits), fractional seconds are accepted too.
+fn time_part(t: &Value, key: &str, field: &'static str) -> Result<Option<i128>, DecodeError> {
+    match t.get(key) {
+        None | Some(Value::Null) => Ok(None),
+        Some(x) => {
+            if let Some(i) = x.as_i64() {
+                return Ok(Some(i128::from(i) * 1_000_000_000));
+            }
+            match x.as_f64() {
+                Some(f) if f.is_finite() && f.abs() < 1e12 => Ok(Some((f * 1e9).round() as i128)),
+                _ => Err(DecodeError::new(field, format!("a finite number, got {x}"))),
+            }
+        }
+    }
+}
+
 fn timestamp(v: &Value) -> Result<Option<i64>, DecodeError> {
     let Some(t) = v.get("timestamp").filter(|t| !t.is_null()) else { return Ok(None) };
-    let sec = number(t, "sec", "timestamp.sec")?;
-    let nsec = match t.get("nsec") {
-        Some(_) => number(t, "nsec", "timestamp.nsec")?,
-        None => number(t, "nanosec", "timestamp.nanosec")?,
-    };
-    if !sec.is_finite() || !nsec.is_finite() {
-        return Err(DecodeError::new("timestamp", "finite sec and nsec"));
-    }
-    Ok(Some((sec * 1e9 + nsec).round() as i64))
+    let sec = time_part(t, "sec", "timestamp.sec")?.unwrap_or(0);
+    let nsec = match time_part(t, "nsec", "timestamp.nsec")? {
+        Some(n) => n,
+        None => time_part(t, "nanosec", "timestamp.nanosec")?.unwrap_or(0),
+    } / 1_000_000_000;
+    i64::try_from(sec + nsec)
+        .map(Some)
+        .map_err(|_| DecodeError::new("timestamp", "a time within +-292 years of 1970"))
 }
 
 fn vector3(v: Option<&Value>, names: [&'static str; 3]) -> Result<[f64; 3], DecodeError> {
@@ -200,6 +216,9 @@ mod tests {
         let b = encode_pose_in_frame(-5, "w", [1.0, 2.0, 3.0], [0.0, 0.0, 0.6, 0.8]);
         let d = pose_in_frame(&b).unwrap();
         assert_eq!(d.stamp_ns, Some(-5));
+        let big =
+            encode_pose_in_frame(1_700_000_000_123_456_789, "w", [0.0; 3], [0.0, 0.0, 0.0, 1.0]);
+        assert_eq!(pose_in_frame(&big).unwrap().stamp_ns, Some(1_700_000_000_123_456_789));
         assert_eq!(d.value.position, [1.0, 2.0, 3.0]);
         assert_eq!(d.value.frame_id, "w");
         let t = RawTransform {

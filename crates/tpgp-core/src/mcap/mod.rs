@@ -191,7 +191,7 @@ pub enum McapError {
     },
     /// rosbag2 compressed each payload on its own ("compression_mode: message").
     #[error(
-        "{}: topic {topic}: message payloads are zstd-compressed one by one (rosbag2 per-message compression); tpgp reads chunk-compressed MCAP only: convert with `ros2 bag convert` or record with `--compression-mode file` / storage compression",
+        "{}: topic {topic}: message payloads are zstd-compressed one by one (rosbag2 per-message compression); tpgp reads plain or chunk-compressed MCAP: record without `--compression-mode message` (MCAP storage presets compress chunks instead) or convert the bag with `ros2 bag convert`",
         path.display()
     )]
     CompressedPayload {

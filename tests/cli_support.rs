@@ -1,0 +1,105 @@
+//! Running the `tpgp` binary from the end-to-end tests.
+//!
+//! The binary belongs to another package of the workspace, so Cargo does not hand its path to
+//! these tests: it is built once here, with the profile the tests themselves run under.
+//! `TPGP_BIN` points at a prebuilt binary instead.
+
+#![allow(dead_code)] // each test binary uses its own subset
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::OnceLock;
+
+/// The repository root.
+pub fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("tests/ has a parent").to_path_buf()
+}
+
+/// Path of the `tpgp` binary, building it on first use.
+pub fn tpgp_bin() -> &'static Path {
+    static BIN: OnceLock<PathBuf> = OnceLock::new();
+    BIN.get_or_init(|| {
+        if let Some(p) = std::env::var_os("TPGP_BIN") {
+            return PathBuf::from(p);
+        }
+        let exe = std::env::current_exe().expect("test executable path");
+        // <target>/<profile dir>/deps/<test> -> <target>/<profile dir>/tpgp
+        let profile_dir = exe.parent().and_then(Path::parent).expect("target layout");
+        let release = profile_dir.file_name().is_some_and(|n| n == "release");
+        let mut cmd = Command::new(env!("CARGO"));
+        cmd.current_dir(root()).args(["build", "--quiet", "-p", "tpgp-cli", "--bin", "tpgp"]);
+        cmd.args(if release { vec!["--release"] } else { vec!["--profile", "test"] });
+        let status = cmd.status().expect("run cargo build");
+        assert!(status.success(), "cargo build of tpgp failed");
+        let bin = profile_dir.join(format!("tpgp{}", std::env::consts::EXE_SUFFIX));
+        assert!(bin.is_file(), "{} missing after build", bin.display());
+        bin
+    })
+}
+
+/// Run `tpgp ARGS` in `dir`.
+pub fn tpgp(dir: &Path, args: &[&str]) -> Output {
+    Command::new(tpgp_bin()).current_dir(dir).args(args).output().expect("run tpgp")
+}
+
+/// Run and require success; returns stdout.
+pub fn ok(dir: &Path, args: &[&str]) -> String {
+    let out = tpgp(dir, args);
+    assert!(
+        out.status.success(),
+        "tpgp {args:?} failed ({:?}):\n{}\n{}",
+        out.status.code(),
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// Run and require failure with `code`; returns stderr.
+pub fn fails(dir: &Path, code: i32, args: &[&str]) -> String {
+    let out = tpgp(dir, args);
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(
+        out.status.code(),
+        Some(code),
+        "tpgp {args:?}: expected exit {code}\nstdout: {}\nstderr: {stderr}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    assert!(!stderr.contains("panicked"), "tpgp {args:?} panicked: {stderr}");
+    stderr
+}
+
+/// Names of the entries in `dir`, sorted.
+pub fn entries(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .expect("list dir")
+        .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+        .collect();
+    v.sort();
+    v
+}
+
+/// A Python interpreter that can `import mcap`, if there is one (`TPGP_PYTHON` first).
+///
+/// With `TPGP_REQUIRE_PYTHON_MCAP=1` its absence fails the test instead of skipping.
+pub fn python_with_mcap() -> Option<String> {
+    let candidates: Vec<String> = std::env::var("TPGP_PYTHON")
+        .into_iter()
+        .chain(["python3".to_string(), "python".to_string()])
+        .collect();
+    for py in candidates {
+        let ok = Command::new(&py)
+            .args(["-c", "import mcap.reader"])
+            .output()
+            .is_ok_and(|o| o.status.success());
+        if ok {
+            return Some(py);
+        }
+    }
+    assert!(
+        std::env::var("TPGP_REQUIRE_PYTHON_MCAP").is_err(),
+        "TPGP_REQUIRE_PYTHON_MCAP is set but no python with the mcap package was found"
+    );
+    eprintln!("note: no python with the `mcap` package; skipping the independent-reader check");
+    None
+}
