@@ -44,7 +44,8 @@ fn check_decoding(rel: &str, seed: u64) {
         assert!((p.translation.x - f(g, 0)).abs() < 1e-12, "{rel} {name}");
         assert!((p.translation.y - f(g, 1)).abs() < 1e-12, "{rel} {name}");
         let dyaw = (p.yaw() - f(g, 2)).rem_euclid(std::f64::consts::TAU);
-        assert!(dyaw < 1e-9 || dyaw > std::f64::consts::TAU - 1e-9, "{rel} {name} yaw {}", p.yaw());
+        let wrapped = dyaw.min(std::f64::consts::TAU - dyaw);
+        assert!(wrapped < 1e-9, "{rel} {name} yaw {}", p.yaw());
     }
     let dt = r.demo.times()[1] - r.demo.times()[0];
     assert!((dt - 0.05).abs() < 1e-9, "{rel}: dt {dt}");

@@ -23,10 +23,10 @@ pub struct RolloutArgs {
     /// Take the frames and the start from this recording (.mcap or rosbag2 directory).
     #[arg(long, value_name = "DEMO", conflicts_with = "frames")]
     pub frames_from: Option<PathBuf>,
-    /// A task frame: NAME=x,y[,yaw] or NAME=x,y,z,qx,qy,qz,qw (one per model frame).
+    /// A task frame: NAME=x,y,yaw (yaw optional) or NAME=x,y,z,qx,qy,qz,qw; one per model frame.
     #[arg(long = "frame", value_name = "NAME=POSE", value_parser = parse_frame)]
     pub frames: Vec<FrameSpec>,
-    /// Start position x,y[,z] (default with --frames-from: the recording's first sample).
+    /// Start position x,y or x,y,z (default with --frames-from: the recording's first sample).
     #[arg(long, value_parser = parse_start, allow_hyphen_values = true)]
     pub start: Option<Vector3<f64>>,
     /// Step cap (default: the model's).
