@@ -8,6 +8,7 @@ mod eval;
 mod frame_spec;
 mod inspect;
 mod output;
+mod plot;
 mod progress;
 mod rollout;
 mod synth;
@@ -71,6 +72,11 @@ enum Command {
     Inspect(inspect::InspectArgs),
     /// Write a synthetic task's train/ and test/ sets as ROS 2 MCAP files.
     Synth(synth::SynthArgs),
+    /// PNG or SVG pictures: demonstrations, rollouts, relevance weights.
+    Plot {
+        #[command(subcommand)]
+        which: plot::PlotCommand,
+    },
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
@@ -86,6 +92,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Eval(a) => eval::run(&a, quiet),
         Command::Inspect(a) => inspect::run(&a),
         Command::Synth(a) => synth::run(&a, quiet),
+        Command::Plot { which } => plot::run(&which),
         Command::Bench { which } => bench::run(&which),
     }
 }
