@@ -39,7 +39,7 @@ impl Default for ClassifierConfig {
             lengthscale: 0.08,
             signal_var: 1.0,
             lambda_g: 1.0,
-            prior_weight: 1.0,
+            prior_weight: 0.1,
             max_iter: 300,
         }
     }
@@ -267,7 +267,7 @@ impl Classifier {
         let kxz = DMatrix::from_fn(n, mc, |i, j| kernel(data.phi[i], inducing[j], ls, sv));
         let l = chol.l();
         let features = l
-            .solve_upper_triangular(&kxz.transpose())
+            .solve_lower_triangular(&kxz.transpose())
             .map(|f| f.transpose())
             .ok_or(ClassifierError::NotPositiveDefinite)?;
         let cost = costs(data, config.lambda_g);
@@ -352,6 +352,36 @@ mod tests {
             assert!((a.iter().sum::<f64>() - 1.0).abs() < 1e-12);
             assert!(a[2] < 0.05, "irrelevant frame weight {} at phi {}", a[2], k);
         }
+    }
+
+    /// The stored coefficients must be the optimum of the objective the classifier states:
+    /// rebuild the whitened parameters `u = L^T beta`, build the features with an explicit
+    /// inverse of `L`, and check the gradient there vanishes.
+    #[test]
+    fn stored_coefficients_are_the_optimum() {
+        let d = switching_data(60);
+        let cfg = ClassifierConfig { inducing: 8, max_iter: 2000, ..Default::default() };
+        let c = Classifier::fit(&d, 3, &cfg).unwrap();
+        let mc = cfg.inducing;
+        let kzz = DMatrix::from_fn(mc, mc, |a, b| {
+            kernel(c.inducing[a], c.inducing[b], c.lengthscale, c.signal_var)
+                + if a == b { 1e-6 * c.signal_var } else { 0.0 }
+        });
+        let l = kzz.cholesky().unwrap().l();
+        let l_inv = l.clone().try_inverse().unwrap();
+        let kxz = DMatrix::from_fn(60, mc, |i, j| {
+            kernel(d.phi[i], c.inducing[j], c.lengthscale, c.signal_var)
+        });
+        let features = &kxz * l_inv.transpose();
+        let mut u = vec![0.0; 3 * mc];
+        for m in 0..3 {
+            let beta = DVector::from_column_slice(&c.coefficients[m * mc..(m + 1) * mc]);
+            u[m * mc..(m + 1) * mc].copy_from_slice((l.transpose() * beta).as_slice());
+        }
+        let mut g = vec![0.0; u.len()];
+        objective(&u, &features, &costs(&d, cfg.lambda_g), &d.weight, 3, cfg.prior_weight, &mut g);
+        let worst = g.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+        assert!(worst < 1e-4, "gradient at the stored coefficients: {worst}");
     }
 
     #[test]

@@ -50,7 +50,7 @@ pub struct GainsConfig {
 
 impl Default for GainsConfig {
     fn default() -> Self {
-        Self { p_v: 1.0, p_phi: 2.0, k_corr: 10 }
+        Self { p_v: 2.0, p_phi: 10.0, k_corr: 10 }
     }
 }
 
@@ -85,7 +85,7 @@ impl Default for TrainConfig {
             seed: 0,
             align: AlignConfig::default(),
             phi_grid: 100,
-            gp: SparseGpConfig::default(),
+            gp: SparseGpConfig { inducing: 100, ..SparseGpConfig::default() },
             classifier: ClassifierConfig::default(),
             split: Split::CrossFit { folds: 5 },
             gains: GainsConfig::default(),
@@ -232,12 +232,26 @@ fn relevance_data(
                 predictions[m][i] = pose.vector_to_world(&local);
             }
         }
-        for (i, label) in labels.iter().enumerate() {
+        // During a dwell the label has no direction, so cosine similarity and the variance
+        // change are noise. The frame that mattered on arrival still matters while the robot
+        // rests there: a slow sample takes the costs of the nearest moving sample of the same
+        // demonstration (the previous one, or the next for a slow start). Without this the
+        // classifier has no data at the final dwell and its weights relax toward uniform there.
+        let moving: Vec<bool> = labels.iter().map(|l| l.norm() >= dwell_share * median).collect();
+        let source = |i: usize| -> Option<usize> {
+            if moving[i] {
+                return Some(i);
+            }
+            (0..i).rev().find(|&j| moving[j]).or_else(|| (i + 1..moving.len()).find(|&j| moving[j]))
+        };
+        for i in 0..labels.len() {
             out.phi.push(i as f64 / (n - 1) as f64);
-            out.weight.push(if label.norm() < dwell_share * median { 0.0 } else { 1.0 });
+            let src = source(i);
+            out.weight.push(if src.is_some() { 1.0 } else { 0.0 });
+            let j = src.unwrap_or(i);
             for m in 0..frames {
-                out.similarity.push(cosine(&predictions[m][i], label));
-                out.variance_sign.push((var[m][i + 1] - var[m][i]).signum());
+                out.similarity.push(cosine(&predictions[m][j], &labels[j]));
+                out.variance_sign.push((var[m][j + 1] - var[m][j]).signum());
             }
         }
     }
