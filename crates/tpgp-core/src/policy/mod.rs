@@ -1,0 +1,815 @@
+//! The real-time policy: one allocation-free step of the combined skill (paper eqs. 10, 16-18)
+//! for a controller that calls it every tick.
+//!
+//! [`Policy`] is built once from a [`Model`] (validation, lengthscale-scaled inducing inputs,
+//! one exact k-nearest-neighbour index per frame for phi_corr) and is immutable, so one policy
+//! can be shared by many threads. Each thread owns a [`Workspace`] (every scratch buffer, sized
+//! at construction) and a [`StepOutput`]; [`Policy::step`] then never allocates, takes no lock,
+//! and does work bounded by the model's sizes (M inducing points and N training points per
+//! frame).
+//!
+//! Progress phi is passed in and the new phi handed back rather than kept in the workspace: the
+//! workspace stays pure scratch, so a controller can restart, rewind or share a skill without
+//! resetting hidden state.
+//!
+//! # One step
+//! Given the world position p, the current frame poses T_m = (t_m, R_m) and phi:
+//! 1. relevance alpha = softmax of the classifier at phi;
+//! 2. per frame, the local input x = (R_m^T (p - t_m), phi); the local GP's mean mu_m, latent
+//!    variance Sigma_m (physical units, clamped at 0) and its true gradient g_m over the spatial
+//!    inputs (the paper's eq. 8 has the sign flipped);
+//! 3. variance correction v_m = -p_v sqrt(Sigma_m) g_m / |g_m|, zero when |g_m| is negligible
+//!    (g is divided by its largest component first, so far from data it does not underflow);
+//! 4. displacement d = sum_m alpha_m R_m (mu_m + v_m) (eq. 17 with the rotation back to the
+//!    world that the paper omits);
+//! 5. phi_corr_m = mean phi of the `k_corr` training inputs most correlated with x, i.e. nearest
+//!    in lengthscale-scaled distance (exact, ties to the lower training index);
+//! 6. new phi = phi + c_phi + sum_m alpha_m p_phi c_phi (phi_corr_m - phi) (eq. 18);
+//! 7. when the model has them, orientation and gripper of the training sample nearest to x in
+//!    the most relevant frame (section VI).
+//!
+//! # Example
+//! ```
+//! use nalgebra::Vector3;
+//! use tpgp_core::policy::{Policy, StepInput, random_frames, random_model};
+//!
+//! let model = random_model(2, 2, 30, 400, 1);
+//! let frames = random_frames(2, 2, 1);
+//! let policy = Policy::new(&model).unwrap();
+//! let mut ws = policy.workspace();
+//! let mut out = policy.output();
+//! let mut p = Vector3::new(0.1, -0.2, 0.0);
+//! let mut phi = 0.0;
+//! for _ in 0..10 {
+//!     policy.step(&mut ws, &StepInput { position: p, frames: &frames, phi }, &mut out).unwrap();
+//!     p += out.displacement();
+//!     phi = out.phi();
+//! }
+//! assert!(phi > 0.0);
+//! ```
+
+mod kdtree;
+mod naive;
+mod random;
+
+use nalgebra::Vector3;
+
+use crate::classifier::Classifier;
+use crate::geometry::Pose;
+use crate::model::{Gains, Model};
+use kdtree::{KdTree, Neighbour};
+
+#[doc(hidden)]
+pub use naive::{NaiveStep, step_naive};
+#[doc(hidden)]
+pub use random::{random_frames, random_model, random_training_positions};
+
+/// Largest GP input dimension: 3 spatial coordinates + phi.
+const MAX_INPUT: usize = 4;
+
+/// Below this the variance gradient names no direction (far from data it underflows).
+const MIN_GRADIENT: f64 = 1e-300;
+
+/// Why a [`Model`] cannot be turned into a [`Policy`].
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PolicyError {
+    /// The model's spatial dimension is neither 2 nor 3.
+    #[error("model dimension is {dim}; expected 2 or 3")]
+    UnsupportedDim {
+        /// The offending dimension.
+        dim: usize,
+    },
+    /// The model has no frames.
+    #[error("model has no task frames; expected at least one")]
+    NoFrames,
+    /// A per-frame collection does not have one entry per frame.
+    #[error("model has {expected} frame names but {what} has {got} entries")]
+    FrameCount {
+        /// Which collection.
+        what: &'static str,
+        /// Number of frame names.
+        expected: usize,
+        /// Entries found.
+        got: usize,
+    },
+    /// An array has the wrong length for the model's sizes.
+    #[error("{what} of frame {frame} has length {got}; expected {expected}")]
+    Shape {
+        /// Frame index (0 for model-wide arrays).
+        frame: usize,
+        /// Which array.
+        what: &'static str,
+        /// Length found.
+        got: usize,
+        /// Length expected.
+        expected: usize,
+    },
+    /// A parameter is NaN or infinite.
+    #[error("{what}[{index}] of frame {frame} is {value}; expected a finite number")]
+    NonFinite {
+        /// Frame index (0 for model-wide parameters).
+        frame: usize,
+        /// Which parameter.
+        what: &'static str,
+        /// Position in the array.
+        index: usize,
+        /// The offending value.
+        value: f64,
+    },
+    /// A lengthscale is not positive.
+    #[error("{what}[{index}] of frame {frame} is {value}; expected a positive lengthscale")]
+    NonPositiveLengthscale {
+        /// Frame index.
+        frame: usize,
+        /// Which lengthscale.
+        what: &'static str,
+        /// Input dimension.
+        index: usize,
+        /// The offending value.
+        value: f64,
+    },
+    /// The model has no training points, so phi_corr is undefined.
+    #[error("model has no training points; phi_corr needs at least one")]
+    NoTrainingPoints,
+    /// Frames disagree on the number of training points.
+    #[error("frame {frame} has {got} training points but frame 0 has {expected}")]
+    TrainPoints {
+        /// Frame index.
+        frame: usize,
+        /// Its number of points.
+        got: usize,
+        /// Frame 0's number.
+        expected: usize,
+    },
+    /// A local GP has no inducing points.
+    #[error("local GP of frame {frame} has no inducing points")]
+    NoInducing {
+        /// Frame index.
+        frame: usize,
+    },
+    /// `k_corr` is zero.
+    #[error("gains.k_corr is 0; expected at least 1 training point for phi_corr")]
+    ZeroKCorr,
+}
+
+/// Why one step was refused. The workspace stays usable after any of these; the output's
+/// contents are then unspecified.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum StepError {
+    /// A position coordinate is NaN or infinite.
+    #[error("position[{axis}] is {value}; expected a finite number")]
+    NonFinitePosition {
+        /// Coordinate (0 = x).
+        axis: usize,
+        /// The offending value.
+        value: f64,
+    },
+    /// phi is NaN or infinite.
+    #[error("phi is {value}; expected a finite number")]
+    NonFinitePhi {
+        /// The offending value.
+        value: f64,
+    },
+    /// Not one pose per model frame.
+    #[error("got {got} frame poses; the model has {expected} frames")]
+    WrongFrameCount {
+        /// Frames of the model.
+        expected: usize,
+        /// Poses given.
+        got: usize,
+    },
+    /// A frame pose has a NaN or infinite component.
+    #[error("pose of frame {frame} has {what} = {value}; expected a finite number")]
+    NonFiniteFrame {
+        /// Frame index.
+        frame: usize,
+        /// Component ("x", "qw", ...).
+        what: &'static str,
+        /// The offending value.
+        value: f64,
+    },
+    /// The workspace or output was made by a policy of different sizes.
+    #[error(
+        "{what} was made for sizes {got:?} (frames, inducing, k_corr); this policy needs {expected:?}; \
+         create it with this policy's workspace()/output()"
+    )]
+    Mismatch {
+        /// "workspace" or "output".
+        what: &'static str,
+        /// Sizes it has.
+        got: (usize, usize, usize),
+        /// Sizes this policy needs.
+        expected: (usize, usize, usize),
+    },
+    /// Finite input produced a non-finite result (input far outside any sensible range).
+    #[error("the step produced a non-finite {what} ({value}); is the input in range?")]
+    NonFiniteResult {
+        /// Which result.
+        what: &'static str,
+        /// The offending value.
+        value: f64,
+    },
+}
+
+/// One frame's local policy, precomputed for stepping.
+#[derive(Debug, Clone)]
+struct FramePolicy {
+    /// Number of inducing points M.
+    inducing: usize,
+    signal_var: f64,
+    output_scale: f64,
+    /// ARD lengthscales (D).
+    lengthscales: Vec<f64>,
+    /// Inducing inputs divided by the lengthscales, M x D.
+    scaled_inducing: Vec<f64>,
+    /// M x dim.
+    weights: Vec<f64>,
+    /// M x M.
+    var_matrix: Vec<f64>,
+    /// Training inputs divided by the lengthscales.
+    tree: KdTree,
+    /// The (unscaled) phi column of the training inputs, by training index.
+    train_phi: Vec<f64>,
+}
+
+/// What a frame's GP says at one input.
+struct LocalPrediction {
+    mean: [f64; 3],
+    variance: f64,
+    grad: [f64; 3],
+}
+
+/// The immutable, shareable stepping policy built from a [`Model`].
+#[derive(Debug, Clone)]
+pub struct Policy {
+    dim: usize,
+    frames: Vec<FramePolicy>,
+    classifier: Classifier,
+    gains: Gains,
+    /// `min(gains.k_corr, N)`.
+    k_corr: usize,
+    max_inducing: usize,
+    train_points: usize,
+    max_steps: usize,
+    orientations: Option<Vec<[f64; 4]>>,
+    gripper: Option<Vec<f64>>,
+}
+
+/// Scratch of one thread stepping a [`Policy`]; create it with [`Policy::workspace`].
+#[derive(Debug, Clone)]
+pub struct Workspace {
+    /// k(x, Z), length M.
+    kernel: Vec<f64>,
+    /// Q^T k(x, Z), length M.
+    qk: Vec<f64>,
+    /// k-NN candidates, length k_corr.
+    heap: Vec<Neighbour>,
+    /// Nearest training index per frame.
+    nearest: Vec<usize>,
+}
+
+/// Input of one step.
+#[derive(Debug, Clone, Copy)]
+pub struct StepInput<'a> {
+    /// Current position in the world frame (z ignored for a 2D model).
+    pub position: Vector3<f64>,
+    /// Current pose of every task frame, in the model's frame order (they may move between
+    /// steps).
+    pub frames: &'a [Pose],
+    /// Current progress phi; the step returns the next one in [`StepOutput::phi`].
+    pub phi: f64,
+}
+
+/// Result of one step; create it with [`Policy::output`] and reuse it (fixed capacity).
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepOutput {
+    displacement: Vector3<f64>,
+    phi: f64,
+    alpha: Vec<f64>,
+    variance: Vec<f64>,
+    phi_corr: Vec<f64>,
+    nearest: usize,
+    orientation: Option<[f64; 4]>,
+    gripper: Option<f64>,
+}
+
+impl StepOutput {
+    /// Displacement for this tick in the world frame (eq. 17; z = 0 for a 2D model).
+    pub fn displacement(&self) -> Vector3<f64> {
+        self.displacement
+    }
+    /// The new progress phi (eq. 18); pass it to the next step.
+    pub fn phi(&self) -> f64 {
+        self.phi
+    }
+    /// Relevance weight of each frame at the input phi.
+    pub fn alpha(&self) -> &[f64] {
+        &self.alpha
+    }
+    /// Predictive (latent) variance of each frame's local policy, physical units.
+    pub fn variance(&self) -> &[f64] {
+        &self.variance
+    }
+    /// phi_corr of each frame: mean phi of the most correlated training points.
+    pub fn phi_corr(&self) -> &[f64] {
+        &self.phi_corr
+    }
+    /// Training index of the sample nearest to the state in the most relevant frame.
+    pub fn nearest_training_point(&self) -> usize {
+        self.nearest
+    }
+    /// Orientation `[qx, qy, qz, qw]` of that sample, when the model has orientations.
+    pub fn orientation(&self) -> Option<[f64; 4]> {
+        self.orientation
+    }
+    /// Gripper value of that sample, when the model has a gripper channel.
+    pub fn gripper(&self) -> Option<f64> {
+        self.gripper
+    }
+}
+
+/// How a [`Policy::rollout_into`] ended.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RolloutSummary {
+    /// Steps taken.
+    pub steps: usize,
+    /// Position after the last step.
+    pub position: Vector3<f64>,
+    /// phi after the last step.
+    pub phi: f64,
+    /// True when phi reached 1 (false: the step cap stopped it).
+    pub finished: bool,
+}
+
+fn check_finite(frame: usize, what: &'static str, values: &[f64]) -> Result<(), PolicyError> {
+    match values.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+        Some((index, &value)) => Err(PolicyError::NonFinite { frame, what, index, value }),
+        None => Ok(()),
+    }
+}
+
+fn check_len(
+    frame: usize,
+    what: &'static str,
+    got: usize,
+    expected: usize,
+) -> Result<(), PolicyError> {
+    if got == expected { Ok(()) } else { Err(PolicyError::Shape { frame, what, got, expected }) }
+}
+
+fn check_lengthscales(frame: usize, what: &'static str, values: &[f64]) -> Result<(), PolicyError> {
+    check_finite(frame, what, values)?;
+    match values.iter().enumerate().find(|(_, v)| **v <= 0.0) {
+        Some((index, &value)) => {
+            Err(PolicyError::NonPositiveLengthscale { frame, what, index, value })
+        }
+        None => Ok(()),
+    }
+}
+
+fn validate_classifier(c: &Classifier, frames: usize) -> Result<(), PolicyError> {
+    if c.frames != frames {
+        return Err(PolicyError::FrameCount {
+            what: "classifier",
+            expected: frames,
+            got: c.frames,
+        });
+    }
+    check_len(0, "classifier coefficients", c.coefficients.len(), frames * c.inducing.len())?;
+    check_finite(0, "classifier inducing", &c.inducing)?;
+    check_finite(0, "classifier coefficients", &c.coefficients)?;
+    check_finite(0, "classifier signal_var", &[c.signal_var])?;
+    check_lengthscales(0, "classifier lengthscale", &[c.lengthscale])
+}
+
+fn build_frame(model: &Model, frame: usize, n: usize) -> Result<FramePolicy, PolicyError> {
+    let dim = model.dim;
+    let d = dim + 1;
+    let lp = &model.local_policies[frame];
+    let gp = &lp.gp;
+    check_len(frame, "gp input_dim", gp.input_dim, d)?;
+    check_len(frame, "gp output_dim", gp.output_dim, dim)?;
+    check_len(frame, "gp lengthscales", gp.lengthscales.len(), d)?;
+    check_lengthscales(frame, "gp lengthscales", &gp.lengthscales)?;
+    check_finite(frame, "gp signal_var", &[gp.signal_var])?;
+    check_finite(frame, "gp output_scale", &[gp.output_scale])?;
+    let m = gp.inducing.len() / d;
+    if m == 0 {
+        return Err(PolicyError::NoInducing { frame });
+    }
+    check_len(frame, "gp inducing", gp.inducing.len(), m * d)?;
+    check_len(frame, "gp weights", gp.weights.len(), m * dim)?;
+    check_len(frame, "gp var_matrix", gp.var_matrix.len(), m * m)?;
+    check_finite(frame, "gp inducing", &gp.inducing)?;
+    check_finite(frame, "gp weights", &gp.weights)?;
+    check_finite(frame, "gp var_matrix", &gp.var_matrix)?;
+    check_finite(frame, "inputs", &lp.inputs)?;
+
+    let scale = |rows: &[f64]| -> Vec<f64> {
+        rows.chunks_exact(d)
+            .flat_map(|r| r.iter().zip(&gp.lengthscales).map(|(x, l)| x / l))
+            .collect()
+    };
+    let scaled_inputs = scale(&lp.inputs);
+    Ok(FramePolicy {
+        inducing: m,
+        signal_var: gp.signal_var,
+        output_scale: gp.output_scale,
+        lengthscales: gp.lengthscales.clone(),
+        scaled_inducing: scale(&gp.inducing),
+        weights: gp.weights.clone(),
+        var_matrix: gp.var_matrix.clone(),
+        tree: KdTree::build(&scaled_inputs, d),
+        train_phi: lp.inputs.chunks_exact(d).map(|r| r[dim]).take(n).collect(),
+    })
+}
+
+impl Policy {
+    /// Validate `model` and precompute everything a step needs (scaled inducing inputs, one
+    /// k-d tree per frame over the lengthscale-scaled training inputs).
+    pub fn new(model: &Model) -> Result<Policy, PolicyError> {
+        let dim = model.dim;
+        if dim != 2 && dim != 3 {
+            return Err(PolicyError::UnsupportedDim { dim });
+        }
+        let frames = model.frames();
+        if frames == 0 {
+            return Err(PolicyError::NoFrames);
+        }
+        if model.local_policies.len() != frames {
+            return Err(PolicyError::FrameCount {
+                what: "local_policies",
+                expected: frames,
+                got: model.local_policies.len(),
+            });
+        }
+        validate_classifier(&model.classifier, frames)?;
+        let g = &model.gains;
+        check_finite(0, "gains (p_v, p_phi, c_phi)", &[g.p_v, g.p_phi, g.c_phi])?;
+        if g.k_corr == 0 {
+            return Err(PolicyError::ZeroKCorr);
+        }
+        let d = dim + 1;
+        let n = model.train_points();
+        if n == 0 {
+            return Err(PolicyError::NoTrainingPoints);
+        }
+        for (frame, lp) in model.local_policies.iter().enumerate() {
+            check_len(frame, "inputs", lp.inputs.len(), n * d).map_err(|_| {
+                PolicyError::TrainPoints { frame, got: lp.inputs.len() / d, expected: n }
+            })?;
+        }
+        if let Some(o) = &model.auxiliary.orientations {
+            check_len(0, "auxiliary orientations", o.len(), n)?;
+            check_finite(0, "auxiliary orientations", o.as_flattened())?;
+        }
+        if let Some(gr) = &model.auxiliary.gripper {
+            check_len(0, "auxiliary gripper", gr.len(), n)?;
+            check_finite(0, "auxiliary gripper", gr)?;
+        }
+        let frame_policies =
+            (0..frames).map(|f| build_frame(model, f, n)).collect::<Result<Vec<_>, _>>()?;
+        let max_inducing = frame_policies.iter().map(|f| f.inducing).max().unwrap_or(0);
+        Ok(Policy {
+            dim,
+            frames: frame_policies,
+            classifier: model.classifier.clone(),
+            gains: model.gains,
+            k_corr: g.k_corr.min(n),
+            max_inducing,
+            train_points: n,
+            max_steps: model.max_steps,
+            orientations: model.auxiliary.orientations.clone(),
+            gripper: model.auxiliary.gripper.clone(),
+        })
+    }
+
+    /// Spatial dimension (2 or 3).
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+    /// Number of task frames.
+    pub fn frames(&self) -> usize {
+        self.frames.len()
+    }
+    /// Number of training points N.
+    pub fn train_points(&self) -> usize {
+        self.train_points
+    }
+    /// The model's default step cap for a rollout.
+    pub fn max_steps(&self) -> usize {
+        self.max_steps
+    }
+    /// The rollout gains.
+    pub fn gains(&self) -> Gains {
+        self.gains
+    }
+
+    /// A workspace with every scratch buffer a step needs (allocates; do it before the loop).
+    pub fn workspace(&self) -> Workspace {
+        Workspace {
+            kernel: vec![0.0; self.max_inducing],
+            qk: vec![0.0; self.max_inducing],
+            heap: vec![Neighbour { dist2: f64::INFINITY, index: usize::MAX }; self.k_corr],
+            nearest: vec![0; self.frames.len()],
+        }
+    }
+
+    /// An output of this policy's sizes (allocates; do it before the loop).
+    pub fn output(&self) -> StepOutput {
+        let m = self.frames.len();
+        StepOutput {
+            displacement: Vector3::zeros(),
+            phi: 0.0,
+            alpha: vec![0.0; m],
+            variance: vec![0.0; m],
+            phi_corr: vec![0.0; m],
+            nearest: 0,
+            orientation: None,
+            gripper: None,
+        }
+    }
+
+    fn sizes(&self) -> (usize, usize, usize) {
+        (self.frames.len(), self.max_inducing, self.k_corr)
+    }
+
+    fn check_scratch(&self, ws: &Workspace, out: &StepOutput) -> Result<(), StepError> {
+        let expected = self.sizes();
+        let got = (ws.nearest.len(), ws.kernel.len().min(ws.qk.len()), ws.heap.len());
+        if got != expected {
+            return Err(StepError::Mismatch { what: "workspace", got, expected });
+        }
+        let got = (out.alpha.len(), out.variance.len(), out.phi_corr.len());
+        if got != (expected.0, expected.0, expected.0) {
+            return Err(StepError::Mismatch {
+                what: "output",
+                got,
+                expected: (expected.0, expected.0, expected.0),
+            });
+        }
+        Ok(())
+    }
+
+    fn check_input(&self, input: &StepInput<'_>) -> Result<(), StepError> {
+        for (axis, &value) in input.position.iter().enumerate() {
+            if !value.is_finite() {
+                return Err(StepError::NonFinitePosition { axis, value });
+            }
+        }
+        if !input.phi.is_finite() {
+            return Err(StepError::NonFinitePhi { value: input.phi });
+        }
+        if input.frames.len() != self.frames.len() {
+            return Err(StepError::WrongFrameCount {
+                expected: self.frames.len(),
+                got: input.frames.len(),
+            });
+        }
+        for (frame, pose) in input.frames.iter().enumerate() {
+            let t = pose.translation;
+            let q = pose.rotation.quaternion();
+            let parts = [
+                ("x", t.x),
+                ("y", t.y),
+                ("z", t.z),
+                ("qx", q.i),
+                ("qy", q.j),
+                ("qz", q.k),
+                ("qw", q.w),
+            ];
+            if let Some(&(what, value)) = parts.iter().find(|(_, v)| !v.is_finite()) {
+                return Err(StepError::NonFiniteFrame { frame, what, value });
+            }
+        }
+        Ok(())
+    }
+
+    /// One control tick: see the [module documentation](self) for the seven parts.
+    ///
+    /// Never allocates, locks or panics; the work is bounded by the model's sizes. Invalid
+    /// input (non-finite values, wrong number of frame poses, a workspace or output from a
+    /// policy of other sizes) returns an error and leaves the workspace usable.
+    pub fn step(
+        &self,
+        ws: &mut Workspace,
+        input: &StepInput<'_>,
+        out: &mut StepOutput,
+    ) -> Result<(), StepError> {
+        self.check_scratch(ws, out)?;
+        self.check_input(input)?;
+        let dim = self.dim;
+        let phi = input.phi;
+        let g = &self.gains;
+        self.classifier.weights(phi, &mut out.alpha);
+
+        let mut displacement = Vector3::zeros();
+        let mut dphi_sum = 0.0;
+        for (m, (fp, pose)) in self.frames.iter().zip(input.frames).enumerate() {
+            let local = pose.point_to_local(&input.position);
+            let mut x = [0.0; MAX_INPUT];
+            x[..dim].copy_from_slice(&local.as_slice()[..dim]);
+            x[dim] = phi;
+            let mut xs = [0.0; MAX_INPUT];
+            for ((s, v), l) in xs.iter_mut().zip(&x).zip(&fp.lengthscales) {
+                *s = v / l;
+            }
+            let xs = &xs[..dim + 1];
+
+            let pred = fp.predict(dim, xs, &mut ws.kernel, &mut ws.qk);
+            let v = variance_correction(dim, g.p_v, pred.variance, &pred.grad);
+            let mut local_d = Vector3::zeros();
+            for i in 0..dim {
+                local_d[i] = pred.mean[i] + v[i];
+            }
+            displacement += out.alpha[m] * pose.vector_to_world(&local_d);
+            out.variance[m] = pred.variance;
+
+            let found = fp.tree.nearest(xs, &mut ws.heap);
+            let mut sum = 0.0;
+            for nb in &ws.heap[..found] {
+                sum += fp.train_phi.get(nb.index).copied().unwrap_or(0.0);
+            }
+            let phi_corr = sum / found.max(1) as f64;
+            out.phi_corr[m] = phi_corr;
+            ws.nearest[m] = ws.heap.first().map_or(0, |nb| nb.index);
+            dphi_sum += out.alpha[m] * g.p_phi * g.c_phi * (phi_corr - phi);
+        }
+        if dim == 2 {
+            displacement.z = 0.0;
+        }
+        let new_phi = phi + (g.c_phi + dphi_sum);
+
+        // Auxiliary channels from the most relevant frame (first on ties).
+        let mut best = 0;
+        for (m, a) in out.alpha.iter().enumerate() {
+            if *a > out.alpha[best] {
+                best = m;
+            }
+        }
+        let nearest = ws.nearest.get(best).copied().unwrap_or(0);
+        out.nearest = nearest;
+        out.orientation = self.orientations.as_ref().and_then(|o| o.get(nearest).copied());
+        out.gripper = self.gripper.as_ref().and_then(|gr| gr.get(nearest).copied());
+
+        if let Some(&value) = displacement.iter().find(|v| !v.is_finite()) {
+            return Err(StepError::NonFiniteResult { what: "displacement", value });
+        }
+        if !new_phi.is_finite() {
+            return Err(StepError::NonFiniteResult { what: "phi", value: new_phi });
+        }
+        out.displacement = displacement;
+        out.phi = new_phi;
+        Ok(())
+    }
+
+    /// Offline trajectory generation (eq. 19) on one workspace: start at `start` with phi = 0,
+    /// step with fixed `frames`, move by each displacement, until phi >= 1 or `max_steps`
+    /// steps. `on_step` sees the position each step started from and its output.
+    ///
+    /// Allocation-free like [`Policy::step`]; returns where it ended.
+    pub fn rollout_into<F: FnMut(&Vector3<f64>, &StepOutput)>(
+        &self,
+        ws: &mut Workspace,
+        out: &mut StepOutput,
+        start: Vector3<f64>,
+        frames: &[Pose],
+        max_steps: usize,
+        mut on_step: F,
+    ) -> Result<RolloutSummary, StepError> {
+        let mut position = start;
+        let mut phi = 0.0;
+        let mut steps = 0;
+        while steps < max_steps && phi < 1.0 {
+            self.step(ws, &StepInput { position, frames, phi }, out)?;
+            on_step(&position, out);
+            position += out.displacement;
+            phi = out.phi;
+            steps += 1;
+        }
+        Ok(RolloutSummary { steps, position, phi, finished: phi >= 1.0 })
+    }
+
+    /// The `out.len()` training points of `frame` most correlated with the local GP input
+    /// `x` = (frame-local position, phi): nearest in lengthscale-scaled distance, ascending,
+    /// ties to the lower index. Writes their training indices and returns how many there are
+    /// (fewer than `out.len()` only when N is smaller). Allocation-free; uses `ws` for
+    /// scratch, at most k_corr neighbours per call.
+    pub fn nearest_training_points(
+        &self,
+        ws: &mut Workspace,
+        frame: usize,
+        x: &[f64],
+        out: &mut [usize],
+    ) -> Result<usize, StepError> {
+        let expected = self.sizes();
+        let got = (ws.nearest.len(), ws.kernel.len().min(ws.qk.len()), ws.heap.len());
+        if got != expected {
+            return Err(StepError::Mismatch { what: "workspace", got, expected });
+        }
+        let Some(fp) = self.frames.get(frame) else {
+            return Err(StepError::WrongFrameCount { expected: self.frames.len(), got: frame });
+        };
+        if x.len() != self.dim + 1 {
+            return Err(StepError::NonFiniteResult { what: "input length", value: x.len() as f64 });
+        }
+        let mut xs = [0.0; MAX_INPUT];
+        for (axis, ((s, v), l)) in xs.iter_mut().zip(x).zip(&fp.lengthscales).enumerate() {
+            if !v.is_finite() {
+                return Err(StepError::NonFinitePosition { axis, value: *v });
+            }
+            *s = v / l;
+        }
+        let k = out.len().min(ws.heap.len());
+        let found = fp.tree.nearest(&xs[..self.dim + 1], &mut ws.heap[..k]);
+        for (o, nb) in out.iter_mut().zip(&ws.heap[..found]) {
+            *o = nb.index;
+        }
+        Ok(found)
+    }
+}
+
+impl FramePolicy {
+    /// Mean, latent variance and its gradient over the spatial inputs at the scaled input
+    /// `xs`. Sums run over inducing points in index order.
+    #[inline]
+    fn predict(
+        &self,
+        dim: usize,
+        xs: &[f64],
+        kernel: &mut [f64],
+        qk: &mut [f64],
+    ) -> LocalPrediction {
+        let m = self.inducing;
+        let d = dim + 1;
+        let kernel = &mut kernel[..m];
+        let qk = &mut qk[..m];
+        let mut mean = [0.0; 3];
+        for ((kj, z), w) in kernel
+            .iter_mut()
+            .zip(self.scaled_inducing.chunks_exact(d))
+            .zip(self.weights.chunks_exact(dim))
+        {
+            let r2 = kdtree::dist2(xs, z);
+            *kj = self.signal_var * (-0.5 * r2).exp();
+            for (mo, wo) in mean.iter_mut().zip(w) {
+                *mo += *kj * wo;
+            }
+        }
+        // qk = Q^T k, accumulated row by row so each entry sums over j in index order and the
+        // inner loop runs over contiguous memory.
+        qk.fill(0.0);
+        for (kj, row) in kernel.iter().zip(self.var_matrix.chunks_exact(m)) {
+            let kj = *kj;
+            if kj == 0.0 {
+                continue;
+            }
+            for (q, a) in qk.iter_mut().zip(row) {
+                *q += kj * a;
+            }
+        }
+        let mut kqk = 0.0;
+        let mut acc = [0.0; 3];
+        for ((kl, ql), z) in kernel.iter().zip(qk.iter()).zip(self.scaled_inducing.chunks_exact(d))
+        {
+            let kw = kl * ql;
+            kqk += kw;
+            for ((a, x), zc) in acc.iter_mut().zip(xs).zip(z).take(dim) {
+                *a += kw * (x - zc);
+            }
+        }
+        let os2 = self.output_scale * self.output_scale;
+        let variance = (os2 * (self.signal_var - kqk)).max(0.0);
+        // d var / d x_i = -2 os^2 sum_l qk_l dk_l/dx_i with dk_l/dx_i = -k_l (x_i - z_li) / l_i^2,
+        // and (x_i - z_li) / l_i^2 = (xs_i - zs_li) / l_i.
+        let mut grad = [0.0; 3];
+        for ((gi, a), l) in grad.iter_mut().zip(&acc).zip(&self.lengthscales).take(dim) {
+            *gi = 2.0 * os2 * a / l;
+        }
+        for mo in mean.iter_mut() {
+            *mo *= self.output_scale;
+        }
+        LocalPrediction { mean, variance, grad }
+    }
+}
+
+/// v = -p_v sqrt(var) g / |g| (eq. 10 with the true gradient), zero when |g| is negligible.
+#[inline]
+fn variance_correction(dim: usize, p_v: f64, variance: f64, grad: &[f64; 3]) -> [f64; 3] {
+    let c = grad.iter().take(dim).fold(0.0f64, |c, g| c.max(g.abs()));
+    let mut v = [0.0; 3];
+    if !c.is_finite() || c <= MIN_GRADIENT {
+        return v;
+    }
+    let mut h = [0.0; 3];
+    let mut norm2 = 0.0;
+    for (hi, gi) in h.iter_mut().zip(grad).take(dim) {
+        *hi = gi / c;
+        norm2 += *hi * *hi;
+    }
+    let (sigma, norm) = (variance.sqrt(), norm2.sqrt());
+    for (vi, hi) in v.iter_mut().zip(&h).take(dim) {
+        *vi = -p_v * sigma * hi / norm;
+    }
+    v
+}

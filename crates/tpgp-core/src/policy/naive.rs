@@ -1,0 +1,186 @@
+//! A straightforward step straight from the [`Model`]: no precomputation, a full scan of all N
+//! training points for phi_corr. It is the reference the tests compare [`super::Policy::step`]
+//! with, and the baseline of `tpgp bench step`.
+
+// Index loops on purpose: this reads like the formulas it checks.
+#![allow(clippy::needless_range_loop)]
+
+use nalgebra::Vector3;
+
+use super::{StepError, StepInput};
+use crate::model::Model;
+
+/// Everything [`step_naive`] computes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NaiveStep {
+    /// Displacement in the world frame.
+    pub displacement: Vector3<f64>,
+    /// New phi.
+    pub phi: f64,
+    /// Relevance weights.
+    pub alpha: Vec<f64>,
+    /// Latent variance per frame.
+    pub variance: Vec<f64>,
+    /// Spatial variance gradient per frame (padded to 3).
+    pub grad: Vec<[f64; 3]>,
+    /// Mean displacement per frame, frame-local (padded to 3).
+    pub mean: Vec<[f64; 3]>,
+    /// phi_corr per frame.
+    pub phi_corr: Vec<f64>,
+    /// The k_corr most correlated training indices per frame, nearest first.
+    pub neighbours: Vec<Vec<usize>>,
+    /// Nearest training index in the most relevant frame.
+    pub nearest: usize,
+    /// Orientation of that sample.
+    pub orientation: Option<[f64; 4]>,
+    /// Gripper value of that sample.
+    pub gripper: Option<f64>,
+}
+
+/// One step computed the obvious way, following the seven parts of the
+/// [module documentation](super) literally.
+///
+/// `model` must be one [`super::Policy::new`] accepts (this helper does not validate it and
+/// may panic otherwise); input is checked for finiteness and frame count.
+pub fn step_naive(model: &Model, input: &StepInput<'_>) -> Result<NaiveStep, StepError> {
+    let dim = model.dim;
+    let frames = model.frames();
+    if input.frames.len() != frames {
+        return Err(StepError::WrongFrameCount { expected: frames, got: input.frames.len() });
+    }
+    if let Some((axis, &value)) = input.position.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+        return Err(StepError::NonFinitePosition { axis, value });
+    }
+    if !input.phi.is_finite() {
+        return Err(StepError::NonFinitePhi { value: input.phi });
+    }
+    let phi = input.phi;
+    let g = model.gains;
+    let mut alpha = vec![0.0; frames];
+    model.classifier.weights(phi, &mut alpha);
+
+    let mut out = NaiveStep {
+        displacement: Vector3::zeros(),
+        phi: 0.0,
+        alpha: alpha.clone(),
+        variance: Vec::new(),
+        grad: Vec::new(),
+        mean: Vec::new(),
+        phi_corr: Vec::new(),
+        neighbours: Vec::new(),
+        nearest: 0,
+        orientation: None,
+        gripper: None,
+    };
+    let mut dphi_sum = 0.0;
+    for m in 0..frames {
+        let lp = &model.local_policies[m];
+        let gp = &lp.gp;
+        let pose = &input.frames[m];
+        let local = pose.point_to_local(&input.position);
+        let d = dim + 1;
+        let mut x = vec![0.0; d];
+        for i in 0..dim {
+            x[i] = local[i];
+        }
+        x[dim] = phi;
+
+        let nz = gp.inducing.len() / d;
+        let mut k = vec![0.0; nz];
+        for j in 0..nz {
+            let mut r2 = 0.0;
+            for c in 0..d {
+                let diff = x[c] - gp.inducing[j * d + c];
+                r2 += diff * diff / (gp.lengthscales[c] * gp.lengthscales[c]);
+            }
+            k[j] = gp.signal_var * (-0.5 * r2).exp();
+        }
+        let mut mean = [0.0; 3];
+        for o in 0..dim {
+            let mut s = 0.0;
+            for j in 0..nz {
+                s += k[j] * gp.weights[j * dim + o];
+            }
+            mean[o] = gp.output_scale * s;
+        }
+        // w_l = sum_j k_j Q_jl
+        let mut w = vec![0.0; nz];
+        for l in 0..nz {
+            let mut s = 0.0;
+            for j in 0..nz {
+                s += k[j] * gp.var_matrix[j * nz + l];
+            }
+            w[l] = s;
+        }
+        let mut kqk = 0.0;
+        for l in 0..nz {
+            kqk += k[l] * w[l];
+        }
+        let os2 = gp.output_scale * gp.output_scale;
+        let var = (os2 * (gp.signal_var - kqk)).max(0.0);
+        let mut grad = [0.0; 3];
+        for i in 0..dim {
+            let l2 = gp.lengthscales[i] * gp.lengthscales[i];
+            let mut s = 0.0;
+            for l in 0..nz {
+                let dk = -k[l] * (x[i] - gp.inducing[l * d + i]) / l2;
+                s += w[l] * dk;
+            }
+            grad[i] = -2.0 * os2 * s;
+        }
+        let c = grad[..dim].iter().fold(0.0f64, |c, v| c.max(v.abs()));
+        let mut v = [0.0; 3];
+        if c.is_finite() && c > 1e-300 {
+            let h: Vec<f64> = grad[..dim].iter().map(|gi| gi / c).collect();
+            let norm = h.iter().map(|hi| hi * hi).sum::<f64>().sqrt();
+            for i in 0..dim {
+                v[i] = -g.p_v * var.sqrt() * h[i] / norm;
+            }
+        }
+        let local_d = Vector3::new(mean[0] + v[0], mean[1] + v[1], mean[2] + v[2]);
+        out.displacement += alpha[m] * pose.vector_to_world(&local_d);
+
+        // Full scan in lengthscale-scaled space, sorted by (distance, index).
+        let xs: Vec<f64> = (0..d).map(|c| x[c] / gp.lengthscales[c]).collect();
+        let n = lp.inputs.len() / d;
+        let mut all: Vec<(f64, usize)> = (0..n)
+            .map(|row| {
+                let mut r2 = 0.0;
+                for c in 0..d {
+                    let diff = xs[c] - lp.inputs[row * d + c] / gp.lengthscales[c];
+                    r2 += diff * diff;
+                }
+                (r2, row)
+            })
+            .collect();
+        all.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let kk = g.k_corr.min(n);
+        let chosen: Vec<usize> = all[..kk].iter().map(|p| p.1).collect();
+        let mut sum = 0.0;
+        for &row in &chosen {
+            sum += lp.inputs[row * d + dim];
+        }
+        let phi_corr = sum / kk as f64;
+        dphi_sum += alpha[m] * g.p_phi * g.c_phi * (phi_corr - phi);
+
+        out.variance.push(var);
+        out.grad.push(grad);
+        out.mean.push(mean);
+        out.phi_corr.push(phi_corr);
+        out.neighbours.push(chosen);
+    }
+    if dim == 2 {
+        out.displacement.z = 0.0;
+    }
+    out.phi = phi + (g.c_phi + dphi_sum);
+    let mut best = 0;
+    for m in 1..frames {
+        if alpha[m] > alpha[best] {
+            best = m;
+        }
+    }
+    out.nearest = out.neighbours[best][0];
+    out.orientation = model.auxiliary.orientations.as_ref().map(|o| o[out.nearest]);
+    out.gripper = model.auxiliary.gripper.as_ref().map(|gr| gr[out.nearest]);
+    Ok(out)
+}
