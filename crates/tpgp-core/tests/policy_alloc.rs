@@ -1,0 +1,117 @@
+//! After warm-up, stepping a policy performs no heap allocation (counted by a global allocator).
+//!
+//! Its own test binary: the counting allocator replaces the global one for everything here.
+#![allow(unsafe_code)] // a GlobalAlloc impl is unsafe by definition
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+use nalgebra::Vector3;
+use tpgp_core::Pose;
+use tpgp_core::policy::{
+    Policy, StepInput, random_frames, random_model, random_training_positions,
+};
+
+struct Counting;
+
+thread_local! {
+    // Per thread, so the harness's own threads do not count; const init needs no destructor.
+    static ALLOCS: Cell<u64> = const { Cell::new(0) };
+}
+
+fn bump() {
+    let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
+}
+
+fn allocs() -> u64 {
+    ALLOCS.with(|c| c.get())
+}
+
+// SAFETY: forwards every call unchanged to the system allocator.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        bump();
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        bump();
+        unsafe { System.alloc_zeroed(layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        bump();
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// States around the training data with frames that drift over time.
+fn states(
+    dim: usize,
+    frames: usize,
+    n: usize,
+    seed: u64,
+    count: usize,
+) -> Vec<(Vector3<f64>, Vec<Pose>, f64)> {
+    let base = random_frames(dim, frames, seed);
+    let train = random_training_positions(dim, n, seed);
+    (0..count)
+        .map(|i| {
+            let (p, phi) = train[(i * 7919) % n];
+            let w = i as f64 * 1e-3;
+            let jitter =
+                Vector3::new(0.03 * w.sin(), 0.03 * w.cos(), if dim == 3 { 0.02 } else { 0.0 });
+            let poses = base
+                .iter()
+                .map(|pose| Pose { translation: pose.translation + 0.5 * jitter, ..*pose })
+                .collect();
+            (p + jitter, poses, phi + 0.02 * w.sin())
+        })
+        .collect()
+}
+
+fn check(dim: usize, frames: usize, inducing: usize, n: usize) {
+    let model = random_model(dim, frames, inducing, n, 3);
+    let policy = Policy::new(&model).unwrap();
+    let mut ws = policy.workspace();
+    let mut out = policy.output();
+    let states = states(dim, frames, n, 3, 10_000);
+    for (p, poses, phi) in states.iter().take(100) {
+        policy
+            .step(&mut ws, &StepInput { position: *p, frames: poses, phi: *phi }, &mut out)
+            .unwrap();
+    }
+    let before = allocs();
+    let mut checksum = 0.0;
+    for (p, poses, phi) in &states {
+        let input = StepInput { position: *p, frames: poses, phi: *phi };
+        if policy.step(&mut ws, &input, &mut out).is_ok() {
+            checksum += out.displacement().norm() + out.phi();
+        }
+    }
+    // An error path must not allocate either.
+    let bad =
+        StepInput { position: Vector3::new(f64::NAN, 0.0, 0.0), frames: &states[0].1, phi: 0.0 };
+    assert!(policy.step(&mut ws, &bad, &mut out).is_err());
+    let frames_fixed = &states[0].1;
+    let summary = policy
+        .rollout_into(&mut ws, &mut out, states[0].0, frames_fixed, 500, |_, o| checksum += o.phi())
+        .unwrap();
+    let after = allocs();
+    assert!(checksum.is_finite() && summary.steps > 0);
+    assert_eq!(after - before, 0, "dim {dim}: {} allocations in 10,000 steps", after - before);
+}
+
+#[test]
+fn ten_thousand_steps_allocate_nothing() {
+    // Sanity: the counter sees allocations on this thread.
+    let before = allocs();
+    let v = std::hint::black_box(vec![1u8; 64]);
+    assert!(allocs() > before && v.len() == 64);
+    check(2, 2, 100, 2000);
+    check(3, 3, 200, 10_000);
+}
