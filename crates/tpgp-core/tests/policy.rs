@@ -289,6 +289,12 @@ fn invalid_models_are_rejected() {
     let mut m = good.clone();
     m.dim = 4;
     assert!(matches!(Policy::new(&m), Err(PolicyError::UnsupportedDim { dim: 4 })));
+    let mut m = good.clone();
+    m.local_policies[0].gp.var_matrix[1] += 1.0;
+    assert!(matches!(
+        Policy::new(&m),
+        Err(PolicyError::AsymmetricVarMatrix { frame: 0, row: 0, col: 1, .. })
+    ));
     let mut m = good;
     m.auxiliary.gripper = Some(vec![0.0; 3]);
     assert!(matches!(Policy::new(&m), Err(PolicyError::Shape { .. })));

@@ -30,8 +30,7 @@
 //!
 //! # Example
 //! ```
-//! use nalgebra::Vector3;
-//! use tpgp_core::policy::{Policy, StepInput, random_frames, random_model};
+//! use tpgp_core::policy::{Policy, StepInput, Vector3, random_frames, random_model};
 //!
 //! let model = random_model(2, 2, 30, 400, 1);
 //! let frames = random_frames(2, 2, 1);
@@ -52,7 +51,11 @@ mod kdtree;
 mod naive;
 mod random;
 
-use nalgebra::Vector3;
+/// The position and displacement type of a step, re-exported so a controller need not depend
+/// on the same nalgebra version itself.
+pub use nalgebra::Vector3;
+
+use faer::traits::pulp::{Arch, Simd, WithSimd};
 
 use crate::classifier::Classifier;
 use crate::geometry::Pose;
@@ -147,6 +150,23 @@ pub enum PolicyError {
         /// Frame index.
         frame: usize,
     },
+    /// The variance matrix is not symmetric.
+    #[error(
+        "gp var_matrix of frame {frame} is not symmetric: entry ({row}, {col}) is {a} but \
+         ({col}, {row}) is {b}"
+    )]
+    AsymmetricVarMatrix {
+        /// Frame index.
+        frame: usize,
+        /// Row of the entry.
+        row: usize,
+        /// Column of the entry.
+        col: usize,
+        /// Q[row, col].
+        a: f64,
+        /// Q[col, row].
+        b: f64,
+    },
     /// `k_corr` is zero.
     #[error("gains.k_corr is 0; expected at least 1 training point for phi_corr")]
     ZeroKCorr,
@@ -224,8 +244,8 @@ struct FramePolicy {
     scaled_inducing: Vec<f64>,
     /// M x dim.
     weights: Vec<f64>,
-    /// M x M.
-    var_matrix: Vec<f64>,
+    /// Upper triangle of the symmetrised variance matrix (Q + Q^T) / 2, packed by rows.
+    var_upper: Vec<f64>,
     /// Training inputs divided by the lengthscales.
     tree: KdTree,
     /// The (unscaled) phi column of the training inputs, by training index.
@@ -253,6 +273,8 @@ pub struct Policy {
     max_steps: usize,
     orientations: Option<Vec<[f64; 4]>>,
     gripper: Option<Vec<f64>>,
+    /// SIMD level of this CPU, detected once at construction.
+    arch: Arch,
 }
 
 /// Scratch of one thread stepping a [`Policy`]; create it with [`Policy::workspace`].
@@ -260,7 +282,7 @@ pub struct Policy {
 pub struct Workspace {
     /// k(x, Z), length M.
     kernel: Vec<f64>,
-    /// Q^T k(x, Z), length M.
+    /// Q k(x, Z), length M.
     qk: Vec<f64>,
     /// k-NN candidates, length k_corr.
     heap: Vec<Neighbour>,
@@ -382,6 +404,26 @@ fn validate_classifier(c: &Classifier, frames: usize) -> Result<(), PolicyError>
     check_lengthscales(0, "classifier lengthscale", &[c.lengthscale])
 }
 
+/// Relative asymmetry accepted in a variance matrix (it is symmetric in exact arithmetic).
+const SYMMETRY_TOL: f64 = 1e-6;
+
+/// The upper triangle of (Q + Q^T) / 2, row by row. The step's gradient assumes a symmetric
+/// Q; a trained one is, up to rounding, and a clearly asymmetric one is an error.
+fn packed_upper(frame: usize, m: usize, q: &[f64]) -> Result<Vec<f64>, PolicyError> {
+    let scale = q.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+    let mut upper = Vec::with_capacity(m * (m + 1) / 2);
+    for j in 0..m {
+        for l in j..m {
+            let (a, b) = (q[j * m + l], q[l * m + j]);
+            if (a - b).abs() > SYMMETRY_TOL * scale {
+                return Err(PolicyError::AsymmetricVarMatrix { frame, row: j, col: l, a, b });
+            }
+            upper.push(0.5 * (a + b));
+        }
+    }
+    Ok(upper)
+}
+
 fn build_frame(model: &Model, frame: usize, n: usize) -> Result<FramePolicy, PolicyError> {
     let dim = model.dim;
     let d = dim + 1;
@@ -418,7 +460,7 @@ fn build_frame(model: &Model, frame: usize, n: usize) -> Result<FramePolicy, Pol
         lengthscales: gp.lengthscales.clone(),
         scaled_inducing: scale(&gp.inducing),
         weights: gp.weights.clone(),
-        var_matrix: gp.var_matrix.clone(),
+        var_upper: packed_upper(frame, m, &gp.var_matrix)?,
         tree: KdTree::build(&scaled_inputs, d),
         train_phi: lp.inputs.chunks_exact(d).map(|r| r[dim]).take(n).collect(),
     })
@@ -481,6 +523,7 @@ impl Policy {
             max_steps: model.max_steps,
             orientations: model.auxiliary.orientations.clone(),
             gripper: model.auxiliary.gripper.clone(),
+            arch: Arch::new(),
         })
     }
 
@@ -616,7 +659,7 @@ impl Policy {
             }
             let xs = &xs[..dim + 1];
 
-            let pred = fp.predict(dim, xs, &mut ws.kernel, &mut ws.qk);
+            let pred = fp.predict(self.arch, dim, xs, &mut ws.kernel, &mut ws.qk);
             let v = variance_correction(dim, g.p_v, pred.variance, &pred.grad);
             let mut local_d = Vector3::zeros();
             for i in 0..dim {
@@ -731,10 +774,11 @@ impl Policy {
 
 impl FramePolicy {
     /// Mean, latent variance and its gradient over the spatial inputs at the scaled input
-    /// `xs`. Sums run over inducing points in index order.
+    /// `xs`. Sums over inducing points run in index order, except inside [`SymMatVec`].
     #[inline]
     fn predict(
         &self,
+        arch: Arch,
         dim: usize,
         xs: &[f64],
         kernel: &mut [f64],
@@ -756,18 +800,8 @@ impl FramePolicy {
                 *mo += *kj * wo;
             }
         }
-        // qk = Q^T k, accumulated row by row so each entry sums over j in index order and the
-        // inner loop runs over contiguous memory.
-        qk.fill(0.0);
-        for (kj, row) in kernel.iter().zip(self.var_matrix.chunks_exact(m)) {
-            let kj = *kj;
-            if kj == 0.0 {
-                continue;
-            }
-            for (q, a) in qk.iter_mut().zip(row) {
-                *q += kj * a;
-            }
-        }
+        // qk = Q k (= Q^T k: Q is symmetric).
+        arch.dispatch(SymMatVec { upper: &self.var_upper, k: kernel, out: qk });
         let mut kqk = 0.0;
         let mut acc = [0.0; 3];
         for ((kl, ql), z) in kernel.iter().zip(qk.iter()).zip(self.scaled_inducing.chunks_exact(d))
@@ -812,4 +846,68 @@ fn variance_correction(dim: usize, p_v: f64, variance: f64, grad: &[f64; 3]) -> 
         *vi = -p_v * sigma * hi / norm;
     }
     v
+}
+
+/// `out = Q k` for a symmetric Q stored as its packed upper triangle (row j holds
+/// `Q[j, j..M]`), reading each stored entry once: row j adds `k_j Q[j, l]` to every later
+/// `out[l]` and gives `out[j]` its own `Q[j, j..] . k[j..]`. Half the memory traffic of the
+/// full matrix, and that traffic is what bounds this step.
+///
+/// Dispatched at run time to the CPU's SIMD width (AVX2 where present). Multiply and add stay
+/// separate (no fusing); the dot products are summed in SIMD partial sums, so the last bits
+/// can differ between CPUs of different SIMD width (relative 1e-16, far inside the 1e-12 the
+/// reference tests ask for).
+struct SymMatVec<'a> {
+    upper: &'a [f64],
+    k: &'a [f64],
+    out: &'a mut [f64],
+}
+
+impl WithSimd for SymMatVec<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: Simd>(self, simd: S) {
+        let SymMatVec { upper, k, out } = self;
+        let m = k.len().min(out.len());
+        out.fill(0.0);
+        let mut rows = upper;
+        for j in 0..m {
+            let (row, rest) = rows.split_at(m - j);
+            rows = rest;
+            let (Some((&q_jj, q_row)), Some((&k_j, k_rest)), Some((o_j, o_rest))) =
+                (row.split_first(), k[j..].split_first(), out[j..m].split_first_mut())
+            else {
+                return;
+            };
+            // Row j's share of every later entry: elementwise, so lane count does not matter.
+            let (q_head, q_tail) = S::as_simd_f64s(q_row);
+            let (o_head, o_tail) = S::as_mut_simd_f64s(o_rest);
+            let kv = simd.splat_f64s(k_j);
+            for (o, q) in o_head.iter_mut().zip(q_head) {
+                *o = simd.add_f64s(*o, simd.mul_f64s(kv, *q));
+            }
+            for (o, q) in o_tail.iter_mut().zip(q_tail) {
+                *o += k_j * q;
+            }
+            // Entry j's own row, in SIMD partial sums (the row is in L1 now).
+            let (k_head, k_tail) = S::as_simd_f64s(k_rest);
+            // Two accumulators hide the add latency.
+            let mut acc = [simd.splat_f64s(0.0); 2];
+            let mut q_pairs = q_head.chunks_exact(2);
+            let mut k_pairs = k_head.chunks_exact(2);
+            for (q, kk) in (&mut q_pairs).zip(&mut k_pairs) {
+                acc[0] = simd.add_f64s(acc[0], simd.mul_f64s(q[0], kk[0]));
+                acc[1] = simd.add_f64s(acc[1], simd.mul_f64s(q[1], kk[1]));
+            }
+            for (q, kk) in q_pairs.remainder().iter().zip(k_pairs.remainder()) {
+                acc[0] = simd.add_f64s(acc[0], simd.mul_f64s(*q, *kk));
+            }
+            let mut dot = simd.reduce_sum_f64s(simd.add_f64s(acc[0], acc[1]));
+            for (q, kk) in q_tail.iter().zip(k_tail) {
+                dot += q * kk;
+            }
+            *o_j += k_j * q_jj + dot;
+        }
+    }
 }

@@ -43,7 +43,7 @@ pub fn random_frames(dim: usize, frames: usize, seed: u64) -> Vec<Pose> {
 }
 
 /// World positions and phi of the synthetic training samples of [`random_model`]: smooth
-/// paths of [`DEMO_LEN`] samples from a random start to the first frame's origin, with a bump.
+/// paths of 1000 samples each from a random start to the first frame's origin, with a bump.
 pub fn random_training_positions(
     dim: usize,
     train_points: usize,

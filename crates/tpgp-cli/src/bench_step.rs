@@ -1,0 +1,227 @@
+//! `tpgp bench step`: latency of one policy step, side by side with a straightforward step.
+//!
+//! Models are random but valid ([`tpgp_core::policy::random_model`]): the cost of a step
+//! depends on the model's sizes, not on whether it was trained. States are training positions
+//! and phi plus noise, with the frames moved a little every call (a moving object). Every call
+//! is timed on its own with `std::time::Instant`; allocations are counted by the CLI's
+//! counting global allocator around the timed calls.
+
+use std::time::Instant;
+
+use anyhow::{Context, bail};
+use tpgp_core::Pose;
+use tpgp_core::model::Model;
+use tpgp_core::policy::{
+    Policy, StepInput, Vector3, random_frames, random_model, random_training_positions, step_naive,
+};
+
+use crate::alloc_counter::allocations;
+
+/// Arguments of `tpgp bench step`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct BenchStepArgs {
+    /// Timed calls of the real-time step per configuration.
+    #[arg(long, default_value_t = 20_000)]
+    pub calls: usize,
+    /// Timed calls of the straightforward (naive) step per configuration.
+    #[arg(long, default_value_t = 2_000)]
+    pub naive_calls: usize,
+    /// Untimed warm-up calls before each timed series.
+    #[arg(long, default_value_t = 500)]
+    pub warmup: usize,
+    /// Seed of the random models and states.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+/// One benchmarked model size.
+#[derive(Debug, Clone, Copy)]
+struct Config {
+    dim: usize,
+    frames: usize,
+    inducing: usize,
+    train_points: usize,
+}
+
+const CONFIGS: [Config; 2] = [
+    Config { dim: 2, frames: 2, inducing: 100, train_points: 2000 },
+    Config { dim: 3, frames: 3, inducing: 200, train_points: 10_000 },
+];
+
+/// Distinct states cycled through by the timed calls.
+const STATE_POOL: usize = 4096;
+
+/// Steps of the timed rollout, and how many times it is repeated (the median is printed).
+const ROLLOUT_STEPS: usize = 1000;
+const ROLLOUT_REPEATS: usize = 11;
+
+/// splitmix64: a few lines of deterministic noise without another dependency.
+struct Noise(u64);
+
+impl Noise {
+    fn next(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^= z >> 31;
+        // Uniform in [-1, 1).
+        (z >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+    }
+}
+
+/// States around the training data: a training position and phi plus noise, frames moved a
+/// little from the training poses.
+fn states(model: &Model, c: Config, seed: u64) -> Vec<(Vector3<f64>, Vec<Pose>, f64)> {
+    let base = random_frames(c.dim, c.frames, seed);
+    let train = random_training_positions(c.dim, c.train_points, seed);
+    let mut noise = Noise(seed ^ 0xbe4c);
+    let z = if model.dim == 3 { 1.0 } else { 0.0 };
+    (0..STATE_POOL)
+        .map(|_| {
+            let pick = ((noise.next() + 1.0) * 0.5 * train.len() as f64) as usize;
+            let (mut p, phi) = train[pick.min(train.len() - 1)];
+            p.x += 0.05 * noise.next();
+            p.y += 0.05 * noise.next();
+            p.z += 0.05 * z * noise.next();
+            let frames = base
+                .iter()
+                .map(|pose| {
+                    let mut moved = *pose;
+                    moved.translation.x += 0.02 * noise.next();
+                    moved.translation.y += 0.02 * noise.next();
+                    moved.translation.z += 0.02 * z * noise.next();
+                    moved
+                })
+                .collect();
+            (p, frames, phi + 0.02 * noise.next())
+        })
+        .collect()
+}
+
+fn percentile(sorted: &[u64], q: f64) -> u64 {
+    let i = ((sorted.len() as f64 * q) as usize).min(sorted.len().saturating_sub(1));
+    sorted.get(i).copied().unwrap_or(0)
+}
+
+/// p50, p99 and max of per-call times, and allocations per call rounded up (any allocation
+/// at all shows as at least 1).
+fn summary(times: &mut [u64], allocs: u64) -> String {
+    times.sort_unstable();
+    let calls = times.len().max(1) as u64;
+    format!(
+        "p50_ns={} p99_ns={} max_ns={} allocs_per_step={}",
+        percentile(times, 0.5),
+        percentile(times, 0.99),
+        times.last().copied().unwrap_or(0),
+        allocs.div_ceil(calls)
+    )
+}
+
+fn bench_config(args: &BenchStepArgs, c: Config) -> anyhow::Result<()> {
+    let seed = args.seed;
+    let model = random_model(c.dim, c.frames, c.inducing, c.train_points, seed);
+    let policy = Policy::new(&model).context("building the policy of the random model")?;
+    let pool = states(&model, c, seed);
+    let label = format!(
+        "dim={} frames={} inducing={} train_points={}",
+        c.dim, c.frames, c.inducing, c.train_points
+    );
+
+    let mut ws = policy.workspace();
+    let mut out = policy.output();
+    let mut times = vec![0u64; args.calls];
+    for (p, frames, phi) in pool.iter().cycle().take(args.warmup) {
+        policy.step(&mut ws, &StepInput { position: *p, frames, phi: *phi }, &mut out)?;
+    }
+    let mut failed = None;
+    let before = allocations();
+    for (t, (p, frames, phi)) in times.iter_mut().zip(pool.iter().cycle()) {
+        let input = StepInput { position: *p, frames, phi: *phi };
+        let start = Instant::now();
+        let r = policy.step(&mut ws, &input, &mut out);
+        *t = start.elapsed().as_nanos() as u64;
+        if let Err(e) = r {
+            failed = Some(e);
+        }
+    }
+    let allocs = allocations() - before;
+    if let Some(e) = failed {
+        bail!("step failed on a benchmark state: {e}");
+    }
+    println!("step {label} {}", summary(&mut times, allocs));
+
+    let mut times = vec![0u64; args.naive_calls];
+    for (p, frames, phi) in pool.iter().cycle().take(args.warmup.min(args.naive_calls)) {
+        step_naive(&model, &StepInput { position: *p, frames, phi: *phi })?;
+    }
+    let before = allocations();
+    for (t, (p, frames, phi)) in times.iter_mut().zip(pool.iter().cycle()) {
+        let input = StepInput { position: *p, frames, phi: *phi };
+        let start = Instant::now();
+        let r = step_naive(&model, &input);
+        *t = start.elapsed().as_nanos() as u64;
+        std::hint::black_box(r)?;
+    }
+    let allocs = allocations() - before;
+    println!("step-naive {label} {}", summary(&mut times, allocs));
+    Ok(())
+}
+
+/// A rollout from the first training sample with the training frames. c_phi is halved from
+/// the model's one-grid-step so that phi does not reach 1 before the cap: every rollout then
+/// runs exactly [`ROLLOUT_STEPS`] steps. Prints the median total of several repeats.
+fn bench_rollout(c: Config, seed: u64) -> anyhow::Result<()> {
+    let mut model = random_model(c.dim, c.frames, c.inducing, c.train_points, seed);
+    model.gains.c_phi = 0.5 / ROLLOUT_STEPS as f64;
+    let policy = Policy::new(&model).context("building the policy of the random model")?;
+    let frames = random_frames(c.dim, c.frames, seed);
+    let start = random_training_positions(c.dim, c.train_points, seed)
+        .first()
+        .map(|s| s.0)
+        .unwrap_or_else(Vector3::zeros);
+    let mut ws = policy.workspace();
+    let mut out = policy.output();
+    let mut totals = vec![0u64; ROLLOUT_REPEATS];
+    let mut steps = 0;
+    let mut checksum = 0.0;
+    policy.rollout_into(&mut ws, &mut out, start, &frames, ROLLOUT_STEPS, |_, _| {})?;
+    let before = allocations();
+    for total in totals.iter_mut() {
+        let t0 = Instant::now();
+        let s = policy.rollout_into(&mut ws, &mut out, start, &frames, ROLLOUT_STEPS, |_, o| {
+            checksum += o.phi()
+        })?;
+        *total = t0.elapsed().as_micros() as u64;
+        steps = s.steps;
+    }
+    let allocs = allocations() - before;
+    std::hint::black_box(checksum);
+    totals.sort_unstable();
+    println!(
+        "rollout steps={steps} dim={} frames={} inducing={} train_points={} total_us={} allocs={}",
+        c.dim,
+        c.frames,
+        c.inducing,
+        c.train_points,
+        percentile(&totals, 0.5),
+        allocs
+    );
+    Ok(())
+}
+
+/// Run `tpgp bench step`: one `step` and one `step-naive` line per configuration, then one
+/// `rollout` line for the first configuration.
+pub fn run(args: &BenchStepArgs) -> anyhow::Result<()> {
+    if args.calls == 0 || args.naive_calls == 0 {
+        bail!(
+            "--calls and --naive-calls must be at least 1 (got {} and {})",
+            args.calls,
+            args.naive_calls
+        );
+    }
+    for c in CONFIGS {
+        bench_config(args, c)?;
+    }
+    bench_rollout(CONFIGS[0], args.seed)
+}

@@ -1,0 +1,89 @@
+//! A simulated 1 kHz Cartesian controller that calls the policy every tick while a task
+//! frame moves.
+//!
+//! Each tick: read the (simulated) measured position and the current frame poses, step the
+//! policy, send `position + displacement` as the attractor of an impedance controller, and
+//! sleep to the next millisecond. The robot is modelled as tracking its attractor with a
+//! first-order lag. Allocation happens only before the loop.
+//!
+//! The model has random but valid parameters (`random_model`): the loop, its timing and
+//! its allocation behaviour do not depend on the model being trained, the motion does.
+//! Run with `cargo run --release -p tpgp-core --example controller`.
+
+use std::time::{Duration, Instant};
+
+use tpgp_core::policy::{
+    Policy, StepInput, Vector3, random_frames, random_model, random_training_positions,
+};
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let (dim, frames, inducing, train_points, seed) = (2, 2, 100, 2000, 7);
+    let model = random_model(dim, frames, inducing, train_points, seed);
+    let policy = Policy::new(&model)?;
+    let mut ws = policy.workspace();
+    let mut out = policy.output();
+
+    let base = random_frames(dim, frames, seed);
+    let mut poses = base.clone();
+    let mut position = random_training_positions(dim, train_points, seed)
+        .first()
+        .map_or_else(Vector3::zeros, |s| s.0);
+    let mut phi = 0.0;
+
+    let max_ticks = policy.max_steps();
+    let period = Duration::from_millis(1);
+    let mut latencies_ns: Vec<u64> = Vec::with_capacity(max_ticks);
+    let mut overruns = 0;
+    let start = Instant::now();
+    let mut deadline = start;
+    for tick in 0..max_ticks {
+        // Frame 0 (the goal object) slides at 5 cm/s and wobbles: the skill must follow it.
+        let t = tick as f64 * 1e-3;
+        poses[0].translation = base[0].translation
+            + Vector3::new(0.05 * t, 0.02 * (std::f64::consts::TAU * 0.5 * t).sin(), 0.0);
+
+        let t0 = Instant::now();
+        policy.step(&mut ws, &StepInput { position, frames: &poses, phi }, &mut out)?;
+        latencies_ns.push(t0.elapsed().as_nanos() as u64);
+
+        // The impedance controller pulls the robot most of the way to the attractor per tick.
+        let attractor = position + out.displacement();
+        position += 0.8 * (attractor - position);
+        phi = out.phi();
+        if phi >= 1.0 {
+            break;
+        }
+
+        deadline += period;
+        let now = Instant::now();
+        if now < deadline {
+            std::thread::sleep(deadline - now);
+        } else {
+            overruns += 1;
+        }
+    }
+    let wall = start.elapsed();
+    let ticks = latencies_ns.len();
+    latencies_ns.sort_unstable();
+    let pct = |q: f64| latencies_ns[((ticks as f64 * q) as usize).min(ticks - 1)];
+    let goal = poses[0].translation;
+    println!(
+        "ticks={ticks} wall_ms={} overruns={overruns} step_p50_ns={} step_p99_ns={} step_max_ns={}",
+        wall.as_millis(),
+        pct(0.5),
+        pct(0.99),
+        pct(1.0)
+    );
+    println!(
+        "final phi={phi:.3} position=({:.3}, {:.3}) moving goal=({:.3}, {:.3}) distance={:.3}",
+        position.x,
+        position.y,
+        goal.x,
+        goal.y,
+        (position - goal).norm()
+    );
+    if let (Some(g), Some(o)) = (out.gripper(), out.orientation()) {
+        println!("last command: gripper={g} orientation={o:?}");
+    }
+    Ok(())
+}
