@@ -170,7 +170,9 @@ fn bench_config(args: &BenchStepArgs, c: Config) -> anyhow::Result<()> {
 
 /// A rollout from the first training sample with the training frames. c_phi is halved from
 /// the model's one-grid-step so that phi does not reach 1 before the cap: every rollout then
-/// runs exactly [`ROLLOUT_STEPS`] steps. Prints the median total of several repeats.
+/// runs exactly [`ROLLOUT_STEPS`] steps. Repeated [`ROLLOUT_REPEATS`] times; `total_us` is the
+/// fastest run (a run of milliseconds on a shared machine is nearly always preempted at least
+/// once, which per-call percentiles filter out but one total cannot), `median_us` the median.
 fn bench_rollout(c: Config, seed: u64) -> anyhow::Result<()> {
     let mut model = random_model(c.dim, c.frames, c.inducing, c.train_points, seed);
     model.gains.c_phi = 0.5 / ROLLOUT_STEPS as f64;
@@ -199,11 +201,13 @@ fn bench_rollout(c: Config, seed: u64) -> anyhow::Result<()> {
     std::hint::black_box(checksum);
     totals.sort_unstable();
     println!(
-        "rollout steps={steps} dim={} frames={} inducing={} train_points={} total_us={} allocs={}",
+        "rollout steps={steps} dim={} frames={} inducing={} train_points={} total_us={} \
+         median_us={} allocs={}",
         c.dim,
         c.frames,
         c.inducing,
         c.train_points,
+        totals.first().copied().unwrap_or(0),
         percentile(&totals, 0.5),
         allocs
     );
