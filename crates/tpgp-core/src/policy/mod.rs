@@ -880,31 +880,34 @@ impl WithSimd for SymMatVec<'_> {
             else {
                 return;
             };
-            // Row j's share of every later entry: elementwise, so lane count does not matter.
+            // One pass over the row: its share of every later entry, and entry j's own dot
+            // product (two SIMD accumulators hide the add latency).
             let (q_head, q_tail) = S::as_simd_f64s(q_row);
+            let (k_head, k_tail) = S::as_simd_f64s(k_rest);
             let (o_head, o_tail) = S::as_mut_simd_f64s(o_rest);
             let kv = simd.splat_f64s(k_j);
-            for (o, q) in o_head.iter_mut().zip(q_head) {
-                *o = simd.add_f64s(*o, simd.mul_f64s(kv, *q));
-            }
-            for (o, q) in o_tail.iter_mut().zip(q_tail) {
-                *o += k_j * q;
-            }
-            // Entry j's own row, in SIMD partial sums (the row is in L1 now).
-            let (k_head, k_tail) = S::as_simd_f64s(k_rest);
-            // Two accumulators hide the add latency.
             let mut acc = [simd.splat_f64s(0.0); 2];
             let mut q_pairs = q_head.chunks_exact(2);
             let mut k_pairs = k_head.chunks_exact(2);
-            for (q, kk) in (&mut q_pairs).zip(&mut k_pairs) {
+            let mut o_pairs = o_head.chunks_exact_mut(2);
+            for ((q, kk), o) in (&mut q_pairs).zip(&mut k_pairs).zip(&mut o_pairs) {
+                o[0] = simd.add_f64s(o[0], simd.mul_f64s(kv, q[0]));
+                o[1] = simd.add_f64s(o[1], simd.mul_f64s(kv, q[1]));
                 acc[0] = simd.add_f64s(acc[0], simd.mul_f64s(q[0], kk[0]));
                 acc[1] = simd.add_f64s(acc[1], simd.mul_f64s(q[1], kk[1]));
             }
-            for (q, kk) in q_pairs.remainder().iter().zip(k_pairs.remainder()) {
+            for ((q, kk), o) in q_pairs
+                .remainder()
+                .iter()
+                .zip(k_pairs.remainder())
+                .zip(o_pairs.into_remainder())
+            {
+                *o = simd.add_f64s(*o, simd.mul_f64s(kv, *q));
                 acc[0] = simd.add_f64s(acc[0], simd.mul_f64s(*q, *kk));
             }
             let mut dot = simd.reduce_sum_f64s(simd.add_f64s(acc[0], acc[1]));
-            for (q, kk) in q_tail.iter().zip(k_tail) {
+            for ((q, kk), o) in q_tail.iter().zip(k_tail).zip(o_tail) {
+                *o += k_j * q;
                 dot += q * kk;
             }
             *o_j += k_j * q_jj + dot;
