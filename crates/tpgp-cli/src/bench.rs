@@ -1,4 +1,4 @@
-//! `tpgp bench`: read throughput of a large log, and (slot) the real-time step.
+//! `tpgp bench`: read throughput of a large log, and the real-time step (`bench_step.rs`).
 
 use std::collections::BTreeMap;
 use std::io::BufWriter;
@@ -7,6 +7,8 @@ use std::time::Instant;
 
 use anyhow::Context;
 use clap::{Args, Subcommand, ValueEnum};
+
+use crate::bench_step::BenchStepArgs;
 use serde_json::json;
 use tpgp_core::Pose;
 use tpgp_core::mcap::{
@@ -57,25 +59,11 @@ pub struct BenchReadArgs {
     pub keep: Option<PathBuf>,
 }
 
-/// Arguments of `tpgp bench step` (implemented in `bench_step.rs`).
-#[derive(Debug, Args)]
-pub struct BenchStepArgs {
-    /// Model to step (default: one trained on a synthetic set).
-    #[arg(value_name = "MODEL")]
-    pub model: Option<PathBuf>,
-    /// Timed calls.
-    #[arg(long, default_value_t = 100_000)]
-    pub calls: usize,
-    /// Print JSON.
-    #[arg(long)]
-    pub json: bool,
-}
-
 /// Run a benchmark.
 pub fn run(which: &BenchCommand) -> anyhow::Result<()> {
     match which {
         BenchCommand::Read(a) => read(a),
-        BenchCommand::Step(_) => anyhow::bail!("bench step is not built into this binary yet"),
+        BenchCommand::Step(a) => crate::bench_step::run(a),
     }
 }
 

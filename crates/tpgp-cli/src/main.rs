@@ -3,7 +3,9 @@
 //!
 //! Exit codes: 0 success, 1 runtime error (bad file, failed training, ...), 2 usage error.
 
+mod alloc_counter;
 mod bench;
+mod bench_step;
 mod eval;
 mod frame_spec;
 mod inspect;

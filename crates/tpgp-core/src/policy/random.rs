@@ -142,6 +142,7 @@ pub fn random_model(
             weights,
             var_matrix,
             bound_per_point: 0.0,
+            jitter: 1e-6,
         };
         local_policies.push(LocalPolicy { gp, inputs });
     }
