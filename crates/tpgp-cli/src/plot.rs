@@ -345,8 +345,8 @@ fn default_title(scene: &Scene) -> String {
 
 /// Run `tpgp plot`.
 pub fn run(args: &PlotArgs) -> anyhow::Result<()> {
-    let format = Format::from_path(&args.output)?;
     crate::train::check_output(&args.output)?;
+    let format = Format::from_path(&args.output)?;
     if !(args.settle_tolerance.is_finite() && args.settle_tolerance >= 0.0) {
         usage!("--settle-tolerance must be >= 0, got {}", args.settle_tolerance);
     }
