@@ -356,7 +356,10 @@ pub fn run(args: &PlotArgs) -> anyhow::Result<()> {
         Scene::Relevance { .. } => (900, 500),
         _ => (900, 900),
     });
-    let title = args.title.clone().unwrap_or_else(|| default_title(&scene));
+    let title = args.title.clone().unwrap_or_else(|| {
+        let t = default_title(&scene);
+        if model.dim == 3 && args.kind != Kind::Relevance { t + " (x-y, top view)" } else { t }
+    });
     let bytes = render(&scene, &title, format, size)?;
     write_atomic(&args.output, &bytes)
         .with_context(|| format!("{}: cannot write", args.output.display()))?;
