@@ -863,6 +863,10 @@ struct SymMatVec<'a> {
     out: &'a mut [f64],
 }
 
+/// Rows of the packed triangle handled together: each load and store of `out` then carries
+/// this many rows' contributions, which is what limits the plain one-row loop.
+const ROW_BLOCK: usize = 4;
+
 impl WithSimd for SymMatVec<'_> {
     type Output = ();
 
@@ -870,47 +874,74 @@ impl WithSimd for SymMatVec<'_> {
     fn with_simd<S: Simd>(self, simd: S) {
         let SymMatVec { upper, k, out } = self;
         let m = k.len().min(out.len());
+        let (k, out) = (&k[..m], &mut out[..m]);
         out.fill(0.0);
         let mut rows = upper;
-        for j in 0..m {
-            let (row, rest) = rows.split_at(m - j);
+        let mut j = 0;
+        while j + ROW_BLOCK <= m {
+            // Packed rows j..j+B; row j+b starts at column j+b.
+            let mut block: [&[f64]; ROW_BLOCK] = [&[]; ROW_BLOCK];
+            for (b, slot) in block.iter_mut().enumerate() {
+                let (row, rest) = rows.split_at((m - j - b).min(rows.len()));
+                *slot = row;
+                rows = rest;
+            }
+            // The B x B corner, row by row, so each out[j+b] has every earlier row's share
+            // before its own dot product is added.
+            let mut dots = [0.0; ROW_BLOCK];
+            for b in 0..ROW_BLOCK {
+                let kb = k[j + b];
+                for b2 in b + 1..ROW_BLOCK {
+                    let q = block[b][b2 - b];
+                    out[j + b2] += kb * q;
+                    dots[b] += q * k[j + b2];
+                }
+            }
+            // Columns j+B.. are shared by all B rows: one load and store of out per SIMD
+            // vector for B rows, rows added in order.
+            let start = j + ROW_BLOCK;
+            let cols = m - start;
+            let q: [&[f64]; ROW_BLOCK] =
+                core::array::from_fn(|b| &block[b][ROW_BLOCK - b..][..cols]);
+            let kv: [S::f64s; ROW_BLOCK] = core::array::from_fn(|b| simd.splat_f64s(k[j + b]));
+            let (k_head, k_tail) = S::as_simd_f64s(&k[start..]);
+            let (o_head, o_tail) = S::as_mut_simd_f64s(&mut out[start..]);
+            let q_simd: [(&[S::f64s], &[f64]); ROW_BLOCK] =
+                core::array::from_fn(|b| S::as_simd_f64s(q[b]));
+            let mut acc = [simd.splat_f64s(0.0); ROW_BLOCK];
+            for (c, (o, kk)) in o_head.iter_mut().zip(k_head).enumerate() {
+                let mut v = *o;
+                for b in 0..ROW_BLOCK {
+                    let qb = q_simd[b].0[c];
+                    v = simd.add_f64s(v, simd.mul_f64s(kv[b], qb));
+                    acc[b] = simd.add_f64s(acc[b], simd.mul_f64s(qb, *kk));
+                }
+                *o = v;
+            }
+            for (c, (o, kk)) in o_tail.iter_mut().zip(k_tail).enumerate() {
+                for b in 0..ROW_BLOCK {
+                    let qb = q_simd[b].1[c];
+                    *o += k[j + b] * qb;
+                    dots[b] += qb * kk;
+                }
+            }
+            for b in 0..ROW_BLOCK {
+                out[j + b] += k[j + b] * block[b][0] + (dots[b] + simd.reduce_sum_f64s(acc[b]));
+            }
+            j += ROW_BLOCK;
+        }
+        // The last m mod B rows one at a time (short: at most B - 1 entries each).
+        while j < m {
+            let (row, rest) = rows.split_at((m - j).min(rows.len()));
             rows = rest;
-            let (Some((&q_jj, q_row)), Some((&k_j, k_rest)), Some((o_j, o_rest))) =
-                (row.split_first(), k[j..].split_first(), out[j..m].split_first_mut())
-            else {
-                return;
-            };
-            // One pass over the row: its share of every later entry, and entry j's own dot
-            // product (two SIMD accumulators hide the add latency).
-            let (q_head, q_tail) = S::as_simd_f64s(q_row);
-            let (k_head, k_tail) = S::as_simd_f64s(k_rest);
-            let (o_head, o_tail) = S::as_mut_simd_f64s(o_rest);
-            let kv = simd.splat_f64s(k_j);
-            let mut acc = [simd.splat_f64s(0.0); 2];
-            let mut q_pairs = q_head.chunks_exact(2);
-            let mut k_pairs = k_head.chunks_exact(2);
-            let mut o_pairs = o_head.chunks_exact_mut(2);
-            for ((q, kk), o) in (&mut q_pairs).zip(&mut k_pairs).zip(&mut o_pairs) {
-                o[0] = simd.add_f64s(o[0], simd.mul_f64s(kv, q[0]));
-                o[1] = simd.add_f64s(o[1], simd.mul_f64s(kv, q[1]));
-                acc[0] = simd.add_f64s(acc[0], simd.mul_f64s(q[0], kk[0]));
-                acc[1] = simd.add_f64s(acc[1], simd.mul_f64s(q[1], kk[1]));
+            let k_j = k[j];
+            let mut dot = 0.0;
+            for (t, q) in row.iter().enumerate().skip(1) {
+                out[j + t] += k_j * q;
+                dot += q * k[j + t];
             }
-            for ((q, kk), o) in q_pairs
-                .remainder()
-                .iter()
-                .zip(k_pairs.remainder())
-                .zip(o_pairs.into_remainder())
-            {
-                *o = simd.add_f64s(*o, simd.mul_f64s(kv, *q));
-                acc[0] = simd.add_f64s(acc[0], simd.mul_f64s(*q, *kk));
-            }
-            let mut dot = simd.reduce_sum_f64s(simd.add_f64s(acc[0], acc[1]));
-            for ((q, kk), o) in q_tail.iter().zip(k_tail).zip(o_tail) {
-                *o += k_j * q;
-                dot += q * kk;
-            }
-            *o_j += k_j * q_jj + dot;
+            out[j] += k_j * row.first().copied().unwrap_or(0.0) + dot;
+            j += 1;
         }
     }
 }
