@@ -147,7 +147,9 @@ fn assert_close(what: &str, a: f64, b: f64) {
 
 #[test]
 fn step_matches_reference() {
-    for (dim, frames, inducing, n) in [(2, 2, 40, 1500), (3, 3, 61, 2500), (2, 1, 30, 500), (3, 2, 3, 300)] {
+    for (dim, frames, inducing, n) in
+        [(2, 2, 40, 1500), (3, 3, 61, 2500), (2, 1, 30, 500), (3, 2, 3, 300)]
+    {
         let model = random_model(dim, frames, inducing, n, 21);
         let policy = Policy::new(&model).unwrap();
         let mut ws = policy.workspace();
