@@ -261,6 +261,20 @@ fn invalid_input_is_an_error_and_the_workspace_still_works() {
     let msg = policy.step(&mut ws, &nan_pos, &mut out).unwrap_err().to_string();
     assert!(msg.contains("position[1]") && msg.contains("NaN"), "{msg}");
 
+    let mut idx = [0; 3];
+    assert!(matches!(
+        policy.nearest_training_points(&mut ws, 2, &[0.0; 4], &mut idx),
+        Err(StepError::NoSuchFrame { frame: 2, frames: 2 })
+    ));
+    assert!(matches!(
+        policy.nearest_training_points(&mut ws, 0, &[0.0; 3], &mut idx),
+        Err(StepError::InputLength { expected: 4, got: 3 })
+    ));
+    assert!(matches!(
+        policy.nearest_training_points(&mut ws, 0, &[0.0, f64::NAN, 0.0, 0.0], &mut idx),
+        Err(StepError::NonFinitePosition { axis: 1, .. })
+    ));
+
     policy.step(&mut ws, &good, &mut out).unwrap();
     assert_eq!(out, expected);
 }

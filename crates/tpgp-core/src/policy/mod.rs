@@ -221,6 +221,22 @@ pub enum StepError {
         /// Sizes this policy needs.
         expected: (usize, usize, usize),
     },
+    /// A frame index past the model's frames.
+    #[error("frame index {frame} is out of range; the model has {frames} frames")]
+    NoSuchFrame {
+        /// The index given.
+        frame: usize,
+        /// Frames of the model.
+        frames: usize,
+    },
+    /// A local GP input of the wrong length.
+    #[error("a local input has {got} values; expected {expected} (frame-local position, phi)")]
+    InputLength {
+        /// dim + 1.
+        expected: usize,
+        /// Values given.
+        got: usize,
+    },
     /// Finite input produced a non-finite result (input far outside any sensible range).
     #[error("the step produced a non-finite {what} ({value}); is the input in range?")]
     NonFiniteResult {
@@ -751,10 +767,10 @@ impl Policy {
             return Err(StepError::Mismatch { what: "workspace", got, expected });
         }
         let Some(fp) = self.frames.get(frame) else {
-            return Err(StepError::WrongFrameCount { expected: self.frames.len(), got: frame });
+            return Err(StepError::NoSuchFrame { frame, frames: self.frames.len() });
         };
         if x.len() != self.dim + 1 {
-            return Err(StepError::NonFiniteResult { what: "input length", value: x.len() as f64 });
+            return Err(StepError::InputLength { expected: self.dim + 1, got: x.len() });
         }
         let mut xs = [0.0; MAX_INPUT];
         for (axis, ((s, v), l)) in xs.iter_mut().zip(x).zip(&fp.lengthscales).enumerate() {
