@@ -147,7 +147,9 @@ fn assert_close(what: &str, a: f64, b: f64) {
 
 #[test]
 fn step_matches_reference() {
-    for (dim, frames, inducing, n) in [(2, 2, 40, 1500), (3, 3, 60, 2500), (2, 1, 30, 500)] {
+    for (dim, frames, inducing, n) in
+        [(2, 2, 40, 1500), (3, 3, 61, 2500), (2, 1, 30, 500), (3, 2, 3, 300)]
+    {
         let model = random_model(dim, frames, inducing, n, 21);
         let policy = Policy::new(&model).unwrap();
         let mut ws = policy.workspace();
@@ -258,6 +260,20 @@ fn invalid_input_is_an_error_and_the_workspace_still_works() {
     assert!(matches!(policy.step(&mut other_ws, &good, &mut out), Err(StepError::Mismatch { .. })));
     let msg = policy.step(&mut ws, &nan_pos, &mut out).unwrap_err().to_string();
     assert!(msg.contains("position[1]") && msg.contains("NaN"), "{msg}");
+
+    let mut idx = [0; 3];
+    assert!(matches!(
+        policy.nearest_training_points(&mut ws, 2, &[0.0; 4], &mut idx),
+        Err(StepError::NoSuchFrame { frame: 2, frames: 2 })
+    ));
+    assert!(matches!(
+        policy.nearest_training_points(&mut ws, 0, &[0.0; 3], &mut idx),
+        Err(StepError::InputLength { expected: 4, got: 3 })
+    ));
+    assert!(matches!(
+        policy.nearest_training_points(&mut ws, 0, &[0.0, f64::NAN, 0.0, 0.0], &mut idx),
+        Err(StepError::NonFinitePosition { axis: 1, .. })
+    ));
 
     policy.step(&mut ws, &good, &mut out).unwrap();
     assert_eq!(out, expected);
