@@ -143,10 +143,23 @@ fn train_rollout_eval_on_shipped_data() {
     assert!((0.0..=1.0).contains(&rate));
     // Pictures.
     let svg = dir.path().join("relevance.svg");
-    ok(dir.path(), &["plot", "relevance", s(model), "-o", s(&svg)]);
+    ok(dir.path(), &["plot", s(model), "--relevance", "-o", s(&svg)]);
     assert!(std::fs::read_to_string(&svg).unwrap().contains("<svg"));
     let png = dir.path().join("rollout.png");
-    ok(dir.path(), &["plot", "rollout", s(model), "--frames-from", &demo, "-o", s(&png)]);
+    ok(
+        dir.path(),
+        &[
+            "plot",
+            s(model),
+            "--demos",
+            &demo,
+            &data("two_frame/test/demo_001.mcap"),
+            "--rollout-on",
+            &demo,
+            "-o",
+            s(&png),
+        ],
+    );
     assert_eq!(&std::fs::read(&png).unwrap()[..4], b"\x89PNG");
     let demos_png = dir.path().join("demos.png");
     ok(
@@ -154,7 +167,8 @@ fn train_rollout_eval_on_shipped_data() {
         &["plot", "demos", &data("two_frame/train"), "--model", s(model), "-o", s(&demos_png)],
     );
     assert!(demos_png.is_file());
-    fails(dir.path(), 2, &["plot", "relevance", s(model), "-o", "r.gif"]);
+    fails(dir.path(), 2, &["plot", s(model), "--relevance", "-o", "r.gif"]);
+    fails(dir.path(), 2, &["plot", s(model), "-o", "r.png"]);
 
     let table = ok(dir.path(), &["eval", s(model), &data("two_frame/test/demo_000.mcap")]);
     assert!(table.contains("d_frame1") && table.contains("mean"), "{table}");

@@ -73,10 +73,7 @@ enum Command {
     /// Write a synthetic task's train/ and test/ sets as ROS 2 MCAP files.
     Synth(synth::SynthArgs),
     /// PNG or SVG pictures: demonstrations, rollouts, relevance weights.
-    Plot {
-        #[command(subcommand)]
-        which: plot::PlotCommand,
-    },
+    Plot(plot::PlotArgs),
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
@@ -92,7 +89,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Eval(a) => eval::run(&a, quiet),
         Command::Inspect(a) => inspect::run(&a),
         Command::Synth(a) => synth::run(&a, quiet),
-        Command::Plot { which } => plot::run(&which),
+        Command::Plot(a) => plot::run(&a),
         Command::Bench { which } => bench::run(&which),
     }
 }

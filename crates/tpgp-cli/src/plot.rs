@@ -7,7 +7,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use clap::{Args, Subcommand};
+use clap::Args;
 use nalgebra::Vector3;
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -21,67 +21,39 @@ use crate::frame_spec::{FrameSpec, parse_frame, parse_start};
 use crate::rollout::{frames_from_specs, load_model, read_for_model, rollout_options};
 use crate::{ReadArgs, usage};
 
-/// What to draw.
-#[derive(Debug, Subcommand)]
-pub enum PlotCommand {
-    /// Demonstrations with their alignment points; coloured by relevance with --model.
-    Demos(PlotDemosArgs),
-    /// A rollout coloured by relevance, with its frames (and the recording it starts from).
-    Rollout(PlotRolloutArgs),
-    /// The model's relevance weights over progress phi (paper Fig. 7).
-    Relevance(PlotRelevanceArgs),
-}
-
-/// Arguments of `tpgp plot demos`.
+/// Arguments of `tpgp plot`.
+///
+/// A map (x-y plane) of demonstrations and rollouts coloured by relevance, or with
+/// `--relevance` the relevance weights over phi.
 #[derive(Debug, Args)]
-pub struct PlotDemosArgs {
-    /// Recordings (.mcap files, rosbag2 directories or folders).
-    #[arg(required = true, value_name = "INPUT")]
-    pub inputs: Vec<PathBuf>,
-    /// Colour samples by this model's relevance weights at their aligned phi.
-    #[arg(long, value_name = "MODEL")]
-    pub model: Option<PathBuf>,
-    /// Training configuration whose alignment settings to use (JSON).
+pub struct PlotArgs {
+    /// Model file written by `tpgp train`.
+    #[arg(value_name = "MODEL")]
+    pub model: PathBuf,
+    /// Demonstrations to draw, coloured by relevance at their aligned phi, with alignment
+    /// points (x) when there are at least two.
+    #[arg(long, num_args = 1.., value_name = "INPUT")]
+    pub demos: Vec<PathBuf>,
+    /// Roll out for each of these recordings' frames and start (the recording drawn in grey).
+    #[arg(long = "rollout-on", num_args = 1.., value_name = "DEMO")]
+    pub rollout_on: Vec<PathBuf>,
+    /// Roll out for these frames (NAME=x,y,yaw or NAME=x,y,z,qx,qy,qz,qw), with --start.
+    #[arg(long = "frame", value_name = "NAME=POSE", value_parser = parse_frame)]
+    pub frames: Vec<FrameSpec>,
+    /// Start of the --frame rollout, x,y or x,y,z.
+    #[arg(long, value_parser = parse_start, allow_hyphen_values = true)]
+    pub start: Option<Vector3<f64>>,
+    /// Step cap of the rollouts.
+    #[arg(long, value_name = "N")]
+    pub max_steps: Option<usize>,
+    /// Draw the relevance weights over phi (paper Fig. 7) instead of a map.
+    #[arg(long, conflicts_with_all = ["demos", "rollout_on", "frames"])]
+    pub relevance: bool,
+    /// Training configuration whose alignment settings to use for --demos (JSON).
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
     #[command(flatten)]
     pub read: ReadArgs,
-    /// Output picture (.png or .svg).
-    #[arg(short, long, value_name = "OUT")]
-    pub output: PathBuf,
-}
-
-/// Arguments of `tpgp plot rollout`.
-#[derive(Debug, Args)]
-pub struct PlotRolloutArgs {
-    /// Model file.
-    #[arg(value_name = "MODEL")]
-    pub model: PathBuf,
-    /// Take frames and start from this recording (drawn in grey).
-    #[arg(long, value_name = "DEMO", conflicts_with = "frames")]
-    pub frames_from: Option<PathBuf>,
-    /// A task frame: NAME=x,y,yaw or NAME=x,y,z,qx,qy,qz,qw.
-    #[arg(long = "frame", value_name = "NAME=POSE", value_parser = parse_frame)]
-    pub frames: Vec<FrameSpec>,
-    /// Start position x,y or x,y,z.
-    #[arg(long, value_parser = parse_start, allow_hyphen_values = true)]
-    pub start: Option<Vector3<f64>>,
-    /// Step cap.
-    #[arg(long, value_name = "N")]
-    pub max_steps: Option<usize>,
-    #[command(flatten)]
-    pub read: ReadArgs,
-    /// Output picture (.png or .svg).
-    #[arg(short, long, value_name = "OUT")]
-    pub output: PathBuf,
-}
-
-/// Arguments of `tpgp plot relevance`.
-#[derive(Debug, Args)]
-pub struct PlotRelevanceArgs {
-    /// Model file.
-    #[arg(value_name = "MODEL")]
-    pub model: PathBuf,
     /// Output picture (.png or .svg).
     #[arg(short, long, value_name = "OUT")]
     pub output: PathBuf,
@@ -139,7 +111,9 @@ type Points = Vec<(f64, f64)>;
 struct Scene {
     title: String,
     /// Paths: points and a colour per point.
-    paths: Vec<(Points, Vec<RGBColor>)>,
+    /// Paths: points, a colour per point, and a line width (demonstrations thin, rollouts
+    /// thick).
+    paths: Vec<(Points, Vec<RGBColor>, u32)>,
     /// Marked points (alignment points): position and colour.
     marks: Vec<((f64, f64), RGBColor)>,
     /// Frames: name, pose, colour.
@@ -161,7 +135,7 @@ impl Scene {
         let pts = self
             .paths
             .iter()
-            .flat_map(|(p, _)| p.iter().copied())
+            .flat_map(|(p, _, _)| p.iter().copied())
             .chain(self.marks.iter().map(|m| m.0))
             .chain(self.frames.iter().map(|f| (f.1.translation.x, f.1.translation.y)))
             .filter(|(x, y)| x.is_finite() && y.is_finite());
@@ -198,10 +172,10 @@ impl Scene {
         let (xl, yl) =
             if self.curves.is_empty() { ("x", "y") } else { ("phi", "relevance weight") };
         chart.configure_mesh().x_desc(xl).y_desc(yl).draw().map_err(err)?;
-        for (pts, colours) in &self.paths {
+        for (pts, colours, width) in &self.paths {
             for (w, c) in pts.windows(2).zip(colours) {
                 chart
-                    .draw_series(LineSeries::new(w.iter().copied(), c.stroke_width(2)))
+                    .draw_series(LineSeries::new(w.iter().copied(), c.stroke_width(*width)))
                     .map_err(err)?;
             }
         }
@@ -289,42 +263,35 @@ fn add_frames(scene: &mut Scene, names: &[String], frames: &[Pose]) {
     }
 }
 
-fn demos(args: &PlotDemosArgs) -> anyhow::Result<()> {
-    kind(&args.output)?;
-    let model = args.model.as_deref().map(load_model).transpose()?;
+fn add_demos(scene: &mut Scene, model: &Model, args: &PlotArgs) -> anyhow::Result<()> {
     let options = ReadOptions {
         pose_topic: args.read.pose_topic.clone(),
-        frames: model.as_ref().map(|m| m.frame_names.clone()),
-        dim: model.as_ref().map(|m| m.dim),
+        frames: Some(model.frame_names.clone()),
+        dim: Some(model.dim),
     };
-    let recordings = read_demonstrations(&args.inputs, &options)?;
+    let recordings = read_demonstrations(&args.demos, &options)?;
     let demos: Vec<_> = recordings.iter().map(|r| r.demo.clone()).collect();
     let config = match &args.config {
         Some(p) => crate::train::load_config(p)?,
         None => tpgp_core::train::TrainConfig::default(),
     };
+    // Alignment needs two demonstrations; a single one is drawn in grey.
     let alignment = if demos.len() >= 2 { align(&demos, &config.align).ok() } else { None };
-    let title = match &model {
-        Some(_) => "demonstrations coloured by relevance, x = alignment point",
-        None => "demonstrations, x = alignment point",
-    };
-    let mut scene = Scene::new(title);
-    let frames_n = recordings.first().map_or(0, |r| r.frame_names.len());
-    let mut weights = vec![0.0; frames_n];
+    let mut weights = vec![0.0; model.frame_names.len()];
     for (d, demo) in demos.iter().enumerate() {
-        let pts: Vec<(f64, f64)> = demo.positions().iter().map(xy).collect();
-        let colours: Vec<RGBColor> = match (&model, &alignment) {
-            (Some(m), Some(a)) => demo
+        let pts: Points = demo.positions().iter().map(xy).collect();
+        let colours: Vec<RGBColor> = match &alignment {
+            Some(a) => demo
                 .times()
                 .iter()
                 .map(|t| {
-                    m.classifier.weights(a.warps[d].phi_at(*t), &mut weights);
+                    model.classifier.weights(a.warps[d].phi_at(*t), &mut weights);
                     blend(&weights)
                 })
                 .collect(),
-            _ => vec![GREY; pts.len()],
+            None => vec![GREY; pts.len()],
         };
-        scene.paths.push((pts, colours));
+        scene.paths.push((pts, colours, 1));
         if let Some(a) = &alignment {
             let (t0, t1) = (demo.times()[0], demo.times()[demo.len() - 1]);
             for (k, idx) in a.points[d].iter().enumerate() {
@@ -335,52 +302,31 @@ fn demos(args: &PlotDemosArgs) -> anyhow::Result<()> {
                 }
             }
         }
-        if let Some(r) = recordings.get(d) {
-            add_frames(&mut scene, &r.frame_names, r.demo.frames());
-        }
+        add_frames(scene, &model.frame_names, demo.frames());
     }
-    scene.save(&args.output)?;
-    println!("{} demonstrations -> {}", demos.len(), args.output.display());
     Ok(())
 }
 
-fn rollout_plot(args: &PlotRolloutArgs) -> anyhow::Result<()> {
-    kind(&args.output)?;
-    let model = load_model(&args.model)?;
-    let mut scene = Scene::new("rollout coloured by relevance");
-    let (frames, recorded_start) = match &args.frames_from {
-        Some(demo) => {
-            let r = read_for_model(demo, &model, args.read.pose_topic.clone())?;
-            let pts: Vec<(f64, f64)> = r.demo.positions().iter().map(xy).collect();
-            let n = pts.len();
-            scene.paths.push((pts, vec![GREY; n]));
-            (r.demo.frames().to_vec(), r.demo.positions().first().copied())
-        }
-        None if args.frames.is_empty() => {
-            usage!("give --frames-from DEMO or --frame NAME=POSE for each model frame")
-        }
-        None => (frames_from_specs(&model, &args.frames)?, None),
-    };
-    let Some(start) = args.start.or(recorded_start) else {
-        usage!("give the start position with --start x,y[,z]")
-    };
-    let traj = rollout(&model, &start, &frames, &rollout_options(args.max_steps, None, 0.0))
+fn add_rollout(
+    scene: &mut Scene,
+    model: &Model,
+    frames: &[Pose],
+    start: &Vector3<f64>,
+    max_steps: Option<usize>,
+) -> anyhow::Result<()> {
+    let traj = rollout(model, start, frames, &rollout_options(max_steps, None, 0.0))
         .context("rollout failed")?;
-    let pts: Vec<(f64, f64)> = traj.positions.iter().map(xy).collect();
+    let pts: Points = traj.positions.iter().map(xy).collect();
     let colours: Vec<RGBColor> = traj.alpha.iter().map(|a| blend(a)).collect();
-    scene.paths.push((pts, colours));
-    add_frames(&mut scene, &model.frame_names, &frames);
-    scene.save(&args.output)?;
-    println!("{} steps -> {}", traj.positions.len().saturating_sub(1), args.output.display());
+    scene.paths.push((pts, colours, 3));
+    add_frames(scene, &model.frame_names, frames);
     Ok(())
 }
 
-fn relevance(args: &PlotRelevanceArgs) -> anyhow::Result<()> {
-    kind(&args.output)?;
-    let model: Model = load_model(&args.model)?;
+fn relevance_scene(model: &Model) -> Scene {
     let n = 201;
     let mut w = vec![0.0; model.frame_names.len()];
-    let mut curves: Vec<Vec<(f64, f64)>> = vec![Vec::with_capacity(n); w.len()];
+    let mut curves: Vec<Points> = vec![Vec::with_capacity(n); w.len()];
     for i in 0..n {
         let phi = i as f64 / (n - 1) as f64;
         model.classifier.weights(phi, &mut w);
@@ -392,16 +338,52 @@ fn relevance(args: &PlotRelevanceArgs) -> anyhow::Result<()> {
     for (k, (name, c)) in model.frame_names.iter().zip(curves).enumerate() {
         scene.curves.push((name.clone(), c, frame_colour(k)));
     }
-    scene.save(&args.output)?;
-    println!("relevance of {} frames -> {}", model.frame_names.len(), args.output.display());
-    Ok(())
+    scene
 }
 
 /// Run `tpgp plot`.
-pub fn run(which: &PlotCommand) -> anyhow::Result<()> {
-    match which {
-        PlotCommand::Demos(a) => demos(a),
-        PlotCommand::Rollout(a) => rollout_plot(a),
-        PlotCommand::Relevance(a) => relevance(a),
+pub fn run(args: &PlotArgs) -> anyhow::Result<()> {
+    kind(&args.output)?;
+    let model = load_model(&args.model)?;
+    if args.relevance {
+        relevance_scene(&model).save(&args.output)?;
+        println!("relevance of {} frames -> {}", model.frame_names.len(), args.output.display());
+        return Ok(());
     }
+    if args.demos.is_empty() && args.rollout_on.is_empty() && args.frames.is_empty() {
+        usage!(
+            "nothing to draw: give --demos, --rollout-on, --frame (with --start) or --relevance"
+        );
+    }
+    let mut scene = Scene::new(
+        "coloured by relevance: demonstrations thin, rollouts thick, x = alignment point",
+    );
+    if !args.demos.is_empty() {
+        add_demos(&mut scene, &model, args)?;
+    }
+    let mut rollouts = 0;
+    for demo in &args.rollout_on {
+        let r = read_for_model(demo, &model, args.read.pose_topic.clone())?;
+        if !args.demos.contains(demo) {
+            let pts: Points = r.demo.positions().iter().map(xy).collect();
+            let n = pts.len();
+            scene.paths.insert(0, (pts, vec![GREY; n], 1));
+        }
+        let start = r.demo.positions().first().copied().unwrap_or_else(Vector3::zeros);
+        add_rollout(&mut scene, &model, r.demo.frames(), &start, args.max_steps)?;
+        rollouts += 1;
+    }
+    if !args.frames.is_empty() {
+        let frames = frames_from_specs(&model, &args.frames)?;
+        let Some(start) = args.start else { usage!("--frame rollouts need --start x,y[,z]") };
+        add_rollout(&mut scene, &model, &frames, &start, args.max_steps)?;
+        rollouts += 1;
+    }
+    scene.save(&args.output)?;
+    println!(
+        "{} demonstrations, {rollouts} rollouts -> {}",
+        args.demos.len(),
+        args.output.display()
+    );
+    Ok(())
 }
