@@ -162,10 +162,7 @@ fn train_rollout_eval_on_shipped_data() {
     );
     assert_eq!(&std::fs::read(&png).unwrap()[..4], b"\x89PNG");
     let demos_png = dir.path().join("demos.png");
-    ok(
-        dir.path(),
-        &["plot", "demos", &data("two_frame/train"), "--model", s(model), "-o", s(&demos_png)],
-    );
+    ok(dir.path(), &["plot", s(model), "--demos", &data("two_frame/train"), "-o", s(&demos_png)]);
     assert!(demos_png.is_file());
     fails(dir.path(), 2, &["plot", s(model), "--relevance", "-o", "r.gif"]);
     fails(dir.path(), 2, &["plot", s(model), "-o", "r.png"]);
