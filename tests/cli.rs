@@ -421,3 +421,36 @@ fn usage_errors_exit_2() {
     let help = tpgp(dir.path(), &["--help"]);
     assert!(help.status.success());
 }
+
+#[test]
+fn bench_read_runs_on_a_small_log() {
+    let dir = tempfile::tempdir().unwrap();
+    let keep = dir.path().join("logs");
+    let out = ok(
+        dir.path(),
+        &[
+            "bench",
+            "read",
+            "--seconds",
+            "1",
+            "--extra-mb",
+            "1",
+            "--repeat",
+            "1",
+            "--json",
+            "--keep",
+            s(&keep),
+        ],
+    );
+    let doc: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let results = doc["results"].as_array().unwrap();
+    assert_eq!(results.len(), 3);
+    for r in results {
+        assert_eq!(r["trajectory_samples"], 1000);
+        assert!(r["read_mb_per_s"].as_f64().unwrap() > 0.0);
+    }
+    // The logs are ordinary recordings: 1000 poses, 1000 IMU messages, ~10 images, 1 transform.
+    let r =
+        read_demonstration(&keep.join("bench_unchunked.mcap"), &ReadOptions::default()).unwrap();
+    assert_eq!(r.frame_names, ["frame1", "frame2"]);
+}
