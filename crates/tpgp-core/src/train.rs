@@ -123,7 +123,7 @@ pub enum TrainError {
 /// What happened during training, for summaries and benchmarks.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct TrainReport {
-    /// Wall time per stage, in order: ("alignment", s), ("local policy <frame>", s), ...
+    /// Wall time per stage, in order: ("alignment", s), ("local policy `frame`", s), ...
     pub stages: Vec<(String, f64)>,
     /// Number of demonstrations.
     pub demos: usize,
