@@ -1,0 +1,348 @@
+//! `tpgp.Model`, `tpgp.Rollout`, `tpgp.TrainConfig`, `tpgp.train` and `tpgp.load`.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use numpy::{PyArray1, PyArray2};
+use pyo3::exceptions::{PyTypeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use tpgp_core::demo::Demonstration;
+use tpgp_core::model::Model;
+use tpgp_core::rollout::{RolloutOptions, Trajectory, rollout};
+use tpgp_core::train::{TrainConfig, train};
+
+use crate::convert;
+use crate::demo::PyDemonstration;
+use crate::errors::{IntoPyResult, tpgp_error};
+use crate::json;
+use crate::policy::PyPolicy;
+
+/// Training settings of :func:`train`; every field has a default.
+///
+/// ``TrainConfig(**fields)`` overrides the named fields (nested settings as dicts); an unknown
+/// field is a ``TypeError`` that lists the known ones. :meth:`to_dict` shows every field with
+/// its value; fields also read as attributes (``config.seed``).
+#[pyclass(module = "tpgp", name = "TrainConfig", frozen)]
+pub struct PyTrainConfig {
+    pub config: TrainConfig,
+}
+
+fn config_with(py: Python<'_>, base: &TrainConfig, fields: Option<&Bound<'_, PyDict>>) -> PyResult<TrainConfig> {
+    let Some(fields) = fields else { return Ok(base.clone()) };
+    let overlay = json::to_value(fields.as_any(), "config")?;
+    json::with_fields(base, overlay).map_err(|msg| {
+        if msg.starts_with("unknown field") {
+            PyTypeError::new_err(format!("config: {msg}"))
+        } else {
+            tpgp_error(py, format!("config: {msg}"))
+        }
+    })
+}
+
+#[pymethods]
+impl PyTrainConfig {
+    #[new]
+    #[pyo3(signature = (**fields))]
+    fn new(py: Python<'_>, fields: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+        Ok(Self { config: config_with(py, &TrainConfig::default(), fields)? })
+    }
+
+    /// A copy with the given fields replaced.
+    #[pyo3(signature = (**fields))]
+    fn replace(&self, py: Python<'_>, fields: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+        Ok(Self { config: config_with(py, &self.config, fields)? })
+    }
+
+    /// Every field and its value, as plain Python objects.
+    fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let value = serde_json::to_value(&self.config).map_err(|e| tpgp_error(py, e.to_string()))?;
+        json::to_py(py, &value)
+    }
+
+    fn __getattr__<'py>(&self, py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyAny>> {
+        let value = serde_json::to_value(&self.config).map_err(|e| tpgp_error(py, e.to_string()))?;
+        match value.get(name) {
+            Some(v) => json::to_py(py, v),
+            None => Err(pyo3::exceptions::PyAttributeError::new_err(format!(
+                "TrainConfig has no field {name:?}"
+            ))),
+        }
+    }
+
+    fn __eq__(&self, other: &Bound<'_, PyAny>) -> bool {
+        other.cast::<PyTrainConfig>().is_ok_and(|o| {
+            serde_json::to_value(&o.get().config).ok() == serde_json::to_value(&self.config).ok()
+        })
+    }
+
+    fn __repr__(&self) -> String {
+        let text = serde_json::to_string(&self.config).unwrap_or_default();
+        format!("TrainConfig({text})")
+    }
+}
+
+/// Demonstrations from Python, with their frames put into one order (the first one's).
+fn collect_demos(py: Python<'_>, demos: &Bound<'_, PyAny>) -> PyResult<(Vec<Demonstration>, Vec<String>)> {
+    let mut out = Vec::new();
+    let mut names: Option<Vec<String>> = None;
+    for (i, item) in demos.try_iter().map_err(|_| {
+        PyTypeError::new_err("demos: expected a sequence of tpgp.Demonstration")
+    })?.enumerate() {
+        let item = item?;
+        let demo = item.cast::<PyDemonstration>().map_err(|_| {
+            let got = item.get_type().name().map(|n| n.to_string()).unwrap_or_default();
+            PyTypeError::new_err(format!("demos[{i}]: expected a tpgp.Demonstration, got {got}"))
+        })?;
+        let demo = demo.get();
+        match &names {
+            None => {
+                names = Some(demo.frame_names.clone());
+                out.push(demo.demo.clone());
+            }
+            Some(first) if *first == demo.frame_names => out.push(demo.demo.clone()),
+            Some(first) => {
+                let frames = convert::order_by_name(&demo.frame_names, demo.demo.frames().to_vec(), first)
+                    .map_err(|msg| PyValueError::new_err(format!("demos[{i}]: {msg} (as in demos[0])")))?;
+                out.push(reframed(py, &demo.demo, frames)?);
+            }
+        }
+    }
+    Ok((out, names.unwrap_or_default()))
+}
+
+fn reframed(py: Python<'_>, d: &Demonstration, frames: Vec<tpgp_core::geometry::Pose>) -> PyResult<Demonstration> {
+    let mut demo = Demonstration::new(d.dim(), d.times().to_vec(), d.positions().to_vec(), frames).or_raise(py)?;
+    if let Some(o) = d.orientations() {
+        demo = demo.with_orientations(o.to_vec()).or_raise(py)?;
+    }
+    if let Some(g) = d.gripper() {
+        demo = demo.with_gripper(g.to_vec()).or_raise(py)?;
+    }
+    Ok(demo)
+}
+
+/// Train a TPGP model from demonstrations (paper Fig. 2: alignment, local GPs, relevance).
+///
+/// Parameters
+/// ----------
+/// demos : sequence of Demonstration
+///     All with the same dimension and frames. Frames are matched by name; the first
+///     demonstration's frame order becomes the model's.
+/// config : TrainConfig or dict, optional
+///     Training settings; a dict holds the same fields as :class:`TrainConfig`.
+/// seed : int, default 0
+///     Seed of every random choice; the same inputs and seed give the same model.
+///
+/// Returns
+/// -------
+/// Model
+///
+/// The GIL is released while training.
+#[pyfunction]
+#[pyo3(name = "train", signature = (demos, config=None, seed=0))]
+pub fn py_train(py: Python<'_>, demos: &Bound<'_, PyAny>, config: Option<&Bound<'_, PyAny>>, seed: u64) -> PyResult<PyModel> {
+    let (demos, names) = collect_demos(py, demos)?;
+    let mut config = match config {
+        None => TrainConfig::default(),
+        Some(c) if c.is_none() => TrainConfig::default(),
+        Some(c) => match c.cast::<PyTrainConfig>() {
+            Ok(tc) => tc.get().config.clone(),
+            Err(_) => {
+                let dict = c.cast::<PyDict>().map_err(|_| {
+                    PyTypeError::new_err("config: expected a tpgp.TrainConfig or a dict of its fields")
+                })?;
+                config_with(py, &TrainConfig::default(), Some(dict))?
+            }
+        },
+    };
+    config.seed = seed;
+    let (model, _report) = py.detach(|| train(&demos, &names, &config)).or_raise(py)?;
+    Ok(PyModel { model: Arc::new(model) })
+}
+
+/// Load a model file written by :meth:`Model.save` or by ``tpgp train``.
+///
+/// Raises TpgpFileNotFoundError (a FileNotFoundError) when the file does not exist,
+/// TpgpIOError (an OSError) when it cannot be read, and TpgpError for a corrupt, truncated or
+/// newer-version file.
+#[pyfunction]
+#[pyo3(name = "load")]
+pub fn py_load(py: Python<'_>, path: PathBuf) -> PyResult<PyModel> {
+    let model = py.detach(|| Model::load(&path)).or_raise(py)?;
+    Ok(PyModel { model: Arc::new(model) })
+}
+
+/// A trained TPGP model: the local policies, the relevance classifier and the rollout gains.
+///
+/// Get one from :func:`train` or :func:`load`. The file format is the CLI's, so models move
+/// freely between ``tpgp`` and Python.
+#[pyclass(module = "tpgp", name = "Model", frozen)]
+pub struct PyModel {
+    pub model: Arc<Model>,
+}
+
+#[pymethods]
+impl PyModel {
+    /// Load a model file (same as :func:`tpgp.load`).
+    #[staticmethod]
+    fn load(py: Python<'_>, path: PathBuf) -> PyResult<PyModel> {
+        py_load(py, path)
+    }
+
+    /// Write the model to ``path`` in the CLI's versioned format.
+    fn save(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
+        let model = Arc::clone(&self.model);
+        py.detach(move || model.save(&path)).or_raise(py)
+    }
+
+    /// Spatial dimension (2 or 3).
+    #[getter]
+    fn dim(&self) -> usize {
+        self.model.dim
+    }
+
+    /// Names of the task frames, in the order poses are given as a sequence.
+    #[getter]
+    fn frame_names(&self) -> Vec<String> {
+        self.model.frame_names.clone()
+    }
+
+    /// Default step cap of :meth:`rollout`.
+    #[getter]
+    fn max_steps(&self) -> usize {
+        self.model.max_steps
+    }
+
+    /// Number of training samples behind the local policies.
+    #[getter]
+    fn train_points(&self) -> usize {
+        self.model.train_points()
+    }
+
+    /// Generate a trajectory (paper eq. 19): start at ``start`` with phi = 0 and step with
+    /// fixed ``frames`` until phi >= 1 or ``max_steps`` steps.
+    ///
+    /// Parameters
+    /// ----------
+    /// start : array_like, shape (dim,)
+    /// frames : dict[str, array_like] or array_like, shape (m, 3) or (m, 7)
+    ///     The frame poses: a dict naming exactly the model's frames, or one pose per frame
+    ///     in ``frame_names`` order.
+    /// max_steps : int, optional
+    ///     Step cap; default the model's ``max_steps``.
+    ///
+    /// Returns
+    /// -------
+    /// Rollout
+    ///
+    /// The GIL is released while rolling out.
+    #[pyo3(signature = (start, frames, max_steps=None))]
+    fn rollout(
+        &self,
+        py: Python<'_>,
+        start: &Bound<'_, PyAny>,
+        frames: &Bound<'_, PyAny>,
+        max_steps: Option<usize>,
+    ) -> PyResult<PyRollout> {
+        let dim = self.model.dim;
+        let start = convert::point(start, "start", dim)?;
+        let frames = convert::model_frames(py, frames, "frames", dim, &self.model.frame_names)?;
+        let options = RolloutOptions { max_steps, ..RolloutOptions::default() };
+        let model = Arc::clone(&self.model);
+        let traj = py.detach(move || rollout(&model, &start, &frames, &options)).or_raise(py)?;
+        PyRollout::new(py, dim, &self.model.frame_names, &traj)
+    }
+
+    /// A :class:`Policy` for stepping this model in a control loop.
+    fn policy(&self, py: Python<'_>) -> PyResult<PyPolicy> {
+        PyPolicy::new(py, Arc::clone(&self.model))
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Model(dim={}, frames={:?}, train_points={})",
+            self.model.dim,
+            self.model.frame_names,
+            self.model.train_points()
+        )
+    }
+}
+
+/// A generated trajectory: one row per step.
+#[pyclass(module = "tpgp", name = "Rollout", frozen)]
+pub struct PyRollout {
+    positions: Py<PyArray2<f64>>,
+    phi: Py<PyArray1<f64>>,
+    alpha: Py<PyArray2<f64>>,
+    variance: Py<PyArray2<f64>>,
+    gripper: Option<Py<PyArray1<f64>>>,
+    orientations: Option<Py<PyArray2<f64>>>,
+    frame_names: Vec<String>,
+    steps: usize,
+}
+
+impl PyRollout {
+    fn new(py: Python<'_>, dim: usize, frame_names: &[String], t: &Trajectory) -> PyResult<Self> {
+        let m = frame_names.len();
+        Ok(Self {
+            positions: convert::points_out(py, dim, &t.positions)?.unbind(),
+            phi: PyArray1::from_slice(py, &t.phi).unbind(),
+            alpha: convert::rows_out(py, m, &t.alpha)?.unbind(),
+            variance: convert::rows_out(py, m, &t.variance)?.unbind(),
+            gripper: t.gripper.as_ref().map(|g| PyArray1::from_slice(py, g).unbind()),
+            orientations: t
+                .orientations
+                .as_ref()
+                .map(|q| convert::quaternions_out(py, q).map(Bound::unbind))
+                .transpose()?,
+            frame_names: frame_names.to_vec(),
+            steps: t.positions.len(),
+        })
+    }
+}
+
+#[pymethods]
+impl PyRollout {
+    /// World-frame positions, shape (S, dim).
+    #[getter]
+    fn positions(&self, py: Python<'_>) -> Py<PyArray2<f64>> {
+        self.positions.clone_ref(py)
+    }
+    /// Progress phi per step, shape (S,).
+    #[getter]
+    fn phi(&self, py: Python<'_>) -> Py<PyArray1<f64>> {
+        self.phi.clone_ref(py)
+    }
+    /// Relevance of each frame per step, shape (S, m).
+    #[getter]
+    fn alpha(&self, py: Python<'_>) -> Py<PyArray2<f64>> {
+        self.alpha.clone_ref(py)
+    }
+    /// Predictive variance of each frame's local policy per step, shape (S, m).
+    #[getter]
+    fn variance(&self, py: Python<'_>) -> Py<PyArray2<f64>> {
+        self.variance.clone_ref(py)
+    }
+    /// Gripper value per step, shape (S,), when the model has a gripper channel.
+    #[getter]
+    fn gripper(&self, py: Python<'_>) -> Option<Py<PyArray1<f64>>> {
+        self.gripper.as_ref().map(|g| g.clone_ref(py))
+    }
+    /// Orientation ``[qx, qy, qz, qw]`` per step, shape (S, 4), when the model has them.
+    #[getter]
+    fn orientations(&self, py: Python<'_>) -> Option<Py<PyArray2<f64>>> {
+        self.orientations.as_ref().map(|q| q.clone_ref(py))
+    }
+    /// Names of the frames, the columns of ``alpha`` and ``variance``.
+    #[getter]
+    fn frame_names(&self) -> Vec<String> {
+        self.frame_names.clone()
+    }
+    fn __len__(&self) -> usize {
+        self.steps
+    }
+    fn __repr__(&self) -> String {
+        format!("Rollout(steps={}, frames={:?})", self.steps, self.frame_names)
+    }
+}

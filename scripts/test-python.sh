@@ -1,0 +1,41 @@
+#!/usr/bin/env bash
+# Build the tpgp wheel the way a user installs it (`pip install ./crates/tpgp-py`, maturin via
+# the pyproject's build-system) into a FRESH virtual environment, then run the pytest suite in
+# tests/python/. Needs Rust, Python >= 3.11 with pip, and PyPI.
+#
+# Environment:
+#   PYTHON           interpreter for the venv (default: python3)
+#   TPGP_VENV        where the venv goes (default: target/py-venv; removed first)
+#   TPGP_SKIP_CLI=1  do not build the `tpgp` CLI (the CLI<->Python parity tests then skip)
+#   extra arguments are passed to pytest (e.g. -k rollout -x)
+set -euo pipefail
+
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$root"
+
+python="${PYTHON:-python3}"
+venv="${TPGP_VENV:-$root/target/py-venv}"
+# Share the workspace's build directory so the core and its dependencies compile once for
+# the wheel, the CLI and `cargo test`.
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$root/target}"
+
+echo "== fresh venv at $venv"
+rm -rf "$venv"
+"$python" -m venv "$venv"
+vpy="$venv/bin/python"
+"$vpy" -m pip install --quiet numpy pytest
+
+echo "== pip install ./crates/tpgp-py (release build via maturin)"
+"$vpy" -m pip install --verbose ./crates/tpgp-py 2>&1 | grep -E "Compiling tpgp|Finished|Built wheel|Successfully|error|warning: unused" || true
+"$vpy" -c "import tpgp, sys; print('installed tpgp', tpgp.__version__, 'from', tpgp.__file__)" \
+    || { echo "tpgp did not install" >&2; exit 1; }
+
+if [[ "${TPGP_SKIP_CLI:-0}" != 1 ]]; then
+    echo "== cargo build --release -p tpgp-cli (for the CLI <-> Python parity tests)"
+    cargo build --release -p tpgp-cli
+    export TPGP_BIN="${TPGP_BIN:-$CARGO_TARGET_DIR/release/tpgp}"
+fi
+
+echo "== pytest tests/python"
+# Run from the repository root: no `tpgp` directory there shadows the installed package.
+exec "$vpy" -m pytest -p no:cacheprovider tests/python "$@"
