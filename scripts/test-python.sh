@@ -6,7 +6,8 @@
 # Environment:
 #   PYTHON           interpreter for the venv (default: python3)
 #   TPGP_VENV        where the venv goes (default: target/py-venv; removed first)
-#   TPGP_SKIP_CLI=1  do not build the `tpgp` CLI (the CLI<->Python parity tests then skip)
+#   TPGP_BIN         the `tpgp` CLI to compare with (default: build target/debug/tpgp)
+#   TPGP_SKIP_CLI=1  do not build the CLI (the CLI <-> Python parity tests then skip)
 #   extra arguments are passed to pytest (e.g. -k rollout -x)
 set -euo pipefail
 
@@ -30,10 +31,11 @@ echo "== pip install ./crates/tpgp-py (release build via maturin)"
 "$vpy" -c "import tpgp, sys; print('installed tpgp', tpgp.__version__, 'from', tpgp.__file__)" \
     || { echo "tpgp did not install" >&2; exit 1; }
 
-if [[ "${TPGP_SKIP_CLI:-0}" != 1 ]]; then
-    echo "== cargo build --release -p tpgp-cli (for the CLI <-> Python parity tests)"
-    cargo build --release -p tpgp-cli
-    export TPGP_BIN="${TPGP_BIN:-$CARGO_TARGET_DIR/release/tpgp}"
+if [[ "${TPGP_SKIP_CLI:-0}" != 1 && -z "${TPGP_BIN:-}" ]]; then
+    # The dev profile: `cargo test --workspace` builds the same binary, so CI pays once.
+    echo "== cargo build -p tpgp-cli (for the CLI <-> Python parity tests)"
+    cargo build -p tpgp-cli
+    export TPGP_BIN="$CARGO_TARGET_DIR/debug/tpgp"
 fi
 
 echo "== pytest tests/python"

@@ -160,11 +160,12 @@ pub fn frames(py: Python<'_>, obj: &Bound<'_, PyAny>, name: &str, dim: usize) ->
         let mut poses = Vec::with_capacity(dict.len());
         let mut names = Vec::with_capacity(dict.len());
         for (key, value) in dict.iter() {
+            let shown = key.repr().map(|r| r.to_string()).unwrap_or_default();
             let key: String = key.extract().map_err(|_| {
                 let got = key.get_type().name().map(|n| n.to_string()).unwrap_or_default();
                 type_error(name, "frame names (str) as dict keys", &format!("a key of type {got}"))
             })?;
-            poses.push(pose(py, &value, &format!("{name}[{key:?}]"), dim)?);
+            poses.push(pose(py, &value, &format!("{name}[{shown}]"), dim)?);
             names.push(key);
         }
         return Ok(Frames { poses, names: Some(names) });
@@ -204,7 +205,7 @@ pub fn model_frames(
                 let (len, _) = pose_layout(dim);
                 return Err(value_error(
                     name,
-                    &format!("an ({}, {len}) array: one pose per frame {model_names:?}", model_names.len()),
+                    &format!("an ({}, {len}) array: one pose per frame of {}", model_names.len(), py_list(model_names)),
                     &format!("{} poses", given.poses.len()),
                 ));
             }
@@ -215,16 +216,27 @@ pub fn model_frames(
     }
 }
 
+/// `'name'`, as Python prints a str.
+pub fn py_str(s: &str) -> String {
+    format!("'{}'", s.replace('\\', "\\\\").replace('\'', "\\'"))
+}
+
+/// `['a', 'b']`, as Python prints a list of str.
+pub fn py_list<S: AsRef<str>>(items: &[S]) -> String {
+    let parts: Vec<String> = items.iter().map(|s| py_str(s.as_ref())).collect();
+    format!("[{}]", parts.join(", "))
+}
+
 /// Reorder `poses` (named `names`) into the order of `wanted`; the two name sets must agree.
 pub fn order_by_name(names: &[String], poses: Vec<Pose>, wanted: &[String]) -> Result<Vec<Pose>, String> {
     if let Some(unknown) = names.iter().find(|n| !wanted.contains(n)) {
-        return Err(format!("unknown frame name {unknown:?}; the frames are {wanted:?}"));
+        return Err(format!("unknown frame name {}; the frames are {}", py_str(unknown), py_list(wanted)));
     }
     if let Some(missing) = wanted.iter().find(|n| !names.contains(n)) {
-        return Err(format!("missing frame {missing:?}; the frames are {wanted:?}"));
+        return Err(format!("missing frame {}; the frames are {}", py_str(missing), py_list(wanted)));
     }
     if names.len() != wanted.len() {
-        return Err(format!("duplicate frame names in {names:?}"));
+        return Err(format!("duplicate frame names in {}", py_list(names)));
     }
     wanted
         .iter()
@@ -233,7 +245,7 @@ pub fn order_by_name(names: &[String], poses: Vec<Pose>, wanted: &[String]) -> R
                 .iter()
                 .position(|n| n == w)
                 .and_then(|i| poses.get(i).copied())
-                .ok_or_else(|| format!("missing frame {w:?}"))
+                .ok_or_else(|| format!("missing frame {}", py_str(w)))
         })
         .collect()
 }

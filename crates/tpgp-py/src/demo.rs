@@ -84,7 +84,10 @@ impl PyDemonstration {
             (None, None) => (0..given.poses.len()).map(default_frame_name).collect(),
         };
         if let Some(dup) = names.iter().enumerate().find(|(i, n)| names[..*i].contains(n)) {
-            return Err(PyValueError::new_err(format!("frames: duplicate frame name {:?}", dup.1)));
+            return Err(PyValueError::new_err(format!(
+                "frames: duplicate frame name {}",
+                convert::py_str(dup.1)
+            )));
         }
         let times = match times {
             Some(t) => convert::vector(t, "times", Some(n))?,
@@ -166,10 +169,10 @@ impl PyDemonstration {
 
     fn __repr__(&self) -> String {
         format!(
-            "Demonstration(dim={}, samples={}, frames={:?}{}{})",
+            "Demonstration(dim={}, samples={}, frames={}{}{})",
             self.demo.dim(),
             self.demo.len(),
-            self.frame_names,
+            convert::py_list(&self.frame_names),
             if self.demo.orientations().is_some() { ", orientations" } else { "" },
             if self.demo.gripper().is_some() { ", gripper" } else { "" },
         )

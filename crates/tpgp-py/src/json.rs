@@ -42,7 +42,8 @@ fn merge(base: &mut Value, overlay: Value, path: &str) -> Result<(), String> {
                     Some(slot) => merge(slot, value, &here)?,
                     None => {
                         let known: Vec<&String> = base.keys().collect();
-                        return Err(format!("unknown field {here:?}; the fields are {known:?}"));
+                        let known = crate::convert::py_list(&known);
+                        return Err(format!("unknown field {}; the fields are {known}", crate::convert::py_str(&here)));
                     }
                 }
             }
