@@ -39,7 +39,7 @@ def test_any_contiguity_and_dtype_conversion(demo_arrays):
     np.testing.assert_array_equal(d.positions, ints.astype(float))
     # Frames as a sequence in frame order, and as an (m, 3) array.
     seq = tpgp.Demonstration(positions, [frames["pick"], frames["place"]])
-    assert seq.frame_names == ["frame0", "frame1"]
+    assert seq.frame_names == ["frame1", "frame2"]
     arr = tpgp.Demonstration(positions, np.array([frames["pick"], frames["place"]]), frame_names=["a", "b"])
     assert arr.frame_names == ["a", "b"]
     np.testing.assert_allclose(arr.frame_poses, ref.frame_poses)

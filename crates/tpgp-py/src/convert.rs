@@ -286,11 +286,6 @@ pub fn points_out<'py>(py: Python<'py>, dim: usize, pts: &[Vector3<f64>]) -> PyR
     matrix(py, dim, data)
 }
 
-/// Output: a point as `(dim,)`.
-pub fn point_out<'py>(py: Python<'py>, dim: usize, p: &Vector3<f64>) -> Bound<'py, PyArray1<f64>> {
-    PyArray1::from_iter(py, p.iter().take(dim).copied())
-}
-
 /// Output: equal-length rows as `(rows, cols)`.
 pub fn rows_out<'py>(py: Python<'py>, cols: usize, rows: &[Vec<f64>]) -> PyResult<Bound<'py, PyArray2<f64>>> {
     if let Some((i, r)) = rows.iter().enumerate().find(|(_, r)| r.len() != cols) {

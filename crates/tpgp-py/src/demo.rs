@@ -9,9 +9,10 @@ use tpgp_core::demo::Demonstration;
 use crate::convert;
 use crate::errors::IntoPyResult;
 
-/// Name given to frame `k` when frames come as a sequence without names.
+/// Name given to frame `k` (from 0) when frames come as a sequence without names: `frame1`,
+/// `frame2`, ... as the synthetic tasks name them.
 pub fn default_frame_name(k: usize) -> String {
-    format!("frame{k}")
+    format!("frame{}", k + 1)
 }
 
 /// One demonstration of a skill: positions over time and the pose of every task frame.
@@ -31,7 +32,7 @@ pub fn default_frame_name(k: usize) -> String {
 /// gripper : array_like, shape (T,), optional
 ///     Gripper value per sample (e.g. 0 open, 1 closed).
 /// frame_names : sequence of str, optional
-///     Names for frames given as a sequence; default ``frame0, frame1, ...``.
+///     Names for frames given as a sequence; default ``frame1, frame2, ...``.
 ///
 /// Raises
 /// ------

@@ -9,10 +9,18 @@ use pyo3::prelude::*;
 mod convert;
 mod demo;
 mod errors;
+mod metrics;
+mod synth;
 
 #[pymodule]
 fn _tpgp(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_class::<demo::PyDemonstration>()?;
+    m.add_class::<synth::PyTaskSet>()?;
+    m.add_function(wrap_pyfunction!(synth::synth, m)?)?;
+    m.add_function(wrap_pyfunction!(metrics::frechet, m)?)?;
+    m.add_function(wrap_pyfunction!(metrics::goal_distances, m)?)?;
+    m.add_function(wrap_pyfunction!(metrics::success, m)?)?;
+    m.add_function(wrap_pyfunction!(metrics::mann_whitney_u, m)?)?;
     Ok(())
 }

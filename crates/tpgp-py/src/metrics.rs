@@ -56,3 +56,22 @@ pub fn success(py: Python<'_>, positions: &Bound<'_, PyAny>, frames: &Bound<'_, 
     }
     Ok(tpgp_core::metrics::ordered_success(&positions, &goals, tol))
 }
+
+/// Mann-Whitney U test of sample ``a`` against ``b`` (as scipy's ``mannwhitneyu``).
+///
+/// Returns a dict with ``u`` (the U statistic of ``a``), ``p_less`` (alternative: ``a`` is
+/// stochastically smaller; use it to claim model A's errors are lower), ``p_greater``,
+/// ``p_two_sided`` and ``exact`` (exact null distribution or normal approximation).
+#[pyfunction]
+pub fn mann_whitney_u<'py>(py: Python<'py>, a: &Bound<'py, PyAny>, b: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyDict>> {
+    let a = convert::vector(a, "a", None)?;
+    let b = convert::vector(b, "b", None)?;
+    let r = tpgp_core::metrics::mann_whitney_u(&a, &b);
+    let out = PyDict::new(py);
+    out.set_item("u", r.u)?;
+    out.set_item("p_less", r.p_less)?;
+    out.set_item("p_greater", r.p_greater)?;
+    out.set_item("p_two_sided", r.p_two_sided)?;
+    out.set_item("exact", r.exact)?;
+    Ok(out)
+}

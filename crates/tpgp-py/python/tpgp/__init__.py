@@ -7,18 +7,33 @@ and reads and writes the same model files as the ``tpgp`` command-line tool.
 
 Arrays go in as anything numpy can read (float64 of any memory layout is used as is, integer
 and float32 data are converted) and come out as fresh float64 arrays. Poses are ``[x, y, yaw]``
-in 2D and ``[x, y, z, qx, qy, qz, qw]`` in 3D.
+in 2D and ``[x, y, z, qx, qy, qz, qw]`` in 3D. Frames are given as a dict ``name -> pose`` or
+as one pose per frame in the model's ``frame_names`` order.
+
+Example
+-------
+>>> import tpgp
+>>> tasks = tpgp.synth("two_frame", n_train=10, n_test=5, seed=1)
+>>> model = tpgp.train(tasks.train, seed=0)                       # doctest: +SKIP
+>>> test = tasks.test[0]
+>>> r = model.rollout(test.positions[0], test.frames)              # doctest: +SKIP
+>>> tpgp.metrics.success(r.positions, tasks.world_goals(test.frames), tasks.tolerance)  # doctest: +SKIP
+True
 """
 
 from __future__ import annotations
 
+from . import metrics
 from ._errors import TpgpError, TpgpFileNotFoundError, TpgpIOError
-from ._tpgp import Demonstration, __version__
+from ._tpgp import Demonstration, TaskSet, __version__, synth
 
 __all__ = [
     "Demonstration",
+    "TaskSet",
     "TpgpError",
     "TpgpFileNotFoundError",
     "TpgpIOError",
     "__version__",
+    "metrics",
+    "synth",
 ]
