@@ -205,7 +205,7 @@ pub fn model_frames(
                 let (len, _) = pose_layout(dim);
                 return Err(value_error(
                     name,
-                    &format!("an ({}, {len}) array: one pose per frame of {}", model_names.len(), py_list(model_names)),
+                    &format!("a ({}, {len}) array: one pose per frame of {}", model_names.len(), py_list(model_names)),
                     &format!("{} poses", given.poses.len()),
                 ));
             }

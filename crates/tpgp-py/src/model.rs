@@ -261,9 +261,9 @@ impl PyModel {
 
     fn __repr__(&self) -> String {
         format!(
-            "Model(dim={}, frames={:?}, train_points={})",
+            "Model(dim={}, frames={}, train_points={})",
             self.model.dim,
-            self.model.frame_names,
+            convert::py_list(&self.model.frame_names),
             self.model.train_points()
         )
     }
@@ -343,6 +343,6 @@ impl PyRollout {
         self.steps
     }
     fn __repr__(&self) -> String {
-        format!("Rollout(steps={}, frames={:?})", self.steps, self.frame_names)
+        format!("Rollout(steps={}, frames={})", self.steps, convert::py_list(&self.frame_names))
     }
 }

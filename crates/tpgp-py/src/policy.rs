@@ -107,7 +107,12 @@ impl PyPolicy {
     }
 
     fn __repr__(&self) -> String {
-        format!("Policy(dim={}, frames={:?}, phi={})", self.model.dim, self.model.frame_names, self.phi)
+        format!(
+            "Policy(dim={}, frames={}, phi={})",
+            self.model.dim,
+            convert::py_list(&self.model.frame_names),
+            self.phi
+        )
     }
 }
 
