@@ -20,3 +20,27 @@ def two_frame_demo(start, pick, place, samples=60):
 @pytest.fixture
 def demo_arrays():
     return two_frame_demo([0.0, 0.0], [1.0, 0.5, 0.3], [2.0, -0.5, -0.2])
+
+
+# Small but real training settings, so the suite trains in seconds on a release wheel.
+FAST_CONFIG = {
+    "phi_grid": 50,
+    "align": {"samples": 50},
+    "gp": {"inducing": 20, "max_iter": 40},
+    "classifier": {"max_iter": 100},
+    "split": {"cross_fit": {"folds": 3}},
+}
+
+
+@pytest.fixture(scope="session")
+def two_frame_set():
+    import tpgp
+
+    return tpgp.synth("two_frame", n_train=5, n_test=3, seed=11)
+
+
+@pytest.fixture(scope="session")
+def trained(two_frame_set):
+    import tpgp
+
+    return tpgp.train(two_frame_set.train, config=FAST_CONFIG, seed=0)

@@ -35,6 +35,14 @@ pub fn to_py<'py>(py: Python<'py>, value: &Value) -> PyResult<Bound<'py, PyAny>>
 /// merged key by key). `path` names the place for messages.
 fn merge(base: &mut Value, overlay: Value, path: &str) -> Result<(), String> {
     match (base, overlay) {
+        // An enum (serde's external tagging: one key naming the variant) switched to another
+        // variant is replaced whole; serde then checks the variant name.
+        (slot @ Value::Object(_), Value::Object(overlay))
+            if slot.as_object().is_some_and(|b| b.len() == 1 && overlay.keys().all(|k| !b.contains_key(k))) =>
+        {
+            *slot = Value::Object(overlay);
+            Ok(())
+        }
         (Value::Object(base), Value::Object(overlay)) => {
             for (key, value) in overlay {
                 let here = if path.is_empty() { key.clone() } else { format!("{path}.{key}") };

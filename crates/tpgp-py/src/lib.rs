@@ -9,7 +9,9 @@ use pyo3::prelude::*;
 mod convert;
 mod demo;
 mod errors;
+mod json;
 mod metrics;
+mod model;
 mod synth;
 
 #[pymodule]
@@ -17,6 +19,11 @@ fn _tpgp(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_class::<demo::PyDemonstration>()?;
     m.add_class::<synth::PyTaskSet>()?;
+    m.add_class::<model::PyTrainConfig>()?;
+    m.add_class::<model::PyModel>()?;
+    m.add_class::<model::PyRollout>()?;
+    m.add_function(wrap_pyfunction!(model::py_train, m)?)?;
+    m.add_function(wrap_pyfunction!(model::py_load, m)?)?;
     m.add_function(wrap_pyfunction!(synth::synth, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::frechet, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::goal_distances, m)?)?;

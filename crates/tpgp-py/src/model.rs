@@ -9,14 +9,13 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use tpgp_core::demo::Demonstration;
 use tpgp_core::model::Model;
-use tpgp_core::rollout::{RolloutOptions, Trajectory, rollout};
-use tpgp_core::train::{TrainConfig, train};
+use tpgp_core::rollout::{RolloutOptions, Settle, Trajectory, rollout};
+use tpgp_core::train::{TrainConfig, TrainReport, train};
 
 use crate::convert;
 use crate::demo::PyDemonstration;
 use crate::errors::{IntoPyResult, tpgp_error};
 use crate::json;
-use crate::policy::PyPolicy;
 
 /// Training settings of :func:`train`; every field has a default.
 ///
@@ -65,7 +64,8 @@ impl PyTrainConfig {
         match value.get(name) {
             Some(v) => json::to_py(py, v),
             None => Err(pyo3::exceptions::PyAttributeError::new_err(format!(
-                "TrainConfig has no field {name:?}"
+                "TrainConfig has no field {}",
+                convert::py_str(name)
             ))),
         }
     }
@@ -131,8 +131,9 @@ fn reframed(py: Python<'_>, d: &Demonstration, frames: Vec<tpgp_core::geometry::
 ///     demonstration's frame order becomes the model's.
 /// config : TrainConfig or dict, optional
 ///     Training settings; a dict holds the same fields as :class:`TrainConfig`.
-/// seed : int, default 0
-///     Seed of every random choice; the same inputs and seed give the same model.
+/// seed : int, optional
+///     Seed of every random choice (overrides ``config.seed``, which defaults to 0); the same
+///     inputs and seed give the same model.
 ///
 /// Returns
 /// -------
@@ -140,8 +141,13 @@ fn reframed(py: Python<'_>, d: &Demonstration, frames: Vec<tpgp_core::geometry::
 ///
 /// The GIL is released while training.
 #[pyfunction]
-#[pyo3(name = "train", signature = (demos, config=None, seed=0))]
-pub fn py_train(py: Python<'_>, demos: &Bound<'_, PyAny>, config: Option<&Bound<'_, PyAny>>, seed: u64) -> PyResult<PyModel> {
+#[pyo3(name = "train", signature = (demos, config=None, seed=None))]
+pub fn py_train(
+    py: Python<'_>,
+    demos: &Bound<'_, PyAny>,
+    config: Option<&Bound<'_, PyAny>>,
+    seed: Option<u64>,
+) -> PyResult<PyModel> {
     let (demos, names) = collect_demos(py, demos)?;
     let mut config = match config {
         None => TrainConfig::default(),
@@ -156,9 +162,11 @@ pub fn py_train(py: Python<'_>, demos: &Bound<'_, PyAny>, config: Option<&Bound<
             }
         },
     };
-    config.seed = seed;
-    let (model, _report) = py.detach(|| train(&demos, &names, &config)).or_raise(py)?;
-    Ok(PyModel { model: Arc::new(model) })
+    if let Some(seed) = seed {
+        config.seed = seed;
+    }
+    let (model, report) = py.detach(|| train(&demos, &names, &config)).or_raise(py)?;
+    Ok(PyModel { model: Arc::new(model), report: Some(report) })
 }
 
 /// Load a model file written by :meth:`Model.save` or by ``tpgp train``.
@@ -170,7 +178,7 @@ pub fn py_train(py: Python<'_>, demos: &Bound<'_, PyAny>, config: Option<&Bound<
 #[pyo3(name = "load")]
 pub fn py_load(py: Python<'_>, path: PathBuf) -> PyResult<PyModel> {
     let model = py.detach(|| Model::load(&path)).or_raise(py)?;
-    Ok(PyModel { model: Arc::new(model) })
+    Ok(PyModel { model: Arc::new(model), report: None })
 }
 
 /// A trained TPGP model: the local policies, the relevance classifier and the rollout gains.
@@ -180,6 +188,7 @@ pub fn py_load(py: Python<'_>, path: PathBuf) -> PyResult<PyModel> {
 #[pyclass(module = "tpgp", name = "Model", frozen)]
 pub struct PyModel {
     pub model: Arc<Model>,
+    report: Option<TrainReport>,
 }
 
 #[pymethods]
@@ -214,6 +223,22 @@ impl PyModel {
         self.model.max_steps
     }
 
+    /// What happened in training (None for a loaded model): a dict with ``stages`` (list of
+    /// ``(stage, seconds)``), ``demos``, ``samples``, ``bound_per_frame`` (collapsed bound per
+    /// training point of each local GP) and ``unvisited_frames`` (frames no demonstration
+    /// visits).
+    #[getter]
+    fn train_report<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        let Some(r) = &self.report else { return Ok(None) };
+        let d = PyDict::new(py);
+        d.set_item("stages", r.stages.clone())?;
+        d.set_item("demos", r.demos)?;
+        d.set_item("samples", r.samples)?;
+        d.set_item("bound_per_frame", r.bound_per_frame.clone())?;
+        d.set_item("unvisited_frames", r.unvisited_frames.clone())?;
+        Ok(Some(d))
+    }
+
     /// Number of training samples behind the local policies.
     #[getter]
     fn train_points(&self) -> usize {
@@ -231,33 +256,48 @@ impl PyModel {
     ///     in ``frame_names`` order.
     /// max_steps : int, optional
     ///     Step cap; default the model's ``max_steps``.
+    /// settle : int, optional
+    ///     After phi reaches 1, keep stepping with phi held at 1 for at most this many steps,
+    ///     until a step is shorter than ``settle_tolerance`` (a rollout that arrives late then
+    ///     still converges). Default: no settle phase.
+    /// settle_tolerance : float, default 1e-3
+    ///     Step length (world units) that ends the settle phase.
     ///
     /// Returns
     /// -------
     /// Rollout
+    ///     Row ``i`` is the state before step ``i``: row 0 is the start, the last row where the
+    ///     rollout stopped.
     ///
     /// The GIL is released while rolling out.
-    #[pyo3(signature = (start, frames, max_steps=None))]
+    #[pyo3(signature = (start, frames, max_steps=None, settle=None, settle_tolerance=1e-3))]
     fn rollout(
         &self,
         py: Python<'_>,
         start: &Bound<'_, PyAny>,
         frames: &Bound<'_, PyAny>,
         max_steps: Option<usize>,
+        settle: Option<usize>,
+        settle_tolerance: f64,
     ) -> PyResult<PyRollout> {
         let dim = self.model.dim;
         let start = convert::point(start, "start", dim)?;
         let frames = convert::model_frames(py, frames, "frames", dim, &self.model.frame_names)?;
-        let options = RolloutOptions { max_steps, ..RolloutOptions::default() };
+        if !(settle_tolerance.is_finite() && settle_tolerance >= 0.0) {
+            return Err(crate::errors::value_error(
+                "settle_tolerance",
+                "a finite length >= 0",
+                &settle_tolerance.to_string(),
+            ));
+        }
+        let settle = settle.map(|max_steps| Settle { tolerance: settle_tolerance, max_steps });
+        let options = RolloutOptions { max_steps, settle };
         let model = Arc::clone(&self.model);
         let traj = py.detach(move || rollout(&model, &start, &frames, &options)).or_raise(py)?;
         PyRollout::new(py, dim, &self.model.frame_names, &traj)
     }
 
-    /// A :class:`Policy` for stepping this model in a control loop.
-    fn policy(&self, py: Python<'_>) -> PyResult<PyPolicy> {
-        PyPolicy::new(py, Arc::clone(&self.model))
-    }
+    // POLICY_METHOD
 
     fn __repr__(&self) -> String {
         format!(
@@ -269,7 +309,8 @@ impl PyModel {
     }
 }
 
-/// A generated trajectory: one row per step.
+/// A generated trajectory: row ``i`` is the state before step ``i`` (row 0 the start, the last
+/// row where the rollout stopped); ``alpha`` and ``variance`` are evaluated at each row.
 #[pyclass(module = "tpgp", name = "Rollout", frozen)]
 pub struct PyRollout {
     positions: Py<PyArray2<f64>>,
@@ -279,7 +320,7 @@ pub struct PyRollout {
     gripper: Option<Py<PyArray1<f64>>>,
     orientations: Option<Py<PyArray2<f64>>>,
     frame_names: Vec<String>,
-    steps: usize,
+    rows: usize,
 }
 
 impl PyRollout {
@@ -297,7 +338,7 @@ impl PyRollout {
                 .map(|q| convert::quaternions_out(py, q).map(Bound::unbind))
                 .transpose()?,
             frame_names: frame_names.to_vec(),
-            steps: t.positions.len(),
+            rows: t.positions.len(),
         })
     }
 }
@@ -339,10 +380,16 @@ impl PyRollout {
     fn frame_names(&self) -> Vec<String> {
         self.frame_names.clone()
     }
+    /// Number of steps taken (one less than the rows: the last row is where it stopped).
+    #[getter]
+    fn steps(&self) -> usize {
+        self.rows.saturating_sub(1)
+    }
+    /// Number of rows (states), ``steps + 1``.
     fn __len__(&self) -> usize {
-        self.steps
+        self.rows
     }
     fn __repr__(&self) -> String {
-        format!("Rollout(steps={}, frames={})", self.steps, convert::py_list(&self.frame_names))
+        format!("Rollout(steps={}, frames={})", self.steps(), convert::py_list(&self.frame_names))
     }
 }

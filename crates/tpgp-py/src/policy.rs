@@ -19,10 +19,10 @@ use crate::errors::IntoPyResult;
 /// make one policy per loop.
 #[pyclass(module = "tpgp", name = "Policy")]
 pub struct PyPolicy {
-    model: Arc<Model>,
-    policy: Policy,
-    workspace: Workspace,
-    output: StepOutput,
+    pub(crate) model: Arc<Model>,
+    pub(crate) policy: Policy,
+    pub(crate) workspace: Workspace,
+    pub(crate) output: StepOutput,
     phi: f64,
 }
 

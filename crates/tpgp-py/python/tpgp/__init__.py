@@ -25,15 +25,20 @@ from __future__ import annotations
 
 from . import metrics
 from ._errors import TpgpError, TpgpFileNotFoundError, TpgpIOError
-from ._tpgp import Demonstration, TaskSet, __version__, synth
+from ._tpgp import Demonstration, Model, Rollout, TaskSet, TrainConfig, __version__, load, synth, train
 
 __all__ = [
     "Demonstration",
+    "Model",
+    "Rollout",
     "TaskSet",
     "TpgpError",
     "TpgpFileNotFoundError",
     "TpgpIOError",
+    "TrainConfig",
     "__version__",
+    "load",
     "metrics",
     "synth",
+    "train",
 ]
