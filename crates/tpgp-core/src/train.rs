@@ -50,7 +50,7 @@ pub struct GainsConfig {
 
 impl Default for GainsConfig {
     fn default() -> Self {
-        Self { p_v: 1.0, p_phi: 2.0, k_corr: 10 }
+        Self { p_v: 2.0, p_phi: 10.0, k_corr: 10 }
     }
 }
 
@@ -85,7 +85,7 @@ impl Default for TrainConfig {
             seed: 0,
             align: AlignConfig::default(),
             phi_grid: 100,
-            gp: SparseGpConfig::default(),
+            gp: SparseGpConfig { inducing: 100, ..SparseGpConfig::default() },
             classifier: ClassifierConfig::default(),
             split: Split::CrossFit { folds: 5 },
             gains: GainsConfig::default(),
@@ -144,9 +144,9 @@ struct GridDemo {
 
 fn to_grid(demo: &Demonstration, alignment: &Alignment, index: usize, grid: usize) -> GridDemo {
     let warp = &alignment.warps[index];
-    let times: Vec<f64> =
-        (0..grid).map(|g| warp.time_at(g as f64 / (grid - 1) as f64)).collect();
-    let positions = times.iter().map(|&t| align::interpolate(demo.times(), demo.positions(), t)).collect();
+    let times: Vec<f64> = (0..grid).map(|g| warp.time_at(g as f64 / (grid - 1) as f64)).collect();
+    let positions =
+        times.iter().map(|&t| align::interpolate(demo.times(), demo.positions(), t)).collect();
     let nearest = |t: f64| -> usize {
         let ts = demo.times();
         let i = ts.partition_point(|&x| x < t).min(ts.len() - 1);
@@ -212,7 +212,8 @@ fn relevance_data(
     let mut x = vec![0.0; dim + 1];
     for (g, d) in grid.iter().zip(demos) {
         let n = g.positions.len();
-        let labels: Vec<Vector3<f64>> = (0..n - 1).map(|i| g.positions[i + 1] - g.positions[i]).collect();
+        let labels: Vec<Vector3<f64>> =
+            (0..n - 1).map(|i| g.positions[i + 1] - g.positions[i]).collect();
         let mut speeds: Vec<f64> = labels.iter().map(|l| l.norm()).collect();
         speeds.sort_by(f64::total_cmp);
         let median = speeds[speeds.len() / 2];
@@ -263,7 +264,10 @@ pub fn default_frame_names(n: usize) -> Vec<String> {
 
 fn check_config(c: &TrainConfig) -> Result<(), TrainError> {
     if c.phi_grid < 10 {
-        return Err(TrainError::Config(format!("phi_grid must be at least 10, got {}", c.phi_grid)));
+        return Err(TrainError::Config(format!(
+            "phi_grid must be at least 10, got {}",
+            c.phi_grid
+        )));
     }
     let g = &c.gains;
     for (name, v) in [("gains.p_v", g.p_v), ("gains.p_phi", g.p_phi)] {
@@ -284,7 +288,9 @@ fn check_config(c: &TrainConfig) -> Result<(), TrainError> {
         Split::CrossFit { folds } if folds < 2 => {
             Err(TrainError::Config(format!("split.cross_fit.folds must be >= 2, got {folds}")))
         }
-        Split::Disjoint { classifier_share } if !(classifier_share > 0.0 && classifier_share < 1.0) => {
+        Split::Disjoint { classifier_share }
+            if !(classifier_share > 0.0 && classifier_share < 1.0) =>
+        {
             Err(TrainError::Config(format!(
                 "split.disjoint.classifier_share must be in (0, 1), got {classifier_share}"
             )))
@@ -339,7 +345,8 @@ pub fn train(
             ((0..demos.len()).collect(), f)
         }
         Split::Disjoint { classifier_share } => {
-            let n_c = ((demos.len() as f64 * classifier_share).round() as usize).clamp(1, demos.len() - 1);
+            let n_c = ((demos.len() as f64 * classifier_share).round() as usize)
+                .clamp(1, demos.len() - 1);
             let held: Vec<usize> = order[..n_c].to_vec();
             let mut rest: Vec<usize> = order[n_c..].to_vec();
             rest.sort_unstable();
@@ -354,7 +361,10 @@ pub fn train(
     let mut local_policies = Vec::with_capacity(frames);
     for (m, name) in frame_names.iter().enumerate() {
         let data = local_data(dim, &pg, &pd, m);
-        let cfg = SparseGpConfig { seed: config.gp.seed ^ config.seed.wrapping_add(m as u64), ..config.gp.clone() };
+        let cfg = SparseGpConfig {
+            seed: config.gp.seed ^ config.seed.wrapping_add(m as u64),
+            ..config.gp.clone()
+        };
         let gp = SparseGp::fit(&data.x, &data.y, dim + 1, dim, &cfg)
             .map_err(|source| TrainError::LocalPolicy { frame: name.clone(), source })?;
         report.bound_per_frame.push(gp.bound_per_point);
@@ -368,7 +378,8 @@ pub fn train(
         let (fg, fd) = pick(fold);
         let gps: Vec<SparseGp> = match config.split {
             Split::CrossFit { .. } => {
-                let rest: Vec<usize> = policy_set.iter().copied().filter(|i| !fold.contains(i)).collect();
+                let rest: Vec<usize> =
+                    policy_set.iter().copied().filter(|i| !fold.contains(i)).collect();
                 let (rg, rd) = pick(&rest);
                 local_policies
                     .iter()
@@ -386,29 +397,14 @@ pub fn train(
         };
         relevance_data(dim, &gps, &fg, &fd, config.dwell_speed_share, &mut relevance);
     }
-    if std::env::var("TPGP_DEBUG").is_ok() {
-        let bins = 10;
-        for b in 0..bins {
-            let mut cnt = 0.0;
-            let mut cs = vec![0.0; frames];
-            let mut gs = vec![0.0; frames];
-            for i in 0..relevance.phi.len() {
-                let bi = ((relevance.phi[i] * bins as f64) as usize).min(bins - 1);
-                if bi != b || relevance.weight[i] == 0.0 { continue; }
-                cnt += 1.0;
-                for m in 0..frames { cs[m] += relevance.similarity[i*frames+m]; gs[m] += relevance.variance_sign[i*frames+m]; }
-            }
-            eprintln!("bin {b} n={cnt} cs={:?} g={:?}", cs.iter().map(|v| (v/cnt*100.0).round()/100.0).collect::<Vec<_>>(), gs.iter().map(|v| (v/cnt*100.0).round()/100.0).collect::<Vec<_>>());
-        }
-    }
     let classifier = Classifier::fit(&relevance, frames, &config.classifier)?;
     lap(&mut report, "classifier".into());
 
     let policy_grid: Vec<&GridDemo> = policy_set.iter().map(|&i| &grid[i]).collect();
     let auxiliary = Auxiliary {
-        gripper: demos[0]
-            .gripper()
-            .map(|_| policy_grid.iter().flat_map(|g| g.gripper.clone().unwrap_or_default()).collect()),
+        gripper: demos[0].gripper().map(|_| {
+            policy_grid.iter().flat_map(|g| g.gripper.clone().unwrap_or_default()).collect()
+        }),
         orientations: demos[0].orientations().map(|_| {
             policy_grid.iter().flat_map(|g| g.orientations.clone().unwrap_or_default()).collect()
         }),
