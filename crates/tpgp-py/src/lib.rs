@@ -9,6 +9,7 @@ use pyo3::prelude::*;
 mod convert;
 mod demo;
 mod errors;
+mod io;
 mod json;
 mod metrics;
 mod model;
@@ -24,6 +25,7 @@ fn _tpgp(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<model::PyRollout>()?;
     m.add_function(wrap_pyfunction!(model::py_train, m)?)?;
     m.add_function(wrap_pyfunction!(model::py_load, m)?)?;
+    m.add_function(wrap_pyfunction!(io::py_read_demonstrations, m)?)?;
     m.add_function(wrap_pyfunction!(synth::synth, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::frechet, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::goal_distances, m)?)?;

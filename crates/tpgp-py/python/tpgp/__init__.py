@@ -25,7 +25,7 @@ from __future__ import annotations
 
 from . import metrics
 from ._errors import TpgpError, TpgpFileNotFoundError, TpgpIOError
-from ._tpgp import Demonstration, Model, Rollout, TaskSet, TrainConfig, __version__, load, synth, train
+from ._tpgp import Demonstration, Model, Rollout, TaskSet, TrainConfig, __version__, load, read_demonstrations, synth, train
 
 __all__ = [
     "Demonstration",
@@ -39,6 +39,7 @@ __all__ = [
     "__version__",
     "load",
     "metrics",
+    "read_demonstrations",
     "synth",
     "train",
 ]
