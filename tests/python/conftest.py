@@ -44,3 +44,30 @@ def trained(two_frame_set):
     import tpgp
 
     return tpgp.train(two_frame_set.train, config=FAST_CONFIG, seed=0)
+
+
+def ticks_during(fn):
+    """How often the calling thread ran Python code while `fn` ran in another thread.
+
+    The worker notes the time just before and after `fn`; this thread spins recording
+    timestamps. If `fn` held the GIL throughout, no timestamp can fall strictly inside.
+    """
+    import threading
+    import time
+
+    span = {}
+    done = threading.Event()
+
+    def work():
+        span["enter"] = time.perf_counter_ns()
+        span["result"] = fn()
+        span["exit"] = time.perf_counter_ns()
+        done.set()
+
+    stamps = []
+    t = threading.Thread(target=work)
+    t.start()
+    while not done.is_set():
+        stamps.append(time.perf_counter_ns())
+    t.join()
+    return sum(span["enter"] < s < span["exit"] for s in stamps), span["result"]

@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import json
-import threading
 
 import numpy as np
 import pytest
-from conftest import FAST_CONFIG
+from conftest import FAST_CONFIG, ticks_during
 
 import tpgp
 
@@ -200,20 +199,8 @@ def test_load_errors(tmp_path, trained):
 
 def test_gil_released_during_training(two_frame_set):
     """Another Python thread keeps running while the core trains."""
-    done = threading.Event()
-    result = {}
-
-    def work():
-        result["model"] = tpgp.train(two_frame_set.train, config=FAST_CONFIG)
-        done.set()
-
-    ticks = 0
-    t = threading.Thread(target=work)
-    t.start()
-    while not done.is_set():
-        ticks += 1
-        done.wait(0.001)
-    t.join()
-    assert "model" in result
-    # With the GIL held for the whole training this loop could not run in between.
-    assert ticks > 10
+    # Long enough (~0.5 s) that the other thread gets scheduled even on a loaded machine.
+    config = dict(FAST_CONFIG, gp={"inducing": 40, "max_iter": 100})
+    ticks, model = ticks_during(lambda: tpgp.train(two_frame_set.train, config=config))
+    assert isinstance(model, tpgp.Model)
+    assert ticks > 0

@@ -3,10 +3,9 @@ derives from BaseException), and the GIL is released during rollouts."""
 
 from __future__ import annotations
 
-import threading
-
 import numpy as np
 import pytest
+from conftest import ticks_during
 
 import tpgp
 
@@ -75,18 +74,16 @@ def test_extreme_but_valid_values(trained):
 
 def test_gil_released_during_rollout(trained):
     frames = {"frame1": [1.0, 2.0, 0.0], "frame2": [3.0, -1.0, 0.5]}
-    done = threading.Event()
+    ticks, r = ticks_during(lambda: trained.rollout([0.0, 0.0], frames, settle=3000, settle_tolerance=0.0))
+    assert r.steps > 3000
+    assert ticks > 0
 
-    def work():
-        for _ in range(5):
-            trained.rollout([0.0, 0.0], frames, settle=100, settle_tolerance=0.0)
-        done.set()
 
-    ticks = 0
-    t = threading.Thread(target=work)
-    t.start()
-    while not done.is_set():
-        ticks += 1
-        done.wait(0.0005)
-    t.join()
-    assert ticks > 10
+def test_gil_released_while_reading():
+    from pathlib import Path
+
+    data = Path(__file__).resolve().parents[2] / "data" / "two_frame" / "train"
+    if not data.is_dir():
+        pytest.skip(f"shipped data missing: {data}")
+    ticks, demos = ticks_during(lambda: tpgp.read_demonstrations([data] * 20))
+    assert len(demos) > 0 and ticks > 0

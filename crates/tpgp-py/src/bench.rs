@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use pyo3::prelude::*;
 use tpgp_core::policy::StepInput;
-use tpgp_core::rollout::{RolloutOptions, rollout};
+use tpgp_core::rollout::{RolloutOptions, Settle, rollout};
 
 use crate::convert;
 use crate::errors::IntoPyResult;
@@ -42,20 +42,24 @@ pub fn bench_step(
 
 /// Seconds per core `rollout` (no conversion to Python), over `repeats` rollouts.
 #[pyfunction]
-#[pyo3(name = "_bench_rollout", signature = (model, start, frames, max_steps=None, repeats=1))]
+#[pyo3(name = "_bench_rollout", signature = (model, start, frames, max_steps=None, settle=None, settle_tolerance=1e-3, repeats=1))]
+#[allow(clippy::too_many_arguments)] // mirrors Model.rollout's keywords
 pub fn bench_rollout(
     py: Python<'_>,
     model: &Bound<'_, PyModel>,
     start: &Bound<'_, PyAny>,
     frames: &Bound<'_, PyAny>,
     max_steps: Option<usize>,
+    settle: Option<usize>,
+    settle_tolerance: f64,
     repeats: usize,
 ) -> PyResult<f64> {
     let model = Arc::clone(&model.get().model);
     let dim = model.dim;
     let start = convert::point(start, "start", dim)?;
     let frames = convert::model_frames(py, frames, "frames", dim, &model.frame_names)?;
-    let options = RolloutOptions { max_steps, ..RolloutOptions::default() };
+    let settle = settle.map(|max_steps| Settle { tolerance: settle_tolerance, max_steps });
+    let options = RolloutOptions { max_steps, settle };
     let t0 = Instant::now();
     for _ in 0..repeats {
         black_box(rollout(&model, &start, &frames, &options).or_raise(py)?);
