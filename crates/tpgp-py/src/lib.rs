@@ -6,6 +6,7 @@
 
 use pyo3::prelude::*;
 
+mod bench;
 mod convert;
 mod demo;
 mod errors;
@@ -13,6 +14,7 @@ mod io;
 mod json;
 mod metrics;
 mod model;
+mod policy;
 mod synth;
 
 #[pymodule]
@@ -23,6 +25,8 @@ fn _tpgp(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<model::PyTrainConfig>()?;
     m.add_class::<model::PyModel>()?;
     m.add_class::<model::PyRollout>()?;
+    m.add_class::<policy::PyPolicy>()?;
+    m.add_class::<policy::PyStep>()?;
     m.add_function(wrap_pyfunction!(model::py_train, m)?)?;
     m.add_function(wrap_pyfunction!(model::py_load, m)?)?;
     m.add_function(wrap_pyfunction!(io::py_read_demonstrations, m)?)?;
@@ -31,5 +35,7 @@ fn _tpgp(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(metrics::goal_distances, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::success, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::mann_whitney_u, m)?)?;
+    m.add_function(wrap_pyfunction!(bench::bench_step, m)?)?;
+    m.add_function(wrap_pyfunction!(bench::bench_rollout, m)?)?;
     Ok(())
 }

@@ -16,6 +16,7 @@ use crate::convert;
 use crate::demo::PyDemonstration;
 use crate::errors::{IntoPyResult, tpgp_error};
 use crate::json;
+use crate::policy::PyPolicy;
 
 /// Training settings of :func:`train`; every field has a default.
 ///
@@ -297,7 +298,10 @@ impl PyModel {
         PyRollout::new(py, dim, &self.model.frame_names, &traj)
     }
 
-    // POLICY_METHOD
+    /// A :class:`Policy` for stepping this model in a control loop.
+    fn policy(&self, py: Python<'_>) -> PyResult<PyPolicy> {
+        PyPolicy::new(py, Arc::clone(&self.model))
+    }
 
     fn __repr__(&self) -> String {
         format!(

@@ -25,12 +25,14 @@ from __future__ import annotations
 
 from . import metrics
 from ._errors import TpgpError, TpgpFileNotFoundError, TpgpIOError
-from ._tpgp import Demonstration, Model, Rollout, TaskSet, TrainConfig, __version__, load, read_demonstrations, synth, train
+from ._tpgp import Demonstration, Model, Policy, Rollout, Step, TaskSet, TrainConfig, __version__, load, read_demonstrations, synth, train
 
 __all__ = [
     "Demonstration",
     "Model",
+    "Policy",
     "Rollout",
+    "Step",
     "TaskSet",
     "TpgpError",
     "TpgpFileNotFoundError",
