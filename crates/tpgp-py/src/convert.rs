@@ -100,7 +100,9 @@ pub fn points(
     let cols = match (arr.shape.as_slice(), dim) {
         ([_, c], Some(d)) if *c == d => d,
         ([_, c @ (2 | 3)], None) => *c,
-        (shape, _) => return Err(value_error(name, &expected, &format!("shape {}", shape_str(shape)))),
+        (shape, _) => {
+            return Err(value_error(name, &expected, &format!("shape {}", shape_str(shape))));
+        }
     };
     let pts = arr
         .data
@@ -170,9 +172,8 @@ pub fn frames(py: Python<'_>, obj: &Bound<'_, PyAny>, name: &str, dim: usize) ->
         }
         return Ok(Frames { poses, names: Some(names) });
     }
-    let expected = format!(
-        "a dict of frame name -> pose or an (m, {len}) array of {dim}D poses {layout}"
-    );
+    let expected =
+        format!("a dict of frame name -> pose or an (m, {len}) array of {dim}D poses {layout}");
     let arr = float_array(obj, name, &expected)?;
     let [_, cols] = arr.shape.as_slice() else {
         return Err(value_error(name, &expected, &format!("shape {}", shape_str(&arr.shape))));
@@ -205,7 +206,11 @@ pub fn model_frames(
                 let (len, _) = pose_layout(dim);
                 return Err(value_error(
                     name,
-                    &format!("a ({}, {len}) array: one pose per frame of {}", model_names.len(), py_list(model_names)),
+                    &format!(
+                        "a ({}, {len}) array: one pose per frame of {}",
+                        model_names.len(),
+                        py_list(model_names)
+                    ),
                     &format!("{} poses", given.poses.len()),
                 ));
             }
@@ -228,12 +233,24 @@ pub fn py_list<S: AsRef<str>>(items: &[S]) -> String {
 }
 
 /// Reorder `poses` (named `names`) into the order of `wanted`; the two name sets must agree.
-pub fn order_by_name(names: &[String], poses: Vec<Pose>, wanted: &[String]) -> Result<Vec<Pose>, String> {
+pub fn order_by_name(
+    names: &[String],
+    poses: Vec<Pose>,
+    wanted: &[String],
+) -> Result<Vec<Pose>, String> {
     if let Some(unknown) = names.iter().find(|n| !wanted.contains(n)) {
-        return Err(format!("unknown frame name {}; the frames are {}", py_str(unknown), py_list(wanted)));
+        return Err(format!(
+            "unknown frame name {}; the frames are {}",
+            py_str(unknown),
+            py_list(wanted)
+        ));
     }
     if let Some(missing) = wanted.iter().find(|n| !names.contains(n)) {
-        return Err(format!("missing frame {}; the frames are {}", py_str(missing), py_list(wanted)));
+        return Err(format!(
+            "missing frame {}; the frames are {}",
+            py_str(missing),
+            py_list(wanted)
+        ));
     }
     if names.len() != wanted.len() {
         return Err(format!("duplicate frame names in {}", py_list(names)));
@@ -251,7 +268,11 @@ pub fn order_by_name(names: &[String], poses: Vec<Pose>, wanted: &[String]) -> R
 }
 
 /// `(T, 4)` unit quaternions `[qx, qy, qz, qw]` (normalised; zero norm rejected).
-pub fn quaternions(obj: &Bound<'_, PyAny>, name: &str, len: usize) -> PyResult<Vec<UnitQuaternion<f64>>> {
+pub fn quaternions(
+    obj: &Bound<'_, PyAny>,
+    name: &str,
+    len: usize,
+) -> PyResult<Vec<UnitQuaternion<f64>>> {
     let expected = format!("a ({len}, 4) float array of quaternions [qx, qy, qz, qw]");
     let arr = float_array(obj, name, &expected)?;
     if arr.shape.as_slice() != [len, 4] {
@@ -275,19 +296,31 @@ pub fn quaternions(obj: &Bound<'_, PyAny>, name: &str, len: usize) -> PyResult<V
 }
 
 /// Output: a `(rows, cols)` float64 array from row-major data.
-pub fn matrix<'py>(py: Python<'py>, cols: usize, data: Vec<f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+pub fn matrix<'py>(
+    py: Python<'py>,
+    cols: usize,
+    data: Vec<f64>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let rows = data.len().checked_div(cols).unwrap_or(0);
     PyArray1::from_vec(py, data).reshape([rows, cols])
 }
 
 /// Output: points as `(T, dim)`.
-pub fn points_out<'py>(py: Python<'py>, dim: usize, pts: &[Vector3<f64>]) -> PyResult<Bound<'py, PyArray2<f64>>> {
+pub fn points_out<'py>(
+    py: Python<'py>,
+    dim: usize,
+    pts: &[Vector3<f64>],
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let data = pts.iter().flat_map(|p| p.iter().take(dim).copied().collect::<Vec<_>>()).collect();
     matrix(py, dim, data)
 }
 
 /// Output: equal-length rows as `(rows, cols)`.
-pub fn rows_out<'py>(py: Python<'py>, cols: usize, rows: &[Vec<f64>]) -> PyResult<Bound<'py, PyArray2<f64>>> {
+pub fn rows_out<'py>(
+    py: Python<'py>,
+    cols: usize,
+    rows: &[Vec<f64>],
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
     if let Some((i, r)) = rows.iter().enumerate().find(|(_, r)| r.len() != cols) {
         return Err(PyValueError::new_err(format!(
             "internal: row {i} has {} values, expected {cols}",
@@ -298,13 +331,20 @@ pub fn rows_out<'py>(py: Python<'py>, cols: usize, rows: &[Vec<f64>]) -> PyResul
 }
 
 /// Output: quaternions as `(T, 4)` `[qx, qy, qz, qw]`.
-pub fn quaternions_out<'py>(py: Python<'py>, q: &[UnitQuaternion<f64>]) -> PyResult<Bound<'py, PyArray2<f64>>> {
+pub fn quaternions_out<'py>(
+    py: Python<'py>,
+    q: &[UnitQuaternion<f64>],
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let data = q.iter().flat_map(|q| [q.i, q.j, q.k, q.w]).collect();
     matrix(py, 4, data)
 }
 
 /// Output: poses as `(m, 3)` or `(m, 7)`.
-pub fn poses_out<'py>(py: Python<'py>, dim: usize, poses: &[Pose]) -> PyResult<Bound<'py, PyArray2<f64>>> {
+pub fn poses_out<'py>(
+    py: Python<'py>,
+    dim: usize,
+    poses: &[Pose],
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let (len, _) = pose_layout(dim);
     matrix(py, len, poses.iter().flat_map(|p| p.to_vec(dim)).collect())
 }

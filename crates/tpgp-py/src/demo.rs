@@ -94,7 +94,8 @@ impl PyDemonstration {
             Some(t) => convert::vector(t, "times", Some(n))?,
             None => (0..n).map(|i| i as f64).collect(),
         };
-        let orientations = orientations.map(|o| convert::quaternions(o, "orientations", n)).transpose()?;
+        let orientations =
+            orientations.map(|o| convert::quaternions(o, "orientations", n)).transpose()?;
         let gripper = gripper.map(|g| convert::vector(g, "gripper", Some(n))).transpose()?;
         let mut demo = Demonstration::new(dim, times, positions, given.poses).or_raise(py)?;
         if let Some(o) = orientations {

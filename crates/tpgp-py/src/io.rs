@@ -16,7 +16,11 @@ fn paths(obj: &Bound<'_, PyAny>) -> PyResult<Vec<PathBuf>> {
     }
     obj.try_iter()
         .and_then(|it| it.map(|p| p?.extract::<PathBuf>()).collect::<PyResult<Vec<_>>>())
-        .map_err(|_| PyTypeError::new_err("paths: expected a path or a sequence of paths (str or os.PathLike)"))
+        .map_err(|_| {
+            PyTypeError::new_err(
+                "paths: expected a path or a sequence of paths (str or os.PathLike)",
+            )
+        })
 }
 
 /// Read demonstrations: one per ``.mcap`` file or rosbag2 directory.

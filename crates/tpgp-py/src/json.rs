@@ -17,10 +17,13 @@ pub fn to_value(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Value> {
     let text: String = DUMPS
         .import(py, "json", "dumps")?
         .call1((obj,))
-        .map_err(|e| PyTypeError::new_err(format!("{name}: expected plain numbers, strings, lists and dicts: {e}")))?
+        .map_err(|e| {
+            PyTypeError::new_err(format!(
+                "{name}: expected plain numbers, strings, lists and dicts: {e}"
+            ))
+        })?
         .extract()?;
-    serde_json::from_str(&text)
-        .map_err(|e| crate::errors::tpgp_error(py, format!("{name}: {e}")))
+    serde_json::from_str(&text).map_err(|e| crate::errors::tpgp_error(py, format!("{name}: {e}")))
 }
 
 /// JSON as Python objects.
@@ -38,7 +41,9 @@ fn merge(base: &mut Value, overlay: Value, path: &str) -> Result<(), String> {
         // An enum (serde's external tagging: one key naming the variant) switched to another
         // variant is replaced whole; serde then checks the variant name.
         (slot @ Value::Object(_), Value::Object(overlay))
-            if slot.as_object().is_some_and(|b| b.len() == 1 && overlay.keys().all(|k| !b.contains_key(k))) =>
+            if slot
+                .as_object()
+                .is_some_and(|b| b.len() == 1 && overlay.keys().all(|k| !b.contains_key(k))) =>
         {
             *slot = Value::Object(overlay);
             Ok(())
@@ -51,7 +56,10 @@ fn merge(base: &mut Value, overlay: Value, path: &str) -> Result<(), String> {
                     None => {
                         let known: Vec<&String> = base.keys().collect();
                         let known = crate::convert::py_list(&known);
-                        return Err(format!("unknown field {}; the fields are {known}", crate::convert::py_str(&here)));
+                        return Err(format!(
+                            "unknown field {}; the fields are {known}",
+                            crate::convert::py_str(&here)
+                        ));
                     }
                 }
             }

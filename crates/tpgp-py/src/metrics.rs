@@ -10,17 +10,26 @@ use crate::errors::value_error;
 
 /// Goals as given: a dict of poses, an `(m, dim)` array of points, or an `(m, 3|7)` array of
 /// poses (their origins are the goals).
-fn goals(py: Python<'_>, obj: &Bound<'_, PyAny>, name: &str, dim: usize) -> PyResult<Vec<Vector3<f64>>> {
+fn goals(
+    py: Python<'_>,
+    obj: &Bound<'_, PyAny>,
+    name: &str,
+    dim: usize,
+) -> PyResult<Vec<Vector3<f64>>> {
     if obj.cast::<PyDict>().is_ok() {
         let frames = convert::frames(py, obj, name, dim)?;
         return Ok(frames.poses.iter().map(|p| p.translation).collect());
     }
     let (len, layout) = pose_layout(dim);
-    let expected = format!("an (m, {dim}) array of goal points, or frames: (m, {len}) poses {layout} or a dict of them");
+    let expected = format!(
+        "an (m, {dim}) array of goal points, or frames: (m, {len}) poses {layout} or a dict of them"
+    );
     let arr = convert::float_array(obj, name, &expected)?;
     match arr.shape.as_slice() {
         [_, c] if *c == dim => Ok(convert::points(obj, name, Some(dim))?.1),
-        [_, c] if *c == len => Ok(convert::frames(py, obj, name, dim)?.poses.iter().map(|p| p.translation).collect()),
+        [_, c] if *c == len => {
+            Ok(convert::frames(py, obj, name, dim)?.poses.iter().map(|p| p.translation).collect())
+        }
         shape => Err(value_error(name, &expected, &format!("shape {}", shape_str(shape)))),
     }
 }
@@ -38,7 +47,11 @@ pub fn frechet(a: &Bound<'_, PyAny>, b: &Bound<'_, PyAny>) -> PyResult<f64> {
 /// ``frames`` gives the goals: frame poses (a dict, or an (m, 3) / (m, 7) array; each origin
 /// is a goal) or goal points as an (m, dim) array.
 #[pyfunction]
-pub fn goal_distances<'py>(py: Python<'py>, positions: &Bound<'py, PyAny>, frames: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+pub fn goal_distances<'py>(
+    py: Python<'py>,
+    positions: &Bound<'py, PyAny>,
+    frames: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let (dim, positions) = convert::points(positions, "positions", None)?;
     let goals = goals(py, frames, "frames", dim)?;
     Ok(PyArray1::from_vec(py, tpgp_core::metrics::goal_distances(&positions, &goals)))
@@ -48,7 +61,12 @@ pub fn goal_distances<'py>(py: Python<'py>, positions: &Bound<'py, PyAny>, frame
 ///
 /// ``frames`` gives the goals as in :func:`goal_distances`.
 #[pyfunction]
-pub fn success(py: Python<'_>, positions: &Bound<'_, PyAny>, frames: &Bound<'_, PyAny>, tol: f64) -> PyResult<bool> {
+pub fn success(
+    py: Python<'_>,
+    positions: &Bound<'_, PyAny>,
+    frames: &Bound<'_, PyAny>,
+    tol: f64,
+) -> PyResult<bool> {
     let (dim, positions) = convert::points(positions, "positions", None)?;
     let goals = goals(py, frames, "frames", dim)?;
     if !(tol.is_finite() && tol >= 0.0) {
@@ -63,7 +81,11 @@ pub fn success(py: Python<'_>, positions: &Bound<'_, PyAny>, frames: &Bound<'_, 
 /// stochastically smaller; use it to claim model A's errors are lower), ``p_greater``,
 /// ``p_two_sided`` and ``exact`` (exact null distribution or normal approximation).
 #[pyfunction]
-pub fn mann_whitney_u<'py>(py: Python<'py>, a: &Bound<'py, PyAny>, b: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyDict>> {
+pub fn mann_whitney_u<'py>(
+    py: Python<'py>,
+    a: &Bound<'py, PyAny>,
+    b: &Bound<'py, PyAny>,
+) -> PyResult<Bound<'py, PyDict>> {
     let a = convert::vector(a, "a", None)?;
     let b = convert::vector(b, "b", None)?;
     let r = tpgp_core::metrics::mann_whitney_u(&a, &b);

@@ -28,7 +28,11 @@ pub struct PyTrainConfig {
     pub config: TrainConfig,
 }
 
-fn config_with(py: Python<'_>, base: &TrainConfig, fields: Option<&Bound<'_, PyDict>>) -> PyResult<TrainConfig> {
+fn config_with(
+    py: Python<'_>,
+    base: &TrainConfig,
+    fields: Option<&Bound<'_, PyDict>>,
+) -> PyResult<TrainConfig> {
     let Some(fields) = fields else { return Ok(base.clone()) };
     let overlay = json::to_value(fields.as_any(), "config")?;
     json::with_fields(base, overlay).map_err(|msg| {
@@ -56,12 +60,14 @@ impl PyTrainConfig {
 
     /// Every field and its value, as plain Python objects.
     fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let value = serde_json::to_value(&self.config).map_err(|e| tpgp_error(py, e.to_string()))?;
+        let value =
+            serde_json::to_value(&self.config).map_err(|e| tpgp_error(py, e.to_string()))?;
         json::to_py(py, &value)
     }
 
     fn __getattr__<'py>(&self, py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyAny>> {
-        let value = serde_json::to_value(&self.config).map_err(|e| tpgp_error(py, e.to_string()))?;
+        let value =
+            serde_json::to_value(&self.config).map_err(|e| tpgp_error(py, e.to_string()))?;
         match value.get(name) {
             Some(v) => json::to_py(py, v),
             None => Err(pyo3::exceptions::PyAttributeError::new_err(format!(
@@ -84,12 +90,17 @@ impl PyTrainConfig {
 }
 
 /// Demonstrations from Python, with their frames put into one order (the first one's).
-fn collect_demos(py: Python<'_>, demos: &Bound<'_, PyAny>) -> PyResult<(Vec<Demonstration>, Vec<String>)> {
+fn collect_demos(
+    py: Python<'_>,
+    demos: &Bound<'_, PyAny>,
+) -> PyResult<(Vec<Demonstration>, Vec<String>)> {
     let mut out = Vec::new();
     let mut names: Option<Vec<String>> = None;
-    for (i, item) in demos.try_iter().map_err(|_| {
-        PyTypeError::new_err("demos: expected a sequence of tpgp.Demonstration")
-    })?.enumerate() {
+    for (i, item) in demos
+        .try_iter()
+        .map_err(|_| PyTypeError::new_err("demos: expected a sequence of tpgp.Demonstration"))?
+        .enumerate()
+    {
         let item = item?;
         let demo = item.cast::<PyDemonstration>().map_err(|_| {
             let got = item.get_type().name().map(|n| n.to_string()).unwrap_or_default();
@@ -103,8 +114,11 @@ fn collect_demos(py: Python<'_>, demos: &Bound<'_, PyAny>) -> PyResult<(Vec<Demo
             }
             Some(first) if *first == demo.frame_names => out.push(demo.demo.clone()),
             Some(first) => {
-                let frames = convert::order_by_name(&demo.frame_names, demo.demo.frames().to_vec(), first)
-                    .map_err(|msg| PyValueError::new_err(format!("demos[{i}]: {msg} (as in demos[0])")))?;
+                let frames =
+                    convert::order_by_name(&demo.frame_names, demo.demo.frames().to_vec(), first)
+                        .map_err(|msg| {
+                        PyValueError::new_err(format!("demos[{i}]: {msg} (as in demos[0])"))
+                    })?;
                 out.push(reframed(py, &demo.demo, frames)?);
             }
         }
@@ -112,8 +126,13 @@ fn collect_demos(py: Python<'_>, demos: &Bound<'_, PyAny>) -> PyResult<(Vec<Demo
     Ok((out, names.unwrap_or_default()))
 }
 
-fn reframed(py: Python<'_>, d: &Demonstration, frames: Vec<tpgp_core::geometry::Pose>) -> PyResult<Demonstration> {
-    let mut demo = Demonstration::new(d.dim(), d.times().to_vec(), d.positions().to_vec(), frames).or_raise(py)?;
+fn reframed(
+    py: Python<'_>,
+    d: &Demonstration,
+    frames: Vec<tpgp_core::geometry::Pose>,
+) -> PyResult<Demonstration> {
+    let mut demo = Demonstration::new(d.dim(), d.times().to_vec(), d.positions().to_vec(), frames)
+        .or_raise(py)?;
     if let Some(o) = d.orientations() {
         demo = demo.with_orientations(o.to_vec()).or_raise(py)?;
     }
@@ -157,7 +176,9 @@ pub fn py_train(
             Ok(tc) => tc.get().config.clone(),
             Err(_) => {
                 let dict = c.cast::<PyDict>().map_err(|_| {
-                    PyTypeError::new_err("config: expected a tpgp.TrainConfig or a dict of its fields")
+                    PyTypeError::new_err(
+                        "config: expected a tpgp.TrainConfig or a dict of its fields",
+                    )
                 })?;
                 config_with(py, &TrainConfig::default(), Some(dict))?
             }

@@ -42,7 +42,10 @@ impl PyPolicy {
     #[pyo3(signature = (phi=0.0))]
     fn reset(&mut self, py: Python<'_>, phi: f64) -> PyResult<()> {
         if !phi.is_finite() {
-            return Err(crate::errors::tpgp_error(py, format!("phi is {phi}; expected a finite number")));
+            return Err(crate::errors::tpgp_error(
+                py,
+                format!("phi is {phi}; expected a finite number"),
+            ));
         }
         self.phi = phi;
         Ok(())

@@ -55,8 +55,13 @@ impl PyTaskSet {
     }
     /// The goals in world coordinates for a frame configuration, shape (goals, dim), in the
     /// order they must be reached.
-    fn world_goals<'py>(&self, py: Python<'py>, frames: &Bound<'py, PyAny>) -> PyResult<Bound<'py, numpy::PyArray2<f64>>> {
-        let poses = convert::model_frames(py, frames, "frames", self.set.dim, &self.set.frame_names)?;
+    fn world_goals<'py>(
+        &self,
+        py: Python<'py>,
+        frames: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, numpy::PyArray2<f64>>> {
+        let poses =
+            convert::model_frames(py, frames, "frames", self.set.dim, &self.set.frame_names)?;
         convert::points_out(py, self.set.dim, &self.set.world_goals(&poses))
     }
     fn __repr__(&self) -> String {
@@ -77,7 +82,13 @@ impl PyTaskSet {
 /// Tasks: ``two_frame``, ``three_frame``, ``two_frame_irrelevant``, ``letter``, ``pick_place``.
 #[pyfunction]
 #[pyo3(signature = (task, n_train=10, n_test=20, seed=0))]
-pub fn synth(py: Python<'_>, task: &str, n_train: usize, n_test: usize, seed: u64) -> PyResult<PyTaskSet> {
+pub fn synth(
+    py: Python<'_>,
+    task: &str,
+    n_train: usize,
+    n_test: usize,
+    seed: u64,
+) -> PyResult<PyTaskSet> {
     let task: Task = task.parse().or_raise(py)?;
     let set = py.detach(|| generate(task, n_train, n_test, seed)).or_raise(py)?;
     Ok(PyTaskSet { set })
