@@ -13,6 +13,12 @@ cargo clippy --workspace --all-targets -- -D warnings
 echo "== cargo doc (warnings are errors)"
 RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --quiet
 
+echo "== tools venv (the independent MCAP reader the rollout-file test checks against)"
+tools="target/tools-venv"
+[ -x "$tools/bin/python" ] || python3 -m venv "$tools"
+"$tools/bin/python" -m pip install --quiet mcap
+export TPGP_PYTHON="$PWD/$tools/bin/python" TPGP_REQUIRE_PYTHON_MCAP=1
+
 echo "== cargo test"
 cargo test --workspace
 

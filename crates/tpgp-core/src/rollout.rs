@@ -1,9 +1,11 @@
 //! Executing a learned skill (paper section IV-E, eqs. 16-19): the straightforward reference step
 //! and offline rollouts.
 //!
-//! [`step`] is written for clarity and allocates; the real-time [`crate::policy::Policy`] computes
-//! the same numbers allocation-free. One step, for the current world position `p`, frame poses
-//! `T_m = (t_m, R_m)` and progress `phi`:
+//! [`step`] is written for clarity and allocates: it is the reference the real-time
+//! [`crate::policy::Policy`] is tested against (to 1e-12 up to the cancellation in
+//! `s^2 - k^T Q k`). [`rollout`] runs the real-time policy itself, so an offline rollout and a
+//! controller calling [`Policy::step`] every tick produce the same numbers. One step, for the
+//! current world position `p`, frame poses `T_m = (t_m, R_m)` and progress `phi`:
 //!
 //! 1. `alpha = softmax(f(phi))` from the relevance classifier (eq. 16);
 //! 2. per frame, the local input `x_m = (R_m^T (p - t_m), phi)`; the local GP's mean `mu_m`,
@@ -19,6 +21,7 @@ use nalgebra::{UnitQuaternion, Vector3};
 
 use crate::geometry::Pose;
 use crate::model::Model;
+use crate::policy::{Policy, PolicyError, StepError, StepInput, StepOutput};
 
 /// Errors from stepping or rolling out a model.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -44,6 +47,12 @@ pub enum RolloutError {
     /// A 2D model got a 3D position or a non-planar frame.
     #[error("the model is 2D but {0}")]
     NotPlanar(String),
+    /// The model cannot be stepped (inconsistent sizes or values).
+    #[error("invalid model: {0}")]
+    Model(#[from] PolicyError),
+    /// A step was refused.
+    #[error("step: {0}")]
+    Step(#[from] StepError),
 }
 
 /// Result of one step.
@@ -243,53 +252,59 @@ pub struct Trajectory {
 }
 
 impl Trajectory {
-    fn push(&mut self, position: Vector3<f64>, phi: f64, s: &Step) {
+    fn push(&mut self, position: Vector3<f64>, phi: f64, s: &StepOutput) {
         self.positions.push(position);
         self.phi.push(phi);
-        self.alpha.push(s.alpha.clone());
-        self.variance.push(s.variance.clone());
-        if let Some(gr) = s.gripper {
+        self.alpha.push(s.alpha().to_vec());
+        self.variance.push(s.variance().to_vec());
+        if let Some(gr) = s.gripper() {
             self.gripper.get_or_insert_with(Vec::new).push(gr);
         }
-        if let Some(o) = s.orientation {
-            self.orientations.get_or_insert_with(Vec::new).push(o);
+        if let Some([x, y, z, w]) = s.orientation() {
+            let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
+            self.orientations.get_or_insert_with(Vec::new).push(q);
         }
     }
 }
 
 /// Roll the skill out from `start` with fixed frame poses (eq. 19) until phi >= 1 or the step
-/// cap, then optionally settle. The final row is the state where the rollout stopped.
+/// cap, then optionally settle. Row `i` is the state before step `i`; the final row is where the
+/// rollout stopped. Runs the real-time [`Policy`] on one workspace.
 pub fn rollout(
     model: &Model,
     start: &Vector3<f64>,
     frames: &[Pose],
     options: &RolloutOptions,
 ) -> Result<Trajectory, RolloutError> {
+    check_inputs(model, start, frames, 0.0)?;
+    let policy = Policy::new(model)?;
+    let mut ws = policy.workspace();
+    let mut out = policy.output();
     let cap = options.max_steps.unwrap_or(model.max_steps);
     let mut traj = Trajectory::default();
     let mut p = *start;
     let mut phi = 0.0;
     let mut steps = 0;
     while phi < 1.0 && steps < cap {
-        let s = step(model, &p, frames, phi)?;
-        traj.push(p, phi, &s);
-        p += s.displacement;
-        phi = s.phi;
+        policy.step(&mut ws, &StepInput { position: p, frames, phi }, &mut out)?;
+        traj.push(p, phi, &out);
+        p += out.displacement();
+        phi = out.phi();
         steps += 1;
     }
     if let Some(settle) = options.settle {
         phi = 1.0;
         for _ in 0..settle.max_steps {
-            let s = step(model, &p, frames, phi)?;
-            traj.push(p, phi, &s);
-            p += s.displacement;
-            if s.displacement.norm() < settle.tolerance {
+            policy.step(&mut ws, &StepInput { position: p, frames, phi }, &mut out)?;
+            traj.push(p, phi, &out);
+            p += out.displacement();
+            if out.displacement().norm() < settle.tolerance {
                 break;
             }
         }
     }
     // The final state: evaluate once more so every row has weights and variances.
-    let s = step(model, &p, frames, phi)?;
-    traj.push(p, phi, &s);
+    policy.step(&mut ws, &StepInput { position: p, frames, phi }, &mut out)?;
+    traj.push(p, phi, &out);
     Ok(traj)
 }
