@@ -6,28 +6,27 @@
 //! sleep to the next millisecond. The robot is modelled as tracking its attractor with a
 //! first-order lag. Allocation happens only before the loop.
 //!
-//! The model has random but valid parameters (`random_model`): the loop, its timing and
-//! its allocation behaviour do not depend on the model being trained, the motion does.
+//! The model is trained first on the synthetic `two_frame` task; the loop then runs on a
+//! held-out frame configuration whose second frame (the place target) keeps moving.
 //! Run with `cargo run --release -p tpgp-core --example controller`.
 
 use std::time::{Duration, Instant};
 
-use tpgp_core::policy::{
-    Policy, StepInput, Vector3, random_frames, random_model, random_training_positions,
-};
+use tpgp_core::policy::{Policy, StepInput, Vector3};
+use tpgp_core::synth::{Task, generate};
+use tpgp_core::train::{TrainConfig, train};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let (dim, frames, inducing, train_points, seed) = (2, 2, 100, 2000, 7);
-    let model = random_model(dim, frames, inducing, train_points, seed);
+    let set = generate(Task::TwoFrame, 10, 1, 7)?;
+    let (model, _) = train(&set.train, &set.frame_names, &TrainConfig::default())?;
     let policy = Policy::new(&model)?;
     let mut ws = policy.workspace();
     let mut out = policy.output();
 
-    let base = random_frames(dim, frames, seed);
+    let held_out = &set.test[0];
+    let base = held_out.frames().to_vec();
     let mut poses = base.clone();
-    let mut position = random_training_positions(dim, train_points, seed)
-        .first()
-        .map_or_else(Vector3::zeros, |s| s.0);
+    let mut position = held_out.positions()[0];
     let mut phi = 0.0;
 
     let max_ticks = policy.max_steps();
@@ -37,10 +36,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let start = Instant::now();
     let mut deadline = start;
     for tick in 0..max_ticks {
-        // Frame 0 (the goal object) slides at 5 cm/s and wobbles: the skill must follow it.
+        // The last frame (the place target) slides and wobbles: the skill must follow it. One
+        // tick is one step of the skill here, so the whole skill takes a few hundred ticks.
         let t = tick as f64 * 1e-3;
-        poses[0].translation = base[0].translation
-            + Vector3::new(0.05 * t, 0.02 * (std::f64::consts::TAU * 0.5 * t).sin(), 0.0);
+        let last = poses.len() - 1;
+        poses[last].translation = base[last].translation
+            + Vector3::new(6.0 * t, 1.0 * (std::f64::consts::TAU * 2.0 * t).sin(), 0.0);
 
         let t0 = Instant::now();
         policy.step(&mut ws, &StepInput { position, frames: &poses, phi }, &mut out)?;
@@ -66,7 +67,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let ticks = latencies_ns.len();
     latencies_ns.sort_unstable();
     let pct = |q: f64| latencies_ns[((ticks as f64 * q) as usize).min(ticks - 1)];
-    let goal = poses[0].translation;
+    let goal = poses[poses.len() - 1].translation;
     println!(
         "ticks={ticks} wall_ms={} overruns={overruns} step_p50_ns={} step_p99_ns={} step_max_ns={}",
         wall.as_millis(),
