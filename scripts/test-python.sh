@@ -24,7 +24,7 @@ echo "== fresh venv at $venv"
 rm -rf "$venv"
 "$python" -m venv "$venv"
 vpy="$venv/bin/python"
-"$vpy" -m pip install --quiet numpy pytest
+"$vpy" -m pip install --quiet numpy pytest mypy
 
 echo "== pip install ./crates/tpgp-py (release build via maturin)"
 "$vpy" -m pip install --verbose ./crates/tpgp-py 2>&1 | grep -E "Compiling tpgp|Finished|Built wheel|Successfully|error|warning: unused" || true
