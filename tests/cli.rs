@@ -141,20 +141,14 @@ fn train_rollout_eval_on_shipped_data() {
     }
     let rate = doc["mean"]["success_rate"].as_f64().unwrap();
     assert!((0.0..=1.0).contains(&rate));
-    // Pictures.
+    // Pictures (tests/plot.rs checks their contents).
     let svg = dir.path().join("relevance.svg");
-    ok(dir.path(), &["plot", "relevance", s(model), "-o", s(&svg)]);
+    ok(dir.path(), &["plot", s(model), "--kind", "relevance", "-o", s(&svg)]);
     assert!(std::fs::read_to_string(&svg).unwrap().contains("<svg"));
     let png = dir.path().join("rollout.png");
-    ok(dir.path(), &["plot", "rollout", s(model), "--frames-from", &demo, "-o", s(&png)]);
+    ok(dir.path(), &["plot", s(model), "--rollout-on", &demo, "-o", s(&png)]);
     assert_eq!(&std::fs::read(&png).unwrap()[..4], b"\x89PNG");
-    let demos_png = dir.path().join("demos.png");
-    ok(
-        dir.path(),
-        &["plot", "demos", &data("two_frame/train"), "--model", s(model), "-o", s(&demos_png)],
-    );
-    assert!(demos_png.is_file());
-    fails(dir.path(), 2, &["plot", "relevance", s(model), "-o", "r.gif"]);
+    fails(dir.path(), 2, &["plot", s(model), "--kind", "relevance", "-o", "r.gif"]);
 
     let table = ok(dir.path(), &["eval", s(model), &data("two_frame/test/demo_000.mcap")]);
     assert!(table.contains("d_frame1") && table.contains("mean"), "{table}");
@@ -409,4 +403,37 @@ fn usage_errors_exit_2() {
     assert!(entries(dir.path()).is_empty());
     let help = tpgp(dir.path(), &["--help"]);
     assert!(help.status.success());
+}
+
+#[test]
+fn bench_read_runs_on_a_small_log() {
+    let dir = tempfile::tempdir().unwrap();
+    let keep = dir.path().join("logs");
+    let out = ok(
+        dir.path(),
+        &[
+            "bench",
+            "read",
+            "--seconds",
+            "1",
+            "--extra-mb",
+            "1",
+            "--repeat",
+            "1",
+            "--json",
+            "--keep",
+            s(&keep),
+        ],
+    );
+    let doc: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let results = doc["results"].as_array().unwrap();
+    assert_eq!(results.len(), 3);
+    for r in results {
+        assert_eq!(r["trajectory_samples"], 1000);
+        assert!(r["read_mb_per_s"].as_f64().unwrap() > 0.0);
+    }
+    // The logs are ordinary recordings: 1000 poses, 1000 IMU messages, ~10 images, 1 transform.
+    let r =
+        read_demonstration(&keep.join("bench_unchunked.mcap"), &ReadOptions::default()).unwrap();
+    assert_eq!(r.frame_names, ["frame1", "frame2"]);
 }

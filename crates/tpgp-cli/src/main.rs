@@ -3,7 +3,9 @@
 //!
 //! Exit codes: 0 success, 1 runtime error (bad file, failed training, ...), 2 usage error.
 
+mod alloc_counter;
 mod bench;
+mod bench_step;
 mod eval;
 mod frame_spec;
 mod inspect;
@@ -72,11 +74,8 @@ enum Command {
     Inspect(inspect::InspectArgs),
     /// Write a synthetic task's train/ and test/ sets as ROS 2 MCAP files.
     Synth(synth::SynthArgs),
-    /// PNG or SVG pictures: demonstrations, rollouts, relevance weights.
-    Plot {
-        #[command(subcommand)]
-        which: plot::PlotCommand,
-    },
+    /// Draw demonstrations, rollouts, relevance or alignment as PNG or SVG.
+    Plot(plot::PlotArgs),
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
@@ -92,7 +91,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Eval(a) => eval::run(&a, quiet),
         Command::Inspect(a) => inspect::run(&a),
         Command::Synth(a) => synth::run(&a, quiet),
-        Command::Plot { which } => plot::run(&which),
+        Command::Plot(a) => plot::run(&a),
         Command::Bench { which } => bench::run(&which),
     }
 }
