@@ -38,7 +38,7 @@ fn paths(obj: &Bound<'_, PyAny>) -> PyResult<Vec<PathBuf>> {
 ///
 /// Returns
 /// -------
-/// list[Demonstration]
+/// list of Demonstration
 ///     Each with ``frame_names`` set from the recording.
 ///
 /// The GIL is released while reading.
