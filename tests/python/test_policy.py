@@ -101,3 +101,27 @@ def test_step_errors(trained):
         policy.reset(np.nan)
     # The policy stays usable after errors.
     assert policy.step([0.0, 0.0], frames).phi > 0
+
+
+def test_3d_model_with_auxiliary_channels():
+    """pick_place: 3D poses, orientation and gripper replayed in rollouts and steps."""
+    from conftest import FAST_CONFIG
+
+    tasks = tpgp.synth("pick_place", n_train=4, n_test=1, seed=5)
+    model = tpgp.train(tasks.train, config=FAST_CONFIG, seed=0)
+    assert model.dim == 3 and model.frame_names == ["object", "place"]
+    d = tasks.test[0]
+    assert d.frame_poses.shape == (2, 7)
+    r = model.rollout(d.positions[0], d.frames)
+    rows = len(r)
+    assert r.positions.shape == (rows, 3)
+    assert r.gripper.shape == (rows,) and r.orientations.shape == (rows, 4)
+    np.testing.assert_allclose(np.linalg.norm(r.orientations, axis=1), 1.0, atol=1e-12)
+    policy = model.policy()
+    s = policy.step(d.positions[0], d.frame_poses)
+    assert s.displacement.shape == (3,)
+    assert s.orientation.shape == (4,) and isinstance(s.gripper, float)
+    np.testing.assert_allclose(s.orientation, r.orientations[0], atol=1e-12)
+    assert s.gripper == r.gripper[0]
+    with pytest.raises(ValueError, match=r"frames\['object'\]: expected a 3D pose \[x, y, z, qx, qy, qz, qw\] \(7 values\), got shape \(3,\)"):
+        policy.step(d.positions[0], {"object": [0.0, 0.0, 0.0], "place": d.frames["place"]})
