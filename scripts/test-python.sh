@@ -27,7 +27,13 @@ vpy="$venv/bin/python"
 "$vpy" -m pip install --quiet numpy pytest mypy
 
 echo "== pip install ./crates/tpgp-py (release build via maturin)"
-"$vpy" -m pip install --verbose ./crates/tpgp-py 2>&1 | grep -E "Compiling tpgp|Finished|Built wheel|Successfully|error|warning: unused" || true
+log="$CARGO_TARGET_DIR/pip-install-tpgp.log"
+if ! "$vpy" -m pip install --verbose ./crates/tpgp-py > "$log" 2>&1; then
+    tail -n 80 "$log" >&2
+    echo "pip install ./crates/tpgp-py failed; full log: $log" >&2
+    exit 1
+fi
+grep -E "Finished .release|Built wheel|Successfully installed" "$log" || true
 "$vpy" -c "import tpgp, sys; print('installed tpgp', tpgp.__version__, 'from', tpgp.__file__)" \
     || { echo "tpgp did not install" >&2; exit 1; }
 

@@ -204,3 +204,18 @@ def test_gil_released_during_training(two_frame_set):
     ticks, model = ticks_during(lambda: tpgp.train(two_frame_set.train, config=config))
     assert isinstance(model, tpgp.Model)
     assert ticks > 0
+
+
+def test_json_and_pickle(trained, two_frame_set, tmp_path):
+    import copy
+    import pickle
+
+    text = trained.to_json()
+    trained.save(tmp_path / "m.json")
+    assert (tmp_path / "m.json").read_text() == text
+    d = two_frame_set.test[0]
+    ref = trained.rollout(d.positions[0], d.frames).positions
+    for m in (tpgp.Model.from_json(text), pickle.loads(pickle.dumps(trained)), copy.deepcopy(trained)):
+        np.testing.assert_array_equal(m.rollout(d.positions[0], d.frames).positions, ref)
+    with pytest.raises(tpgp.TpgpError, match="not a valid tpgp model file"):
+        tpgp.Model.from_json("{")

@@ -29,6 +29,7 @@ fn _tpgp(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<policy::PyStep>()?;
     m.add_function(wrap_pyfunction!(model::py_train, m)?)?;
     m.add_function(wrap_pyfunction!(model::py_load, m)?)?;
+    m.add_function(wrap_pyfunction!(model::model_from_json, m)?)?;
     m.add_function(wrap_pyfunction!(io::py_read_demonstrations, m)?)?;
     m.add_function(wrap_pyfunction!(synth::synth, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::frechet, m)?)?;

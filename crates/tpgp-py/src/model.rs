@@ -203,6 +203,14 @@ pub fn py_load(py: Python<'_>, path: PathBuf) -> PyResult<PyModel> {
     Ok(PyModel { model: Arc::new(model), report: None })
 }
 
+/// Parse model file contents (the unpickler of :class:`Model`).
+#[pyfunction]
+#[pyo3(name = "_model_from_json")]
+pub fn model_from_json(py: Python<'_>, text: &str) -> PyResult<PyModel> {
+    let model = Model::from_json(text, std::path::Path::new("<model text>")).or_raise(py)?;
+    Ok(PyModel { model: Arc::new(model), report: None })
+}
+
 /// A trained TPGP model: the local policies, the relevance classifier and the rollout gains.
 ///
 /// Get one from :func:`train` or :func:`load`. The file format is the CLI's, so models move
@@ -219,6 +227,23 @@ impl PyModel {
     #[staticmethod]
     fn load(py: Python<'_>, path: PathBuf) -> PyResult<PyModel> {
         py_load(py, path)
+    }
+
+    /// The model file's contents as a JSON string (what :meth:`save` writes).
+    fn to_json(&self) -> String {
+        self.model.to_json()
+    }
+
+    /// Parse model file contents (as written by :meth:`save` or :meth:`to_json`).
+    #[staticmethod]
+    fn from_json(py: Python<'_>, text: &str) -> PyResult<PyModel> {
+        model_from_json(py, text)
+    }
+
+    /// Pickling goes through the model file format (so copies and multiprocessing work).
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, (String,))> {
+        let rebuild = py.import("tpgp._tpgp")?.getattr("_model_from_json")?;
+        Ok((rebuild, (self.model.to_json(),)))
     }
 
     /// Write the model to ``path`` in the CLI's versioned format.
