@@ -1,7 +1,7 @@
 //! numpy <-> core conversions with argument checking.
 //!
-//! Input: anything numpy can turn into a real-valued array (float64 arrays of any contiguity
-//! are read in place, integer and other float dtypes are converted); bool, complex, object
+//! Input: anything numpy can turn into a real-valued array (float64 arrays of any strides are
+//! copied straight out, integer and other float dtypes are converted first); bool, complex, object
 //! and string data are a `TypeError`, a wrong shape a `ValueError`; both name the argument
 //! and the expected shape. Output: fresh, C-contiguous float64 arrays.
 
