@@ -7,7 +7,7 @@ use anyhow::Context;
 use clap::Args;
 use tpgp_core::Demonstration;
 use tpgp_core::mcap::{ReadOptions, read_demonstrations_with};
-use tpgp_core::train::{TrainConfig, train};
+use tpgp_core::train::{TrainConfig, train_with_progress};
 
 use crate::{ReadArgs, progress, usage};
 
@@ -91,15 +91,13 @@ pub fn run(args: &TrainArgs, quiet: bool) -> anyhow::Result<()> {
     let frame_names = first.frame_names.clone();
     let demos: Vec<Demonstration> = recordings.iter().map(|r| r.demo.clone()).collect();
 
-    let spinner = progress::spinner(
-        &format!(
-            "training on {} demonstrations (alignment, local policies, classifier)",
-            demos.len()
-        ),
-        quiet,
-    );
-    let result = train(&demos, &frame_names, &config);
-    spinner.finish_and_clear();
+    let bar = progress::bar(0, "training", quiet);
+    let result = train_with_progress(&demos, &frame_names, &config, &mut |stage| {
+        bar.set_length(stage.total as u64);
+        bar.set_position(stage.index as u64);
+        bar.set_message(stage.name.to_string());
+    });
+    bar.finish_and_clear();
     let (model, report) = result.context("training failed")?;
     model.save(&args.output)?;
 

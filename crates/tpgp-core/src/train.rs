@@ -299,11 +299,32 @@ fn check_config(c: &TrainConfig) -> Result<(), TrainError> {
     }
 }
 
+/// A training stage about to start, for progress displays.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Stage<'a> {
+    /// Zero-based index of the stage.
+    pub index: usize,
+    /// Number of stages (alignment, one local policy per frame, classifier).
+    pub total: usize,
+    /// Its name, as in [`TrainReport::stages`].
+    pub name: &'a str,
+}
+
 /// Train a TPGP model on `demos` whose frames are named `frame_names` (in pose order).
 pub fn train(
     demos: &[Demonstration],
     frame_names: &[String],
     config: &TrainConfig,
+) -> Result<(Model, TrainReport), TrainError> {
+    train_with_progress(demos, frame_names, config, &mut |_| {})
+}
+
+/// [`train`], calling `progress` as each stage starts.
+pub fn train_with_progress(
+    demos: &[Demonstration],
+    frame_names: &[String],
+    config: &TrainConfig,
+    progress: &mut dyn FnMut(Stage<'_>),
 ) -> Result<(Model, TrainReport), TrainError> {
     validate_set(demos, 2)?;
     check_config(config)?;
@@ -317,6 +338,8 @@ pub fn train(
         )));
     }
     let mut report = TrainReport { demos: demos.len(), ..Default::default() };
+    let total = frames + 2;
+    progress(Stage { index: 0, total, name: "alignment" });
     let mut clock = Instant::now();
     let mut lap = |report: &mut TrainReport, name: String| {
         report.stages.push((name, clock.elapsed().as_secs_f64()));
@@ -360,6 +383,8 @@ pub fn train(
     let (pg, pd) = pick(&policy_set);
     let mut local_policies = Vec::with_capacity(frames);
     for (m, name) in frame_names.iter().enumerate() {
+        let stage = format!("local policy {name}");
+        progress(Stage { index: 1 + m, total, name: &stage });
         let data = local_data(dim, &pg, &pd, m);
         let cfg = SparseGpConfig {
             seed: config.gp.seed ^ config.seed.wrapping_add(m as u64),
@@ -369,10 +394,11 @@ pub fn train(
             .map_err(|source| TrainError::LocalPolicy { frame: name.clone(), source })?;
         report.bound_per_frame.push(gp.bound_per_point);
         local_policies.push(LocalPolicy { gp, inputs: data.x });
-        lap(&mut report, format!("local policy {name}"));
+        lap(&mut report, stage);
     }
     report.samples = local_policies.first().map_or(0, |l| l.inputs.len() / (dim + 1));
 
+    progress(Stage { index: total - 1, total, name: "classifier" });
     let mut relevance = RelevanceData::default();
     for fold in &folds {
         let (fg, fd) = pick(fold);

@@ -103,3 +103,21 @@ fn bad_config_names_the_field() {
     let err = train(&set.train, &set.frame_names, &c).unwrap_err();
     assert!(err.to_string().contains("gains.p_v"), "{err}");
 }
+
+#[test]
+fn progress_reports_every_stage_in_order() {
+    let set = generate(Task::ThreeFrame, 3, 0, 2).unwrap();
+    let mut seen: Vec<(usize, usize, String)> = Vec::new();
+    let (_, report) =
+        tpgp_core::train::train_with_progress(&set.train, &set.frame_names, &quick(), &mut |s| {
+            seen.push((s.index, s.total, s.name.to_string()))
+        })
+        .unwrap();
+    let names: Vec<&str> = seen.iter().map(|s| s.2.as_str()).collect();
+    let reported: Vec<&str> = report.stages.iter().map(|s| s.0.as_str()).collect();
+    assert_eq!(names, reported);
+    assert_eq!(names.len(), 5);
+    for (i, s) in seen.iter().enumerate() {
+        assert_eq!((s.0, s.1), (i, 5));
+    }
+}
