@@ -3,73 +3,17 @@
 //! frame colours where something coloured is drawn (and not where nothing is); the SVG must
 //! hold the drawn lines. Bad input exits non-zero, names the file and leaves no output.
 
+#[path = "cli_support.rs"]
+mod cli_support;
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 use std::sync::OnceLock;
+
+use cli_support::{entries, fails, ok, root};
 
 /// Colours of frames 1 and 2 (the paper's blue and pink), as `tpgp plot` draws them.
 const BLUE: [u8; 3] = [31, 119, 180];
 const PINK: [u8; 3] = [227, 119, 194];
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("tests/ has a parent").to_path_buf()
-}
-
-/// The `tpgp` binary. It belongs to another package, so Cargo does not hand its path to these
-/// tests: build it once with the profile the tests run under (`TPGP_BIN` overrides).
-fn tpgp_bin() -> &'static Path {
-    static BIN: OnceLock<PathBuf> = OnceLock::new();
-    BIN.get_or_init(|| {
-        if let Some(p) = std::env::var_os("TPGP_BIN") {
-            return PathBuf::from(p);
-        }
-        let exe = std::env::current_exe().expect("test executable path");
-        // <target>/<profile dir>/deps/<test> -> <target>/<profile dir>/tpgp
-        let profile_dir = exe.parent().and_then(Path::parent).expect("target layout");
-        let release = profile_dir.file_name().is_some_and(|n| n == "release");
-        let mut cmd = Command::new(env!("CARGO"));
-        cmd.current_dir(root()).args(["build", "--quiet", "-p", "tpgp-cli", "--bin", "tpgp"]);
-        cmd.args(if release { vec!["--release"] } else { vec!["--profile", "test"] });
-        assert!(cmd.status().expect("run cargo build").success(), "cargo build of tpgp failed");
-        let bin = profile_dir.join(format!("tpgp{}", std::env::consts::EXE_SUFFIX));
-        assert!(bin.is_file(), "{} missing after build", bin.display());
-        bin
-    })
-}
-
-fn tpgp(dir: &Path, args: &[&str]) -> Output {
-    Command::new(tpgp_bin()).current_dir(dir).args(args).output().expect("run tpgp")
-}
-
-fn ok(dir: &Path, args: &[&str]) -> String {
-    let out = tpgp(dir, args);
-    assert!(
-        out.status.success(),
-        "tpgp {args:?} failed ({:?}):\n{}\n{}",
-        out.status.code(),
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
-
-/// Run, require exit `code` and no panic; returns stderr.
-fn fails(dir: &Path, code: i32, args: &[&str]) -> String {
-    let out = tpgp(dir, args);
-    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
-    assert_eq!(out.status.code(), Some(code), "tpgp {args:?}: expected exit {code}: {stderr}");
-    assert!(!stderr.contains("panicked"), "tpgp {args:?} panicked: {stderr}");
-    stderr
-}
-
-fn entries(dir: &Path) -> Vec<String> {
-    let mut v: Vec<String> = std::fs::read_dir(dir)
-        .expect("list dir")
-        .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
-        .collect();
-    v.sort();
-    v
-}
 
 fn data(rel: &str) -> String {
     root().join("data").join(rel).display().to_string()
