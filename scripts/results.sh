@@ -31,7 +31,7 @@ import json, pathlib, re, subprocess, sys
 work = pathlib.Path(sys.argv[1])
 times = {t: float(b) - float(a) for t, a, b in (l.split() for l in (work / "times").read_text().splitlines())}
 commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
-rows = ["| task | train demos | held-out configs | success (train) | success (held-out) | goal distance held-out (per goal) | Fréchet held-out | train time [s] |",
+rows = ["| task | train demos | held-out configs | success (train) | success (held-out) | min distance to each frame origin, held-out | Fréchet held-out | train time [s] |",
         "|---|---|---|---|---|---|---|---|"]
 for task, secs in times.items():
     tr = json.loads((work / f"{task}.train.json").read_text())
