@@ -10,7 +10,7 @@ use tpgp_core::mcap::expand_inputs;
 use tpgp_core::metrics::{frechet, goal_distances, ordered_success};
 use tpgp_core::rollout::rollout;
 
-use crate::rollout::{load_model, read_for_model, rollout_options};
+use crate::rollout::{StepLimits, load_model, read_for_model};
 use crate::{ReadArgs, progress, usage};
 
 /// Arguments of `tpgp eval`.
@@ -33,15 +33,8 @@ pub struct EvalArgs {
     /// the synthetic tasks' tolerances).
     #[arg(long)]
     pub tolerance: Option<f64>,
-    /// Step cap (default: the model's).
-    #[arg(long, value_name = "N")]
-    pub max_steps: Option<usize>,
-    /// Settle phase of at most N steps after phi reaches 1 (see `tpgp rollout --settle`).
-    #[arg(long, value_name = "N")]
-    pub settle: Option<usize>,
-    /// Step length that ends the settle phase.
-    #[arg(long, default_value_t = 1e-3, value_name = "LENGTH")]
-    pub settle_tolerance: f64,
+    #[command(flatten)]
+    pub limits: StepLimits,
     #[command(flatten)]
     pub read: ReadArgs,
 }
@@ -68,7 +61,7 @@ pub fn run(args: &EvalArgs, quiet: bool) -> anyhow::Result<()> {
         }
         v
     };
-    let options = rollout_options(args.max_steps, args.settle, args.settle_tolerance);
+    let options = args.limits.options()?;
     let sources = expand_inputs(&args.inputs)?;
     let bar = progress::bar(sources.len(), "evaluating", quiet);
     let mut rows = Vec::new();

@@ -20,7 +20,7 @@ use tpgp_core::mcap::{ReadOptions, Recording, read_demonstrations};
 use tpgp_core::model::{Model, write_atomic};
 use tpgp_core::rollout::rollout;
 
-use crate::rollout::{load_model, rollout_options};
+use crate::rollout::{StepLimits, load_model};
 use crate::{ReadArgs, usage};
 
 /// What to draw.
@@ -58,15 +58,8 @@ pub struct PlotArgs {
     /// Title above the picture (default: says what is drawn).
     #[arg(long)]
     pub title: Option<String>,
-    /// Step cap of the rollouts (default: the model's).
-    #[arg(long, value_name = "N")]
-    pub max_steps: Option<usize>,
-    /// Settle phase of at most N steps after phi reaches 1 (see `tpgp rollout --settle`).
-    #[arg(long, value_name = "N")]
-    pub settle: Option<usize>,
-    /// Step length that ends the settle phase.
-    #[arg(long, default_value_t = 1e-3, value_name = "LENGTH")]
-    pub settle_tolerance: f64,
+    #[command(flatten)]
+    pub limits: StepLimits,
     /// Training configuration whose `align` settings the alignment picture uses (default:
     /// the training defaults).
     #[arg(long, value_name = "FILE")]
@@ -282,7 +275,7 @@ fn scene(args: &PlotArgs, model: &Model) -> anyhow::Result<Scene> {
             };
             let mut rollouts = Vec::new();
             if !args.rollout_on.is_empty() {
-                let options = rollout_options(args.max_steps, args.settle, args.settle_tolerance);
+                let options = args.limits.options()?;
                 for r in read_for_model(&args.rollout_on, model, &args.read)? {
                     let start = r.demo.positions().first().copied().unwrap_or_else(Vector3::zeros);
                     let traj = rollout(model, &start, r.demo.frames(), &options)
@@ -347,9 +340,6 @@ fn default_title(scene: &Scene) -> String {
 pub fn run(args: &PlotArgs) -> anyhow::Result<()> {
     crate::train::check_output(&args.output)?;
     let format = Format::from_path(&args.output)?;
-    if !(args.settle_tolerance.is_finite() && args.settle_tolerance >= 0.0) {
-        usage!("--settle-tolerance must be >= 0, got {}", args.settle_tolerance);
-    }
     let model = load_model(&args.model)?;
     let scene = scene(args, &model)?;
     let size = args.size.unwrap_or(match scene {

@@ -29,16 +29,8 @@ pub struct RolloutArgs {
     /// Start position x,y or x,y,z (default with --frames-from: the recording's first sample).
     #[arg(long, value_parser = parse_start, allow_hyphen_values = true)]
     pub start: Option<Vector3<f64>>,
-    /// Step cap (default: the model's).
-    #[arg(long, value_name = "N")]
-    pub max_steps: Option<usize>,
-    /// After phi reaches 1, keep stepping (phi held at 1) for at most N steps until the step
-    /// is shorter than --settle-tolerance.
-    #[arg(long, value_name = "N")]
-    pub settle: Option<usize>,
-    /// Step length that ends the settle phase (world units).
-    #[arg(long, default_value_t = 1e-3, value_name = "LENGTH")]
-    pub settle_tolerance: f64,
+    #[command(flatten)]
+    pub limits: StepLimits,
     /// Seconds per step, for the time stamps of an MCAP output.
     #[arg(long, default_value_t = 0.01)]
     pub dt: f64,
@@ -96,15 +88,33 @@ pub fn frames_from_specs(model: &Model, specs: &[FrameSpec]) -> anyhow::Result<V
     Ok(out)
 }
 
-/// Rollout options from the command line.
-pub fn rollout_options(
-    max_steps: Option<usize>,
-    settle: Option<usize>,
-    tol: f64,
-) -> RolloutOptions {
-    RolloutOptions {
-        max_steps,
-        settle: settle.map(|max_steps| Settle { tolerance: tol, max_steps }),
+/// Step cap and settle phase, shared by `rollout`, `eval` and `plot`.
+#[derive(Debug, Clone, Args)]
+pub struct StepLimits {
+    /// Step cap (default: the model's).
+    #[arg(long, value_name = "N")]
+    pub max_steps: Option<usize>,
+    /// After phi reaches 1, keep stepping (phi held at 1) for at most N steps until the step
+    /// is shorter than --settle-tolerance.
+    #[arg(long, value_name = "N")]
+    pub settle: Option<usize>,
+    /// Step length that ends the settle phase (world units).
+    #[arg(long, default_value_t = 1e-3, value_name = "LENGTH")]
+    pub settle_tolerance: f64,
+}
+
+impl StepLimits {
+    /// The rollout options these flags ask for; a bad tolerance is a usage error.
+    pub fn options(&self) -> anyhow::Result<RolloutOptions> {
+        if !(self.settle_tolerance.is_finite() && self.settle_tolerance >= 0.0) {
+            usage!("--settle-tolerance must be >= 0, got {}", self.settle_tolerance);
+        }
+        Ok(RolloutOptions {
+            max_steps: self.max_steps,
+            settle: self
+                .settle
+                .map(|max_steps| Settle { tolerance: self.settle_tolerance, max_steps }),
+        })
     }
 }
 
@@ -115,9 +125,7 @@ pub fn run(args: &RolloutArgs) -> anyhow::Result<()> {
     if !(args.dt.is_finite() && args.dt > 0.0) {
         usage!("--dt must be a positive number of seconds, got {}", args.dt);
     }
-    if !(args.settle_tolerance.is_finite() && args.settle_tolerance >= 0.0) {
-        usage!("--settle-tolerance must be >= 0, got {}", args.settle_tolerance);
-    }
+    let options = args.limits.options()?;
     let model = load_model(&args.model)?;
     let (frames, recorded_start) = match &args.frames_from {
         Some(demo) => {
@@ -141,7 +149,6 @@ pub fn run(args: &RolloutArgs) -> anyhow::Result<()> {
     if model.dim == 2 && start.z != 0.0 {
         usage!("--start has z = {} but the model is 2D", start.z);
     }
-    let options = rollout_options(args.max_steps, args.settle, args.settle_tolerance);
     let traj = rollout(&model, &start, &frames, &options).context("rollout failed")?;
     write_trajectory(&args.output, format, &model, &frames, &traj, args.dt)?;
     let last = traj.positions.last().copied().unwrap_or(start);
