@@ -1,11 +1,9 @@
-//! Executing a learned skill (paper section IV-E, eqs. 16-19): the straightforward reference step
-//! and offline rollouts.
+//! Executing a learned skill (paper section IV-E, eqs. 16-19): offline rollouts.
 //!
-//! [`step`] is written for clarity and allocates: it is the reference the real-time
-//! [`crate::policy::Policy`] is tested against (to 1e-12 up to the cancellation in
-//! `s^2 - k^T Q k`). [`rollout`] runs the real-time policy itself, so an offline rollout and a
-//! controller calling [`Policy::step`] every tick produce the same numbers. One step, for the
-//! current world position `p`, frame poses `T_m = (t_m, R_m)` and progress `phi`:
+//! [`rollout`] runs the real-time [`Policy`] itself, so an offline rollout and a controller
+//! calling [`Policy::step`] every tick produce the same numbers; the straightforward reference
+//! the policy is tested against is [`crate::policy::step_naive`]. One step, for the current
+//! world position `p`, frame poses `T_m = (t_m, R_m)` and progress `phi`:
 //!
 //! 1. `alpha = softmax(f(phi))` from the relevance classifier (eq. 16);
 //! 2. per frame, the local input `x_m = (R_m^T (p - t_m), phi)`; the local GP's mean `mu_m`,
@@ -55,46 +53,6 @@ pub enum RolloutError {
     Step(#[from] StepError),
 }
 
-/// Result of one step.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Step {
-    /// World-frame displacement for this step (eq. 17); z = 0 in 2D.
-    pub displacement: Vector3<f64>,
-    /// Progress after this step (eq. 18).
-    pub phi: f64,
-    /// Relevance weight of each frame at the input phi.
-    pub alpha: Vec<f64>,
-    /// Latent predictive variance of each local policy (physical units).
-    pub variance: Vec<f64>,
-    /// Orientation of the most correlated training sample, when the model has orientations.
-    pub orientation: Option<UnitQuaternion<f64>>,
-    /// Gripper value of the most correlated training sample, when the model has a gripper.
-    pub gripper: Option<f64>,
-}
-
-/// Squared lengthscale-scaled distance between a GP input and a training input row.
-fn scaled_dist2(x: &[f64], row: &[f64], lengthscales: &[f64]) -> f64 {
-    x.iter().zip(row).zip(lengthscales).map(|((a, b), l)| ((a - b) / l).powi(2)).sum()
-}
-
-/// Indices of the `k` rows of `inputs` (row length `x.len()`) nearest to `x` in scaled
-/// distance, nearest first; ties go to the lower index. A full scan: this is the reference.
-pub fn nearest_training_points(
-    inputs: &[f64],
-    x: &[f64],
-    lengthscales: &[f64],
-    k: usize,
-) -> Vec<usize> {
-    let width = x.len();
-    let mut d: Vec<(f64, usize)> = inputs
-        .chunks_exact(width)
-        .enumerate()
-        .map(|(i, row)| (scaled_dist2(x, row, lengthscales), i))
-        .collect();
-    d.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-    d.into_iter().take(k).map(|(_, i)| i).collect()
-}
-
 /// Check that the poses and position fit the model.
 pub fn check_inputs(
     model: &Model,
@@ -136,83 +94,6 @@ pub fn check_inputs(
         }
     }
     Ok(())
-}
-
-/// Variance-minimisation vector (eq. 10, correct sign) from the spatial variance gradient.
-///
-/// Scales by the largest component before normalising: far from the data `|g|` underflows and
-/// `g / |g|` would be 0/0. Returns zero when the gradient carries no direction.
-pub fn variance_correction(p_v: f64, variance: f64, grad: &[f64], out: &mut [f64]) {
-    let c = grad.iter().fold(0.0f64, |m, g| m.max(g.abs()));
-    out.iter_mut().for_each(|o| *o = 0.0);
-    if !(c.is_finite() && c > 1e-300) || p_v == 0.0 {
-        return;
-    }
-    let norm = grad.iter().map(|g| (g / c).powi(2)).sum::<f64>().sqrt();
-    let s = -p_v * variance.max(0.0).sqrt() / norm;
-    for (o, g) in out.iter_mut().zip(grad) {
-        *o = s * (g / c);
-    }
-}
-
-/// One reference step of the learned skill (see the module docs).
-pub fn step(
-    model: &Model,
-    position: &Vector3<f64>,
-    frames: &[Pose],
-    phi: f64,
-) -> Result<Step, RolloutError> {
-    check_inputs(model, position, frames, phi)?;
-    let dim = model.dim;
-    let m = model.frames();
-    let g = &model.gains;
-    let mut alpha = vec![0.0; m];
-    model.classifier.weights(phi, &mut alpha);
-    let mut variance = vec![0.0; m];
-    let mut displacement = Vector3::zeros();
-    let mut dphi = g.c_phi;
-    let mut x = vec![0.0; dim + 1];
-    let mut mean = vec![0.0; dim];
-    let mut grad = vec![0.0; dim + 1];
-    let mut v = vec![0.0; dim];
-    let mut best_frame = 0;
-    for (f, (lp, pose)) in model.local_policies.iter().zip(frames).enumerate() {
-        let q = pose.point_to_local(position);
-        x[..dim].copy_from_slice(&q.as_slice()[..dim]);
-        x[dim] = phi;
-        let var = lp.gp.predict_with_grad(&x, &mut mean, &mut grad);
-        variance[f] = var;
-        variance_correction(g.p_v, var, &grad[..dim], &mut v);
-        let mut local = Vector3::zeros();
-        for i in 0..dim {
-            local[i] = mean[i] + v[i];
-        }
-        displacement += alpha[f] * pose.vector_to_world(&local);
-        let near = nearest_training_points(&lp.inputs, &x, &lp.gp.lengthscales, g.k_corr);
-        if !near.is_empty() {
-            let phi_corr = near.iter().map(|&i| lp.inputs[i * (dim + 1) + dim]).sum::<f64>()
-                / near.len() as f64;
-            dphi += alpha[f] * g.p_phi * g.c_phi * (phi_corr - phi);
-        }
-        if alpha[f] > alpha[best_frame] {
-            best_frame = f;
-        }
-    }
-    let (mut orientation, mut gripper) = (None, None);
-    let aux = &model.auxiliary;
-    if aux.orientations.is_some() || aux.gripper.is_some() {
-        let lp = &model.local_policies[best_frame];
-        let q = frames[best_frame].point_to_local(position);
-        x[..dim].copy_from_slice(&q.as_slice()[..dim]);
-        x[dim] = phi;
-        if let Some(&n) = nearest_training_points(&lp.inputs, &x, &lp.gp.lengthscales, 1).first() {
-            orientation = aux.orientations.as_ref().and_then(|o| o.get(n)).map(|q| {
-                UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[3], q[0], q[1], q[2]))
-            });
-            gripper = aux.gripper.as_ref().and_then(|gr| gr.get(n)).copied();
-        }
-    }
-    Ok(Step { displacement, phi: phi + dphi, alpha, variance, orientation, gripper })
 }
 
 /// The settle phase: once phi reaches 1, hold it there and keep stepping until the displacement

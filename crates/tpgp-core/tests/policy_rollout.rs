@@ -1,12 +1,13 @@
 //! On trained models (2D, and 3D with gripper and orientation): the real-time policy's step
-//! agrees with the straightforward reference step of `rollout.rs`, and the offline rollout is
-//! exactly what a controller calling `Policy::step` every tick gets.
+//! agrees with the straightforward reference `step_naive` (tests/policy.rs does the same on
+//! random models), and the offline rollout is exactly what a controller calling `Policy::step`
+//! every tick gets.
 
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use tpgp_core::policy::{Policy, StepInput};
-use tpgp_core::rollout::{RolloutOptions, rollout, step};
+use tpgp_core::policy::{Policy, StepInput, step_naive};
+use tpgp_core::rollout::{RolloutOptions, rollout};
 use tpgp_core::synth::{Task, generate};
 use tpgp_core::train::{TrainConfig, train};
 
@@ -40,10 +41,9 @@ fn check(task: Task) {
                 p.z += scale * rng.random_range(-1.0..1.0);
             }
             let phi = (i as f64 / demo.len() as f64 + rng.random_range(-0.05..0.05)).max(0.0);
-            let want = step(&model, &p, demo.frames(), phi).unwrap();
-            policy
-                .step(&mut ws, &StepInput { position: p, frames: demo.frames(), phi }, &mut out)
-                .unwrap();
+            let input = StepInput { position: p, frames: demo.frames(), phi };
+            let want = step_naive(&model, &input).unwrap();
+            policy.step(&mut ws, &input, &mut out).unwrap();
             for k in 0..3 {
                 close("displacement", out.displacement()[k], want.displacement[k], TOL);
             }
@@ -53,10 +53,7 @@ fn check(task: Task) {
                 close("variance", out.variance()[m], want.variance[m], TOL);
             }
             assert_eq!(out.gripper(), want.gripper);
-            let q = want.orientation.map(|q| {
-                let c = q.into_inner();
-                [c.i, c.j, c.k, c.w]
-            });
+            let q = want.orientation;
             if let (Some(a), Some(b)) = (out.orientation(), q) {
                 for k in 0..4 {
                     close("orientation", a[k], b[k], TOL);
