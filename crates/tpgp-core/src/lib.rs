@@ -14,6 +14,7 @@
 pub mod align;
 pub mod classifier;
 pub mod demo;
+pub mod evaluation;
 pub mod geometry;
 pub mod gp;
 pub mod metrics;
