@@ -23,6 +23,8 @@ pub enum BenchCommand {
     Read(BenchReadArgs),
     /// Latency of the allocation-free policy step (p50, p99, max).
     Step(BenchStepArgs),
+    /// The paper's section V experiments on the synthetic tasks: results.md and figures.
+    Paper(crate::bench_paper::BenchPaperArgs),
 }
 
 /// File layouts of the read benchmark.
@@ -64,6 +66,7 @@ pub fn run(which: &BenchCommand) -> anyhow::Result<()> {
     match which {
         BenchCommand::Read(a) => read(a),
         BenchCommand::Step(a) => crate::bench_step::run(a),
+        BenchCommand::Paper(a) => crate::bench_paper::run(a),
     }
 }
 

@@ -5,6 +5,7 @@
 
 mod alloc_counter;
 mod bench;
+mod bench_paper;
 mod bench_step;
 mod eval;
 mod frame_spec;

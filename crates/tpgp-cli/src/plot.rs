@@ -162,7 +162,7 @@ fn xy(p: &Vector3<f64>) -> Xy {
 /// A task frame as drawn: its origin and the direction of its x axis in the picture plane
 /// (`None` when the axis points straight up or down).
 #[derive(Debug, Clone, PartialEq)]
-struct FrameMark {
+pub(crate) struct FrameMark {
     origin: Xy,
     axis: Option<Xy>,
 }
@@ -180,27 +180,39 @@ fn frame_marks(frames: &[Pose]) -> Vec<FrameMark> {
 
 /// A rollout as drawn.
 #[derive(Debug, Clone, PartialEq)]
-struct RolloutPath {
+pub(crate) struct RolloutPath {
     points: Vec<Xy>,
     /// Relevance weights per point.
     alpha: Vec<Vec<f64>>,
     frames: Vec<FrameMark>,
 }
 
+/// Another method's reproduction (a baseline, an ablation), drawn in one colour, dashed.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct OtherPath {
+    /// Legend entry (drawn once per label).
+    pub label: String,
+    /// Line colour.
+    pub colour: RGBColor,
+    /// The path.
+    pub points: Vec<Xy>,
+}
+
 /// A demonstration as drawn.
 #[derive(Debug, Clone, PartialEq)]
-struct DemoPath {
+pub(crate) struct DemoPath {
     points: Vec<Xy>,
     frames: Vec<FrameMark>,
 }
 
 /// Everything one picture shows, independent of the backend.
 #[derive(Debug, Clone, PartialEq)]
-enum Scene {
+pub(crate) enum Scene {
     Paths {
         frame_names: Vec<String>,
         demos: Vec<DemoPath>,
         rollouts: Vec<RolloutPath>,
+        others: Vec<OtherPath>,
     },
     Relevance {
         frame_names: Vec<String>,
@@ -287,7 +299,7 @@ fn scene(args: &PlotArgs, model: &Model) -> anyhow::Result<Scene> {
                     });
                 }
             }
-            Ok(Scene::Paths { frame_names, demos, rollouts })
+            Ok(Scene::Paths { frame_names, demos, rollouts, others: Vec::new() })
         }
         Kind::Alignment => {
             if !args.rollout_on.is_empty() {
@@ -354,6 +366,97 @@ pub fn run(args: &PlotArgs) -> anyhow::Result<()> {
     write_atomic(&args.output, &bytes)
         .with_context(|| format!("{}: cannot write", args.output.display()))?;
     println!("{} -> {}", title, args.output.display());
+    Ok(())
+}
+
+/// A rollout to draw: positions, relevance per point, the frames it ran with.
+pub(crate) type RolloutData<'a> = (&'a [Vector3<f64>], &'a [Vec<f64>], &'a [Pose]);
+
+/// A paths scene from in-memory data (the evaluation suite's figures): demonstrations as
+/// (positions, frames), rollouts as (positions, relevance per point, frames), other methods'
+/// reproductions as dashed lines.
+pub(crate) fn paths_scene(
+    frame_names: &[String],
+    demos: &[(&[Vector3<f64>], &[Pose])],
+    rollouts: &[RolloutData<'_>],
+    others: Vec<OtherPath>,
+) -> Scene {
+    Scene::Paths {
+        frame_names: frame_names.to_vec(),
+        demos: demos
+            .iter()
+            .map(|(p, f)| DemoPath { points: p.iter().map(xy).collect(), frames: frame_marks(f) })
+            .collect(),
+        rollouts: rollouts
+            .iter()
+            .map(|(p, a, f)| RolloutPath {
+                points: p.iter().map(xy).collect(),
+                alpha: a.to_vec(),
+                frames: frame_marks(f),
+            })
+            .collect(),
+        others,
+    }
+}
+
+/// The relevance curves of `model` as a scene.
+pub(crate) fn relevance_scene(model: &Model) -> Scene {
+    Scene::Relevance { frame_names: model.frame_names.clone(), curves: relevance_curves(model) }
+}
+
+/// A world path as the picture plane sees it.
+pub(crate) fn plane_points(path: &[Vector3<f64>]) -> Vec<Xy> {
+    path.iter().map(xy).collect()
+}
+
+/// Write panels side by side (each `panel_size` pixels, its own title) under one title, as
+/// PNG or SVG by the file name; atomically.
+pub(crate) fn write_panels(
+    path: &Path,
+    title: &str,
+    panels: &[(String, Scene)],
+    panel_size: (u32, u32),
+) -> anyhow::Result<()> {
+    ensure_font()?;
+    let format = Format::from_path(path)?;
+    let cols = u32::try_from(panels.len().max(1)).context("too many panels")?;
+    let size = (panel_size.0 * cols, panel_size.1 + 30);
+    let bytes = match format {
+        Format::Svg => {
+            let mut text = String::new();
+            {
+                let root = SVGBackend::with_string(&mut text, size).into_drawing_area();
+                draw_panels(&root, title, panels, cols as usize)?;
+                root.present().map_err(|e| anyhow::anyhow!("drawing the SVG failed: {e}"))?;
+            }
+            text.into_bytes()
+        }
+        Format::Png => {
+            let mut rgb = vec![0u8; size.0 as usize * size.1 as usize * 3];
+            {
+                let root = BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area();
+                draw_panels(&root, title, panels, cols as usize)?;
+                root.present().map_err(|e| anyhow::anyhow!("drawing the PNG failed: {e}"))?;
+            }
+            encode_png(&rgb, size.0, size.1)?
+        }
+    };
+    write_atomic(path, &bytes).with_context(|| format!("{}: cannot write", path.display()))
+}
+
+fn draw_panels<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    panels: &[(String, Scene)],
+    cols: usize,
+) -> anyhow::Result<()> {
+    root.fill(&WHITE).map_err(|e| anyhow::anyhow!("drawing failed: {e}"))?;
+    let area = root
+        .titled(title, ("sans-serif", 22))
+        .map_err(|e| anyhow::anyhow!("drawing failed: {e}"))?;
+    for (cell, (t, scene)) in area.split_evenly((1, cols)).iter().zip(panels) {
+        draw(cell, scene, t)?;
+    }
     Ok(())
 }
 
@@ -432,8 +535,8 @@ fn draw_inner<DB: DrawingBackend>(
     let area = root.titled(title, ("sans-serif", 20))?;
     match scene {
         Scene::Relevance { frame_names, curves } => draw_relevance(&area, frame_names, curves),
-        Scene::Paths { frame_names, demos, rollouts } => {
-            draw_paths(&area, frame_names, demos, rollouts)
+        Scene::Paths { frame_names, demos, rollouts, others } => {
+            draw_paths(&area, frame_names, demos, rollouts, others)
         }
         Scene::Alignment { frame_names, demos, points, knot_phi } => {
             draw_alignment(&area, frame_names, demos, points, knot_phi)
@@ -621,12 +724,14 @@ fn draw_paths<DB: DrawingBackend>(
     frame_names: &[String],
     demos: &[DemoPath],
     rollouts: &[RolloutPath],
+    others: &[OtherPath],
 ) -> DrawResult<DB> {
     let paths = || {
         demos
             .iter()
             .map(|d| d.points.as_slice())
             .chain(rollouts.iter().map(|r| r.points.as_slice()))
+            .chain(others.iter().map(|o| o.points.as_slice()))
     };
     let frames = || {
         demos
@@ -659,6 +764,17 @@ fn draw_paths<DB: DrawingBackend>(
             PathElement::new([p[0], p[1]], blend(&mixed).stroke_width(3))
         });
         chart.draw_series(segments)?;
+    }
+    let mut labelled = std::collections::BTreeSet::new();
+    for o in others {
+        let style = o.colour.stroke_width(3);
+        let series =
+            chart.draw_series(DashedLineSeries::new(o.points.iter().copied(), 9, 5, style))?;
+        if labelled.insert(o.label.as_str()) {
+            series
+                .label(o.label.as_str())
+                .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], style));
+        }
     }
     for r in rollouts {
         draw_frames(&mut chart, &r.frames, axis_len, true)?;

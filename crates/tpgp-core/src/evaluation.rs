@@ -2,7 +2,7 @@
 //!
 //! One [`Outcome`] per frame configuration: the order-free distance to each goal, the Frechet
 //! distance to that configuration's demonstration, whether the goals were reached in order and
-//! the final error to the last goal. [`Summary`] averages them; [`compare`] asks, metric by
+//! the final error (how far the reproduction ends from where the demonstration ends). [`Summary`] averages them; [`compare`] asks, metric by
 //! metric, whether one method's values are significantly lower than another's (one-sided
 //! Mann-Whitney U, as the paper's bold entries).
 
@@ -24,7 +24,8 @@ pub struct Outcome {
     pub frechet: f64,
     /// Every goal reached within the task's tolerance, in order.
     pub success: bool,
-    /// Distance from the reproduction's last point to the last goal.
+    /// Distance from the reproduction's last point to the demonstration's last point: where
+    /// the skill should come to rest (the last goal, or past it when the skill retreats).
     pub final_error: f64,
 }
 
@@ -38,7 +39,7 @@ pub fn score(set: &TaskSet, demo: &Demonstration, path: &[Vector3<f64>]) -> Outc
         goal_distances: goal_distances(path, &goals),
         frechet: frechet(path, demo.positions()),
         success: crate::metrics::ordered_success(path, &goals, set.tolerance),
-        final_error: goals.last().map_or(f64::INFINITY, |g| final_error(path, g)),
+        final_error: demo.positions().last().map_or(f64::INFINITY, |g| final_error(path, g)),
     }
 }
 
@@ -49,7 +50,7 @@ pub enum Metric {
     Goal(usize),
     /// Frechet distance to the demonstration.
     Frechet,
-    /// Final error to the last goal.
+    /// Final error (distance between the ends of reproduction and demonstration).
     FinalError,
     /// 1 for a failed configuration, 0 for a success (so that lower is better).
     Failure,
@@ -136,7 +137,12 @@ mod tests {
                 let direct = d.positions().iter().map(|p| (p - g).norm()).fold(f64::MAX, f64::min);
                 assert_eq!(*dist, direct);
             }
-            assert_eq!(o.final_error, (d.positions().last().unwrap() - goals[1]).norm());
+            assert_eq!(o.final_error, 0.0);
+            // A path that stops short of the demonstration's end: its final error is the gap.
+            let short = &d.positions()[..d.len() / 2];
+            let gap = (short.last().unwrap() - d.positions().last().unwrap()).norm();
+            assert!(gap > 0.0);
+            assert_eq!(score(&set, d, short).final_error, gap);
         }
     }
 

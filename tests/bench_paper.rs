@@ -1,0 +1,68 @@
+//! `tpgp bench paper --quick`: every section and figure is written, and the reported numbers
+//! are what an independent evaluation through the library computes.
+
+mod cli_support;
+
+use cli_support::ok;
+use tpgp_core::metrics::ordered_success;
+use tpgp_core::rollout::{RolloutOptions, rollout};
+use tpgp_core::synth::{Task, generate};
+use tpgp_core::train::{TrainConfig, train};
+
+fn result<'a>(json: &'a serde_json::Value, task: &str, method: &str) -> &'a serde_json::Value {
+    json["results"]
+        .as_array()
+        .expect("results array")
+        .iter()
+        .find(|r| r["task"] == task && r["method"] == method)
+        .unwrap_or_else(|| panic!("no result for {task} / {method}"))
+}
+
+#[test]
+fn quick_suite_writes_every_table_and_figure_and_reports_what_it_measured() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("docs");
+    let stdout = ok(dir.path(), &["bench", "paper", "--quick", "--out", out.to_str().unwrap()]);
+    assert!(stdout.contains("results.md"), "{stdout}");
+    let md = std::fs::read_to_string(out.join("results.md")).unwrap();
+    for heading in [
+        "## Table I",
+        "## Irrelevant frame",
+        "## The classifier's variance term",
+        "## Writing task",
+        "## Tables IV and V",
+        "## Data split",
+    ] {
+        assert!(md.contains(heading), "results.md lacks {heading}:\n{md}");
+    }
+    // Every linked figure exists and is a real, non-blank PNG.
+    let mut figures = 0;
+    for link in md.split("](").skip(1) {
+        let name = link.split(')').next().unwrap();
+        let bytes = std::fs::read(out.join(name)).unwrap_or_else(|_| panic!("{name} missing"));
+        assert!(bytes.starts_with(b"\x89PNG") && bytes.len() > 10_000, "{name}");
+        figures += 1;
+    }
+    assert!(figures >= 5, "{figures} figures linked");
+
+    // The two-frame held-out success rate, recomputed here from the same seed and defaults.
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    let reported = result(&json, "two_frame", "TPGP")["test"]["success_rate"].as_f64().unwrap();
+    let set = generate(Task::TwoFrame, 10, 5, 0).unwrap();
+    let (model, _) = train(&set.train, &set.frame_names, &TrainConfig::default()).unwrap();
+    let reached = set
+        .test
+        .iter()
+        .filter(|d| {
+            let traj =
+                rollout(&model, &d.positions()[0], d.frames(), &RolloutOptions::default()).unwrap();
+            ordered_success(&traj.positions, &set.world_goals(d.frames()), set.tolerance)
+        })
+        .count();
+    assert_eq!(reported, reached as f64 / 5.0);
+    // Ablations are reported beside the default, not instead of it.
+    let no_var = result(&json, "two_frame", "TPGP w/o var. min.");
+    assert_eq!(no_var["test"]["configurations"], 5);
+    assert!(md.contains("TPGP w/o var. min."));
+}
