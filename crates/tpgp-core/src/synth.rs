@@ -182,6 +182,22 @@ pub enum SynthError {
         /// Index of the frame.
         frame: usize,
     },
+    /// A start position with a NaN or infinite component, or off the plane of a planar task.
+    #[error("task {task}: the start must be finite (and have z = 0 for a planar task)")]
+    BadStart {
+        /// The task.
+        task: Task,
+    },
+    /// The out-of-distribution shift does not exist for this task.
+    #[error("task {task}: no {shift} shift: {why}")]
+    ShiftNotApplicable {
+        /// The task.
+        task: Task,
+        /// The shift asked for.
+        shift: Shift,
+        /// Why it does not apply.
+        why: &'static str,
+    },
     /// The generated samples failed demonstration validation (a bug, reported not hidden).
     #[error("generated demonstration is invalid: {0}")]
     Demo(#[from] DemoError),
@@ -262,6 +278,215 @@ pub fn generate(
     })
 }
 
+/// Out-of-distribution test configurations: each moves one property of the configuration
+/// outside the range [`random_frames`] and the fixed start give the training demonstrations.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Shift {
+    /// Frames farther out: planar origins at 15-20 units from the start (training origins lie
+    /// in the `[-10, 10]^2` box, at most 14.2 away); pick-and-place origins 0.1-0.3 m outside
+    /// the table square.
+    Far,
+    /// Frames closer together than training allows: planar origins 1.5-3.5 units from the
+    /// previous one (training keeps 4 apart); pick-and-place 0.08-0.2 m apart horizontally
+    /// (training keeps 0.25).
+    Close,
+    /// The start moved away from the fixed training start: 2-4 units (planar) or 8-15 cm
+    /// (pick-and-place) in a random direction; frames as in training.
+    Start,
+    /// Frames tilted out of the training rotations. Pick-and-place only (training frames turn
+    /// about the vertical alone; here they also tilt by 15-30 degrees about a horizontal axis).
+    /// Planar training frames already take every yaw, so no planar rotation lies outside.
+    Rotated,
+}
+
+impl Shift {
+    /// Every shift, in declaration order.
+    pub const ALL: [Shift; 4] = [Shift::Far, Shift::Close, Shift::Start, Shift::Rotated];
+
+    /// Name used in files and tables.
+    pub fn name(self) -> &'static str {
+        match self {
+            Shift::Far => "far",
+            Shift::Close => "close",
+            Shift::Start => "start",
+            Shift::Rotated => "rotated",
+        }
+    }
+
+    /// Whether `task` has this shift.
+    pub fn applies_to(self, task: Task) -> bool {
+        self != Shift::Rotated || task == Task::PickPlace
+    }
+
+    fn index(self) -> u64 {
+        Shift::ALL.iter().position(|s| *s == self).unwrap_or(0) as u64
+    }
+}
+
+impl fmt::Display for Shift {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// `n` out-of-distribution configurations of `task` under `shift`, each with its own
+/// demonstration (the Frechet reference), deterministic in `seed`.
+///
+/// Configuration `j` of shift `s` uses ChaCha stream `2^32 (s + 1) + j`, far from the
+/// training and test streams of [`generate`], so the sets never share draws.
+pub fn generate_shifted(
+    task: Task,
+    shift: Shift,
+    n: usize,
+    seed: u64,
+) -> Result<Vec<Demonstration>, SynthError> {
+    if !shift.applies_to(task) {
+        return Err(SynthError::ShiftNotApplicable {
+            task,
+            shift,
+            why: "training frames already take every yaw",
+        });
+    }
+    (0..n as u64)
+        .map(|j| {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            rng.set_stream((shift.index() + 1) << 32 | j);
+            let (start, frames) = shifted_configuration(task, shift, &mut rng);
+            demonstrate_from(task, start, &frames, &mut rng)
+        })
+        .collect()
+}
+
+/// Start and frames of one shifted configuration.
+fn shifted_configuration(
+    task: Task,
+    shift: Shift,
+    rng: &mut impl Rng,
+) -> (Vector3<f64>, Vec<Pose>) {
+    let start = task.start();
+    match (task, shift) {
+        (_, Shift::Start) => {
+            let (lo, hi) = if task == Task::PickPlace { (0.08, 0.15) } else { (2.0, 4.0) };
+            let dir = if task == Task::PickPlace {
+                random_unit(rng)
+            } else {
+                let a = rng.random_range(-PI..PI);
+                Vector3::new(a.cos(), a.sin(), 0.0)
+            };
+            (start + dir * rng.random_range(lo..=hi), random_frames(task, rng))
+        }
+        (Task::PickPlace, Shift::Far) => {
+            let object = off_table(rng);
+            let place = loop {
+                let p = off_table(rng);
+                if (p - object).xy().norm() >= MIN_TABLE_SPACING {
+                    break p;
+                }
+            };
+            (start, vec![planar_pose(object, random_yaw(rng)), planar_pose(place, random_yaw(rng))])
+        }
+        (Task::PickPlace, Shift::Close) => {
+            let mut frames = table_frames(rng);
+            let a = rng.random_range(-PI..PI);
+            let d = rng.random_range(0.08..=0.2);
+            frames[1].translation =
+                frames[0].translation + Vector3::new(d * a.cos(), d * a.sin(), 0.0);
+            frames[1].translation.z = rng.random_range(0.0..=TABLE_MAX_HEIGHT);
+            (start, frames)
+        }
+        (Task::PickPlace, Shift::Rotated) => {
+            let mut frames = table_frames(rng);
+            for f in &mut frames {
+                let a = rng.random_range(-PI..PI);
+                let axis = nalgebra::Unit::new_normalize(Vector3::new(a.cos(), a.sin(), 0.0));
+                let tilt = rng.random_range(15f64.to_radians()..=30f64.to_radians());
+                f.rotation = UnitQuaternion::from_axis_angle(&axis, tilt) * f.rotation;
+            }
+            (start, frames)
+        }
+        (_, Shift::Far | Shift::Close) => {
+            let visited = if task == Task::TwoFrameIrrelevant { 2 } else { task.frame_count() };
+            let mut origins = shifted_origins(rng, visited, shift);
+            if task == Task::TwoFrameIrrelevant {
+                // The irrelevant frame stays off the route, as in training.
+                let (a, b) = (origins[0], origins[1]);
+                let third = (0..10_000).map(|_| ring_point(rng, 4.0, 20.0)).find(|p| {
+                    [start, a, b].iter().all(|q| (p - q).norm() >= MIN_FRAME_SPACING)
+                        && segment_distance(p, &start, &a) >= 3.5
+                        && segment_distance(p, &a, &b) >= 3.5
+                });
+                origins.push(third.unwrap_or(Vector3::new(0.0, -20.0, 0.0)));
+            }
+            (start, origins.into_iter().map(|o| planar_pose(o, random_yaw(rng))).collect())
+        }
+        (_, Shift::Rotated) => (start, random_frames(task, rng)),
+    }
+}
+
+/// Planar origins for the far and close shifts.
+fn shifted_origins(rng: &mut impl Rng, count: usize, shift: Shift) -> Vec<Vector3<f64>> {
+    'restart: loop {
+        let mut placed: Vec<Vector3<f64>> = Vec::with_capacity(count);
+        for _ in 0..count {
+            let prev = placed.last().copied().unwrap_or_else(Vector3::zeros);
+            let found = (0..1000)
+                .map(|_| match shift {
+                    Shift::Far => ring_point(rng, 15.0, 20.0),
+                    _ => prev + ring_point(rng, 1.5, 3.5),
+                })
+                .find(|p| {
+                    let clear = if shift == Shift::Far { MIN_FRAME_SPACING } else { 1.5 };
+                    std::iter::once(Vector3::zeros())
+                        .chain(placed.iter().copied())
+                        .all(|q| (p - q).norm() >= clear)
+                });
+            match found {
+                Some(p) => placed.push(p),
+                None => continue 'restart,
+            }
+        }
+        return placed;
+    }
+}
+
+/// A point at a uniform angle and a distance in `[lo, hi]` from the origin (planar).
+fn ring_point(rng: &mut impl Rng, lo: f64, hi: f64) -> Vector3<f64> {
+    let a = rng.random_range(-PI..PI);
+    let r = rng.random_range(lo..=hi);
+    Vector3::new(r * a.cos(), r * a.sin(), 0.0)
+}
+
+fn random_unit(rng: &mut impl Rng) -> Vector3<f64> {
+    loop {
+        let v = Vector3::new(
+            rng.random_range(-1.0..=1.0),
+            rng.random_range(-1.0..=1.0),
+            rng.random_range(-1.0..=1.0),
+        );
+        let n = v.norm();
+        if n > 0.1 && n <= 1.0 {
+            return v / n;
+        }
+    }
+}
+
+/// A table-height point 0.1-0.3 m outside the training square.
+fn off_table(rng: &mut impl Rng) -> Vector3<f64> {
+    let half = TABLE_SIDE / 2.0;
+    loop {
+        let out = half + 0.3;
+        let (x, y) = (rng.random_range(-out..=out), rng.random_range(-out..=out));
+        if x.abs().max(y.abs()) >= half + 0.1 {
+            return Vector3::new(
+                TABLE_CENTRE[0] + x,
+                TABLE_CENTRE[1] + y,
+                rng.random_range(0.0..=TABLE_MAX_HEIGHT),
+            );
+        }
+    }
+}
+
 /// A random configuration of the task's frames.
 ///
 /// Planar tasks: origins uniform in `[-10, 10]^2`, at least [`MIN_FRAME_SPACING`] from each
@@ -304,27 +529,41 @@ pub fn demonstrate(
     frames: &[Pose],
     rng: &mut impl Rng,
 ) -> Result<Demonstration, SynthError> {
+    demonstrate_from(task, task.start(), frames, rng)
+}
+
+/// [`demonstrate`] from another start than the task's fixed one (the perturbed-start
+/// out-of-distribution set).
+pub fn demonstrate_from(
+    task: Task,
+    start: Vector3<f64>,
+    frames: &[Pose],
+    rng: &mut impl Rng,
+) -> Result<Demonstration, SynthError> {
     check_frames(task, frames)?;
+    if !start.iter().all(|v| v.is_finite()) || (task.dim() == 2 && start.z != 0.0) {
+        return Err(SynthError::BadStart { task });
+    }
     let rate = rng.random_range(50.0..=100.0);
     let dt = 1.0 / rate;
     let rec = match task {
-        Task::TwoFrame | Task::ThreeFrame => visit_origins(rng, dt, frames),
+        Task::TwoFrame | Task::ThreeFrame => visit_origins(rng, dt, start, frames),
         Task::TwoFrameIrrelevant => {
             let visited = &frames[..2];
             let avoid = frames[2].translation;
-            let mut rec = visit_origins(rng, dt, visited);
+            let mut rec = visit_origins(rng, dt, start, visited);
             for _ in 0..50 {
                 let closest =
                     rec.positions.iter().map(|p| (p - avoid).norm()).fold(f64::MAX, f64::min);
                 if closest >= IRRELEVANT_CLEARANCE {
                     break;
                 }
-                rec = visit_origins(rng, dt, visited);
+                rec = visit_origins(rng, dt, start, visited);
             }
             rec
         }
-        Task::Letter => letter(rng, dt, frames),
-        Task::PickPlace => pick_place(rng, dt, frames),
+        Task::Letter => letter(rng, dt, start, frames),
+        Task::PickPlace => pick_place(rng, dt, start, frames),
     };
     let Recorder { times, positions, yaws, gripper, .. } = rec;
     let demo = Demonstration::new(task.dim(), times, positions, frames.to_vec())?;
@@ -604,8 +843,8 @@ fn dwell_time(rng: &mut impl Rng) -> f64 {
 }
 
 /// Start at the origin, visit each frame's origin in turn, dwelling at each.
-fn visit_origins(rng: &mut impl Rng, dt: f64, frames: &[Pose]) -> Recorder {
-    let mut rec = Recorder::new(dt, 2, Vector3::zeros(), 0.0, 0.0);
+fn visit_origins(rng: &mut impl Rng, dt: f64, start: Vector3<f64>, frames: &[Pose]) -> Recorder {
+    let mut rec = Recorder::new(dt, 2, start, 0.0, 0.0);
     for f in frames {
         let target = landing(rng, f.translation, PLANAR_TOLERANCE);
         let side = planar_side(rng, &rec.here(), &target);
@@ -652,8 +891,8 @@ fn letter_strokes() -> [LetterStroke; 3] {
     ]
 }
 
-fn letter(rng: &mut impl Rng, dt: f64, frames: &[Pose]) -> Recorder {
-    let mut rec = Recorder::new(dt, 2, Vector3::zeros(), 0.0, 0.0);
+fn letter(rng: &mut impl Rng, dt: f64, start: Vector3<f64>, frames: &[Pose]) -> Recorder {
+    let mut rec = Recorder::new(dt, 2, start, 0.0, 0.0);
     let (first, canvas) = (frames[0], frames[1]);
     let target = landing(rng, first.translation, PLANAR_TOLERANCE);
     let side = planar_side(rng, &rec.here(), &target);
@@ -686,10 +925,10 @@ fn letter(rng: &mut impl Rng, dt: f64, frames: &[Pose]) -> Recorder {
     rec
 }
 
-fn pick_place(rng: &mut impl Rng, dt: f64, frames: &[Pose]) -> Recorder {
+fn pick_place(rng: &mut impl Rng, dt: f64, start: Vector3<f64>, frames: &[Pose]) -> Recorder {
     let (object, place) = (frames[0], frames[1]);
     let above = Vector3::new(0.0, 0.0, APPROACH_HEIGHT);
-    let mut rec = Recorder::new(dt, 3, Vector3::from(PICK_PLACE_HOME), 0.0, 0.0);
+    let mut rec = Recorder::new(dt, 3, start, 0.0, 0.0);
     let up_side = |rng: &mut dyn rand::RngCore, from: Vector3<f64>, to: Vector3<f64>| {
         // Bow mostly upwards (a hand lifts over the table), a little sideways.
         let d = (to - from).normalize();

@@ -293,3 +293,90 @@ fn demonstrate_rejects_bad_frames() {
     assert!(ordered_success(d.positions(), &s.world_goals(&mine), s.tolerance));
     assert!(s.world_goals(&mine[..1])[1].x.is_infinite());
 }
+
+mod shifted {
+    use tpgp_core::metrics::ordered_success;
+    use tpgp_core::synth::{
+        MIN_FRAME_SPACING, MIN_TABLE_SPACING, Shift, SynthError, TABLE_CENTRE, TABLE_SIDE, Task,
+        generate, generate_shifted,
+    };
+
+    /// Distance of each frame origin to the previous origin (the start for the first).
+    fn spacings(task: Task, d: &tpgp_core::Demonstration) -> Vec<f64> {
+        let mut prev = task.start();
+        let mut out = Vec::new();
+        for f in d.frames().iter().take(if task == Task::TwoFrameIrrelevant { 2 } else { 9 }) {
+            out.push((f.translation - prev).xy().norm());
+            prev = f.translation;
+        }
+        out
+    }
+
+    #[test]
+    fn each_shift_leaves_the_training_range_and_is_still_demonstrable() {
+        for task in Task::ALL {
+            let train = generate(task, 30, 0, 5).unwrap().train;
+            for shift in Shift::ALL {
+                if !shift.applies_to(task) {
+                    let e = generate_shifted(task, shift, 3, 5).unwrap_err();
+                    assert!(matches!(e, SynthError::ShiftNotApplicable { .. }), "{e}");
+                    continue;
+                }
+                let set = generate_shifted(task, shift, 12, 5).unwrap();
+                assert_eq!(set, generate_shifted(task, shift, 12, 5).unwrap(), "deterministic");
+                let probe = tpgp_core::synth::generate(task, 1, 0, 5).unwrap();
+                for d in &set {
+                    // The demonstrator still solves the shifted configuration.
+                    let goals = probe.world_goals(d.frames());
+                    assert!(
+                        ordered_success(d.positions(), &goals, probe.tolerance),
+                        "{task} {shift}"
+                    );
+                    let start = d.positions()[0];
+                    let off = (start - task.start()).norm();
+                    let planar = task != Task::PickPlace;
+                    match shift {
+                        Shift::Start if planar => assert!((2.0..=4.0).contains(&off)),
+                        Shift::Start => assert!((0.08..=0.15).contains(&off)),
+                        _ => assert_eq!(off, 0.0),
+                    }
+                    match (shift, planar) {
+                        (Shift::Far, true) => {
+                            for f in d.frames().iter().take(2) {
+                                assert!(f.translation.norm() >= 15.0, "{task}: {f:?}");
+                            }
+                        }
+                        (Shift::Far, false) => {
+                            for f in d.frames() {
+                                let rel =
+                                    f.translation.xy() - nalgebra::Vector2::from(TABLE_CENTRE);
+                                assert!(rel.amax() >= TABLE_SIDE / 2.0 + 0.1 - 1e-12, "{f:?}");
+                            }
+                        }
+                        (Shift::Close, true) => {
+                            assert!(spacings(task, d).iter().all(|s| *s < MIN_FRAME_SPACING));
+                        }
+                        (Shift::Close, false) => {
+                            let gap = (d.frames()[0].translation - d.frames()[1].translation).xy();
+                            assert!(gap.norm() < MIN_TABLE_SPACING);
+                        }
+                        (Shift::Rotated, _) => {
+                            for f in d.frames() {
+                                let z = f.rotation * nalgebra::Vector3::z();
+                                let tilt = z.z.clamp(-1.0, 1.0).acos().to_degrees();
+                                assert!((15.0 - 1e-9..=30.0 + 1e-9).contains(&tilt), "{tilt}");
+                            }
+                        }
+                        _ => {}
+                    }
+                }
+                // None of the training configurations would pass the same test.
+                if shift == Shift::Close && task != Task::PickPlace {
+                    for d in &train {
+                        assert!(spacings(task, d).iter().all(|s| *s >= MIN_FRAME_SPACING));
+                    }
+                }
+            }
+        }
+    }
+}
