@@ -1,0 +1,91 @@
+//! Fit the TP-GMM baseline on a synthetic task and report training and held-out metrics for
+//! GMR and LQR reproduction.
+//!
+//! `cargo run --release -p tpgp-core --example eval_tpgmm -- TASK [SEED] [key=value ...]`
+//!
+//! Keys: k (components), reg, r (control_cost), init (0 time bins, 1 k-means), start (0/1,
+//! start frame), steps, iter, ntest. Defaults are chosen on validation seeds (1-3), never on
+//! the seeds of the shipped test sets (0 and 7).
+
+use tpgp_core::baseline::{Init, Reproduction, TpGmm, TpGmmConfig};
+use tpgp_core::metrics::{frechet, goal_distances, ordered_success};
+use tpgp_core::synth::{Task, TaskSet, generate};
+
+fn evaluate(model: &TpGmm, set: &TaskSet, test: bool, method: Reproduction) {
+    let demos = if test { &set.test } else { &set.train };
+    let mut ok = 0;
+    let mut dist = vec![0.0; set.goals.len()];
+    let mut fr = 0.0;
+    let mut fails = Vec::new();
+    for (i, d) in demos.iter().enumerate() {
+        let path = match model.reproduce(&d.positions()[0], d.frames(), method) {
+            Ok(p) => p,
+            Err(e) => {
+                println!("  reproduce {i}: {e}");
+                continue;
+            }
+        };
+        let goals = set.world_goals(d.frames());
+        let s = ordered_success(&path, &goals, set.tolerance);
+        ok += s as usize;
+        let gd = goal_distances(&path, &goals);
+        if !s {
+            fails.push(format!(
+                "{i}:{:?}",
+                gd.iter().map(|v| (v * 100.0).round() / 100.0).collect::<Vec<_>>()
+            ));
+        }
+        for (a, b) in dist.iter_mut().zip(&gd) {
+            *a += b / demos.len() as f64;
+        }
+        fr += frechet(&path, d.positions()) / demos.len() as f64;
+    }
+    println!(
+        "{:?} {} success={:.2} goal_dist={:?} mean={:.3} frechet={fr:.3} fails={}",
+        method,
+        if test { "test " } else { "train" },
+        ok as f64 / demos.len() as f64,
+        dist.iter().map(|v| (v * 1000.0).round() / 1000.0).collect::<Vec<_>>(),
+        dist.iter().sum::<f64>() / dist.len() as f64,
+        fails.join(" ")
+    );
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let task: Task = args.first().map_or("two_frame", String::as_str).parse().expect("task");
+    let seed: u64 = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(1);
+    let mut c = TpGmmConfig::default();
+    let mut ntest = 20;
+    for kv in args.iter().skip(2) {
+        let (k, v) = kv.split_once('=').expect("key=value");
+        let f: f64 = v.parse().expect("number");
+        match k {
+            "k" => c.components = f as usize,
+            "reg" => c.reg = f,
+            "r" => c.control_cost = f,
+            "init" => c.init = if f > 0.0 { Init::KMeans } else { Init::TimeBins },
+            "start" => c.start_frame = f > 0.0,
+            "steps" => c.steps = Some(f as usize),
+            "iter" => c.max_iter = f as usize,
+            "ntest" => ntest = f as usize,
+            _ => panic!("unknown key {k}"),
+        }
+    }
+    let set = generate(task, 10, ntest, seed).expect("synth");
+    let t = std::time::Instant::now();
+    let model = TpGmm::fit(&set.train, &c).expect("fit");
+    let info = model.fit_info();
+    println!(
+        "{task} seed {seed}: K={} fit {:.3}s, {} EM iterations, converged={}, ll={:.1}",
+        model.components(),
+        t.elapsed().as_secs_f64(),
+        info.iterations,
+        info.converged,
+        info.log_likelihood.last().copied().unwrap_or(f64::NAN)
+    );
+    for method in [Reproduction::Gmr, Reproduction::Lqr] {
+        evaluate(&model, &set, false, method);
+        evaluate(&model, &set, true, method);
+    }
+}
