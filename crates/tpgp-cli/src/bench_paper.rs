@@ -17,10 +17,12 @@ use clap::Args;
 use nalgebra::Vector3;
 use plotters::style::RGBColor;
 use tpgp_core::Pose;
+use tpgp_core::baseline::{Reproduction, TpGmm, TpGmmConfig};
+use tpgp_core::demo::Demonstration;
 use tpgp_core::evaluation::{Metric, Outcome, Summary, score, significantly_lower, summarise};
 use tpgp_core::model::{Model, write_atomic};
 use tpgp_core::rollout::{RolloutOptions, rollout};
-use tpgp_core::synth::{Task, TaskSet, generate};
+use tpgp_core::synth::{Shift, Task, TaskSet, generate, generate_shifted};
 use tpgp_core::train::{Split, TrainConfig, train};
 
 use crate::plot::{OtherPath, paths_scene, plane_points, relevance_scene, write_panels};
@@ -61,6 +63,8 @@ enum Variant {
     Demos(usize),
     /// The same without variance minimisation (paper Table V).
     DemosNoVarMin(usize),
+    /// The paper's baseline: TP-GMM with GMR, tracked by an LQR.
+    TpGmmLqr,
 }
 
 impl Variant {
@@ -72,7 +76,20 @@ impl Variant {
             Variant::Disjoint => "TPGP, disjoint split".into(),
             Variant::Demos(n) => format!("{n} demos"),
             Variant::DemosNoVarMin(n) => format!("{n} demos w/o var. min."),
+            Variant::TpGmmLqr => "TPGMM-LQR".into(),
         }
+    }
+
+    /// Train on `demos`.
+    fn fit(self, demos: &[Demonstration], frame_names: &[String]) -> anyhow::Result<Trained> {
+        Ok(match self {
+            Variant::TpGmmLqr | Variant::TpGmmGmr => {
+                let how =
+                    if self == Variant::TpGmmLqr { Reproduction::Lqr } else { Reproduction::Gmr };
+                Trained::TpGmm(TpGmm::fit(demos, &TpGmmConfig::default())?, how)
+            }
+            _ => Trained::Tpgp(Box::new(train(demos, frame_names, &self.train_config())?.0)),
+        })
     }
 
     fn train_config(self) -> TrainConfig {
@@ -82,6 +99,7 @@ impl Variant {
             Variant::NoVarMin | Variant::DemosNoVarMin(_) => c.gains.p_v = 0.0,
             Variant::NoJg => c.classifier.lambda_g = 0.0,
             Variant::Disjoint => c.split = Split::Disjoint { classifier_share: 0.5 },
+            Variant::TpGmmLqr => {}
         }
         c
     }
@@ -102,17 +120,76 @@ struct Repro {
     alpha: Option<Vec<Vec<f64>>>,
 }
 
+/// A trained method.
+#[derive(Debug)]
+enum Trained {
+    Tpgp(Box<Model>),
+    TpGmm(TpGmm, Reproduction),
+}
+
+impl Trained {
+    /// Reproduce from `start` for fixed `frames`.
+    fn reproduce(&self, start: &Vector3<f64>, frames: &[Pose]) -> anyhow::Result<Repro> {
+        Ok(match self {
+            Trained::Tpgp(model) => {
+                let traj = rollout(model, start, frames, &RolloutOptions::default())?;
+                Repro { positions: traj.positions, alpha: Some(traj.alpha) }
+            }
+            Trained::TpGmm(gmm, how) => {
+                Repro { positions: gmm.reproduce(start, frames, *how)?, alpha: None }
+            }
+        })
+    }
+
+    fn model(&self) -> Option<&Model> {
+        match self {
+            Trained::Tpgp(m) => Some(m),
+            Trained::TpGmm(..) => None,
+        }
+    }
+}
+
 /// A method's results on one task, pooled over the seeds.
 #[derive(Debug)]
 struct Evaluated {
     train: Vec<Outcome>,
     test: Vec<Outcome>,
-    /// Reproductions and model of the first seed, for the figures.
+    /// Out-of-distribution outcomes per shift, filled on demand.
+    ood: HashMap<Shift, Vec<Outcome>>,
+    /// Reproductions of the first seed, for the figures.
     first_train: Vec<Repro>,
     first_test: Vec<Repro>,
-    first_model: Option<Model>,
+    first_ood: HashMap<Shift, Vec<Repro>>,
+    /// The trained method per seed.
+    models: Vec<Trained>,
     /// Training time summed over the seeds.
     train_s: f64,
+}
+
+impl Evaluated {
+    fn first_model(&self) -> Option<&Model> {
+        self.models.first().and_then(Trained::model)
+    }
+}
+
+/// Score every configuration of `configs` (its start and frames) with `method`.
+fn score_all(
+    method: &Trained,
+    set: &TaskSet,
+    configs: &[Demonstration],
+    keep: bool,
+) -> anyhow::Result<(Vec<Outcome>, Vec<Repro>)> {
+    let mut outcomes = Vec::with_capacity(configs.len());
+    let mut kept = Vec::new();
+    for d in configs {
+        let start = d.positions().first().copied().unwrap_or_else(Vector3::zeros);
+        let r = method.reproduce(&start, d.frames())?;
+        outcomes.push(score(set, d, &r.positions));
+        if keep {
+            kept.push(r);
+        }
+    }
+    Ok((outcomes, kept))
 }
 
 struct Suite {
@@ -135,56 +212,81 @@ impl Suite {
 
     /// Train and score `variant` on `task` over all seeds (once; later calls reuse it).
     fn get(&mut self, task: Task, variant: Variant) -> anyhow::Result<&Evaluated> {
-        // Training on all demonstrations is the default variant: do not train it twice.
-        let variant = match variant {
-            Variant::Demos(n) if n == self.n_train => Variant::Tpgp,
-            Variant::DemosNoVarMin(n) if n == self.n_train => Variant::NoVarMin,
-            v => v,
-        };
+        let variant = self.resolve(variant);
         if !self.done.contains_key(&(task, variant)) {
             let mut ev = Evaluated {
                 train: Vec::new(),
                 test: Vec::new(),
+                ood: HashMap::new(),
                 first_train: Vec::new(),
                 first_test: Vec::new(),
-                first_model: None,
+                first_ood: HashMap::new(),
+                models: Vec::new(),
                 train_s: 0.0,
             };
             for (i, seed) in self.seeds.clone().into_iter().enumerate() {
                 let set = self.set(task, seed)?.clone();
                 let n = variant.demos().unwrap_or(set.train.len()).min(set.train.len());
                 let demos = &set.train[..n];
+                let what = || format!("{} on {} (seed {seed})", variant.label(), task.name());
                 let clock = Instant::now();
-                let model =
-                    train(demos, &set.frame_names, &variant.train_config()).with_context(|| {
-                        format!("training {} on {} (seed {seed})", variant.label(), task.name())
-                    })?;
+                let method = variant
+                    .fit(demos, &set.frame_names)
+                    .with_context(|| format!("training {}", what()))?;
                 ev.train_s += clock.elapsed().as_secs_f64();
-                for (demos, outcomes, first) in [
-                    (demos, &mut ev.train, &mut ev.first_train),
-                    (&set.test[..], &mut ev.test, &mut ev.first_test),
-                ] {
-                    for d in demos {
-                        let start = d.positions().first().copied().unwrap_or_else(Vector3::zeros);
-                        let traj =
-                            rollout(&model.0, &start, d.frames(), &RolloutOptions::default())
-                                .with_context(|| {
-                                    format!("rollout of {} on {}", variant.label(), task.name())
-                                })?;
-                        outcomes.push(score(&set, d, &traj.positions));
-                        if i == 0 {
-                            first
-                                .push(Repro { positions: traj.positions, alpha: Some(traj.alpha) });
-                        }
-                    }
-                }
-                if i == 0 {
-                    ev.first_model = Some(model.0);
-                }
+                let (o, r) = score_all(&method, &set, demos, i == 0).with_context(what)?;
+                ev.train.extend(o);
+                ev.first_train.extend(r);
+                let (o, r) = score_all(&method, &set, &set.test, i == 0).with_context(what)?;
+                ev.test.extend(o);
+                ev.first_test.extend(r);
+                ev.models.push(method);
             }
             self.done.insert((task, variant), ev);
         }
         self.done.get(&(task, variant)).context("variant just evaluated")
+    }
+
+    /// Training on all demonstrations is the default variant: do not train it twice.
+    fn resolve(&self, variant: Variant) -> Variant {
+        match variant {
+            Variant::Demos(n) if n == self.n_train => Variant::Tpgp,
+            Variant::DemosNoVarMin(n) if n == self.n_train => Variant::NoVarMin,
+            v => v,
+        }
+    }
+
+    /// Score `variant` on `task`'s out-of-distribution configurations under `shift` (the
+    /// same models as [`Suite::get`], `n_test` configurations per seed).
+    fn get_ood(
+        &mut self,
+        task: Task,
+        variant: Variant,
+        shift: Shift,
+    ) -> anyhow::Result<&[Outcome]> {
+        let variant = self.resolve(variant);
+        self.get(task, variant)?;
+        let has = self.done.get(&(task, variant)).is_some_and(|e| e.ood.contains_key(&shift));
+        if !has {
+            let mut outcomes = Vec::new();
+            let mut first = Vec::new();
+            for (i, seed) in self.seeds.clone().into_iter().enumerate() {
+                let set = self.set(task, seed)?.clone();
+                let configs = generate_shifted(task, shift, self.n_test, seed)?;
+                let ev = self.done.get(&(task, variant)).context("evaluated above")?;
+                let method = ev.models.get(i).context("one model per seed")?;
+                let (o, r) = score_all(method, &set, &configs, i == 0).with_context(|| {
+                    format!("{} on {} shifted {shift} (seed {seed})", variant.label(), task.name())
+                })?;
+                outcomes.extend(o);
+                first.extend(r);
+            }
+            let ev = self.done.get_mut(&(task, variant)).context("evaluated above")?;
+            ev.ood.insert(shift, outcomes);
+            ev.first_ood.insert(shift, first);
+        }
+        let ev = self.done.get(&(task, variant)).context("evaluated above")?;
+        Ok(ev.ood.get(&shift).map_or(&[][..], Vec::as_slice))
     }
 }
 
@@ -244,31 +346,42 @@ impl Split2 {
     }
 }
 
-const ABLATION_GREY: RGBColor = RGBColor(60, 60, 60);
+/// Which reproduction of the first seed a figure panel shows.
+#[derive(Debug, Clone, Copy)]
+enum Pick {
+    Train(usize),
+    Test(usize),
+    Ood(Shift, usize),
+}
 
-/// Panels "training configuration" and "held-out configuration": the first seed's first
-/// configuration of each, its demonstration, the TPGP rollout and any other methods' paths.
+impl Pick {
+    fn of(self, ev: &Evaluated) -> Option<&Repro> {
+        match self {
+            Pick::Train(i) => ev.first_train.get(i),
+            Pick::Test(i) => ev.first_test.get(i),
+            Pick::Ood(s, i) => ev.first_ood.get(&s).and_then(|v| v.get(i)),
+        }
+    }
+}
+
+/// One figure of side-by-side panels: each shows a configuration's demonstration, the TPGP
+/// rollout coloured by relevance and other methods' reproductions dashed.
 fn paths_figure(
     path: &Path,
     title: &str,
-    set: &TaskSet,
+    frame_names: &[String],
+    panels: &[(String, &Demonstration, Pick)],
     tpgp: &Evaluated,
     others: &[(String, RGBColor, &Evaluated)],
-    test_index: usize,
 ) -> anyhow::Result<()> {
-    let mut panels = Vec::new();
-    for (name, demo, own, idx) in [
-        ("training configuration", set.train.first(), tpgp.first_train.first(), 0),
-        ("held-out configuration", set.test.get(test_index), tpgp.first_test.get(test_index), 1),
-    ] {
-        let (Some(demo), Some(own)) = (demo, own) else { continue };
+    let mut scenes = Vec::new();
+    for (i, (name, demo, pick)) in panels.iter().enumerate() {
+        let Some(own) = pick.of(tpgp) else { continue };
         let alpha = own.alpha.clone().unwrap_or_default();
         let other_paths = others
             .iter()
             .filter_map(|(label, colour, ev)| {
-                let r =
-                    if idx == 0 { ev.first_train.first() } else { ev.first_test.get(test_index) };
-                r.map(|r| OtherPath {
+                pick.of(ev).map(|r| OtherPath {
                     label: label.clone(),
                     colour: *colour,
                     points: plane_points(&r.positions),
@@ -277,14 +390,27 @@ fn paths_figure(
             .collect();
         let frames: &[Pose] = demo.frames();
         let scene = paths_scene(
-            &set.frame_names,
+            frame_names,
             &[(demo.positions(), frames)],
             &[(&own.positions, &alpha, frames)],
             other_paths,
         );
-        panels.push((format!("({}) {name}", ['a', 'b'][idx]), scene));
+        let letter = char::from(b'a' + u8::try_from(i % 26).unwrap_or(0));
+        scenes.push((format!("({letter}) {name}"), scene));
     }
-    write_panels(path, title, &panels, (700, 700))
+    write_panels(path, title, &scenes, (700, 700))
+}
+
+/// The usual pair of panels: the first training configuration and held-out configuration `k`.
+fn train_test_panels(set: &TaskSet, k: usize) -> Vec<(String, &Demonstration, Pick)> {
+    let mut v = Vec::new();
+    if let Some(d) = set.train.first() {
+        v.push(("training configuration".to_string(), d, Pick::Train(0)));
+    }
+    if let Some(d) = set.test.get(k) {
+        v.push((format!("held-out configuration {k}"), d, Pick::Test(k)));
+    }
+    v
 }
 
 /// Index of the first held-out configuration where `a` succeeds and `b` fails (the kind of
@@ -370,6 +496,18 @@ fn results_json(suite: &Suite, args: &BenchPaperArgs, n_test: usize, total_s: f6
     serde_json::to_string_pretty(&doc).unwrap_or_default() + "\n"
 }
 
+/// Colours of the other methods in the figures.
+const BASELINE_ORANGE: RGBColor = RGBColor(255, 127, 14);
+const ABLATION_GREY: RGBColor = RGBColor(60, 60, 60);
+
+/// The tasks of the comparison tables, in the paper's order.
+const COMPARED: [Task; 5] =
+    [Task::TwoFrame, Task::ThreeFrame, Task::Letter, Task::PickPlace, Task::TwoFrameIrrelevant];
+
+fn pct(v: f64) -> String {
+    format!("{:.0} %", 100.0 * v)
+}
+
 /// Run `tpgp bench paper`.
 pub fn run(args: &BenchPaperArgs) -> anyhow::Result<()> {
     if args.seeds.is_empty() {
@@ -392,49 +530,102 @@ pub fn run(args: &BenchPaperArgs) -> anyhow::Result<()> {
         sets: HashMap::new(),
         done: HashMap::new(),
     };
+    let seed0 = args.seeds[0];
     let mut md = String::new();
-    let mut section_times = Vec::new();
+    let mut times = Vec::new();
     let fig = |name: &str| args.out.join(name);
+    let tpgmm = Variant::TpGmmLqr;
 
-    // Table I and Fig. 9: variance minimisation on the two-frame task.
+    // Fig. 6 and Table I: variance minimisation on the two-frame task.
     let t = Instant::now();
     let task = Task::TwoFrame;
-    let set0 = suite.set(task, args.seeds[0])?.clone();
+    let set0 = suite.set(task, seed0)?.clone();
     suite.get(task, Variant::Tpgp)?;
     suite.get(task, Variant::NoVarMin)?;
     let (tp, nv) = (&suite.done[&(task, Variant::Tpgp)], &suite.done[&(task, Variant::NoVarMin)]);
     md += "## Two-frame task (Fig. 6)\n\n";
-    md += &format!(
-        "TPGP: training {}; held-out {}.\n\n",
+    let _ = writeln!(
+        md,
+        "TPGP: training {}; held-out {}.\n",
         fmt_summary(&summarise(&tp.train)),
         fmt_summary(&summarise(&tp.test))
     );
-    paths_figure(&fig("fig6_two_frame.png"), "Two-frame task: TPGP rollouts", &set0, tp, &[], 0)?;
+    let panels = train_test_panels(&set0, 0);
+    paths_figure(
+        &fig("fig6_two_frame.png"),
+        "Two-frame task: TPGP",
+        &set0.frame_names,
+        &panels,
+        tp,
+        &[],
+    )?;
     md += "![Fig. 6](fig6_two_frame.png)\n\n";
     md += "## Table I: with and without variance minimisation (two-frame task)\n\n";
     md += &metrics_table(&[(Variant::NoVarMin.label(), nv), (Variant::Tpgp.label(), tp)], 2);
     let k = contrast_index(tp, nv, set0.test.len());
+    let panels = train_test_panels(&set0, k);
+    let others = [(Variant::NoVarMin.label(), ABLATION_GREY, nv)];
     paths_figure(
         &fig("fig9_var_min.png"),
-        "Variance minimisation: TPGP (coloured) and without (dashed)",
-        &set0,
+        "TPGP with (coloured) and without (dashed) variance minimisation",
+        &set0.frame_names,
+        &panels,
         tp,
-        &[(Variant::NoVarMin.label(), ABLATION_GREY, nv)],
-        k,
+        &others,
     )?;
-    md += &format!(
-        "\n![Fig. 9](fig9_var_min.png)\n\nHeld-out panel: configuration {k} of seed {}, the first where TPGP succeeds and the ablation fails (0 if none).\n\n",
-        args.seeds[0]
+    let _ = writeln!(
+        md,
+        "\n![Fig. 9](fig9_var_min.png)\n\nHeld-out panel: the first configuration of seed {seed0} where TPGP succeeds and the ablation fails (configuration 0 if there is none).\n"
     );
-    section_times.push(("Table I", t.elapsed().as_secs_f64()));
+    times.push(("Table I", t.elapsed().as_secs_f64()));
+
+    // Tables II and III, Figs. 11 and 12, and the same comparison on the other tasks.
+    let t = Instant::now();
+    for (task, title, figure) in [
+        (
+            Task::TwoFrame,
+            "Table II: TPGP vs TPGMM-LQR, two-frame task",
+            "fig11_two_frame_tpgmm.png",
+        ),
+        (
+            Task::ThreeFrame,
+            "Table III: TPGP vs TPGMM-LQR, three-frame task",
+            "fig12_three_frame_tpgmm.png",
+        ),
+        (Task::Letter, "Writing task (Fig. 8): TPGP vs TPGMM-LQR", "fig8_letter.png"),
+        (Task::PickPlace, "Pick-and-place (3D): TPGP vs TPGMM-LQR", "fig_pick_place.png"),
+    ] {
+        let set0 = suite.set(task, seed0)?.clone();
+        suite.get(task, Variant::Tpgp)?;
+        suite.get(task, tpgmm)?;
+        let (tp, gm) = (&suite.done[&(task, Variant::Tpgp)], &suite.done[&(task, tpgmm)]);
+        let _ = writeln!(md, "## {title}\n");
+        md += &metrics_table(&[(tpgmm.label(), gm), (Variant::Tpgp.label(), tp)], set0.goals.len());
+        let k = contrast_index(tp, gm, set0.test.len());
+        let panels = train_test_panels(&set0, k);
+        let others = [(tpgmm.label(), BASELINE_ORANGE, gm)];
+        let view = if task == Task::PickPlace { " (top view)" } else { "" };
+        paths_figure(
+            &fig(figure),
+            &format!("{}: TPGP (coloured by relevance) and TPGMM-LQR (orange){view}", task.name()),
+            &set0.frame_names,
+            &panels,
+            tp,
+            &others,
+        )?;
+        let _ = writeln!(md, "\n![{}]({figure})\n", task.name());
+    }
+    md += "Held-out panels: the first configuration where TPGP succeeds and TPGMM-LQR fails (configuration 0 if there is none).\n\n";
+    times.push(("Tables II, III, writing, pick-and-place", t.elapsed().as_secs_f64()));
 
     // Irrelevant frame (Fig. 7).
     let t = Instant::now();
     let task = Task::TwoFrameIrrelevant;
     suite.get(task, Variant::Tpgp)?;
-    let ev = &suite.done[&(task, Variant::Tpgp)];
+    suite.get(task, tpgmm)?;
+    let (ev, gm) = (&suite.done[&(task, Variant::Tpgp)], &suite.done[&(task, tpgmm)]);
     md += "## Irrelevant frame (Fig. 7)\n\n";
-    if let Some(model) = &ev.first_model {
+    if let Some(model) = ev.first_model() {
         let mut alpha = vec![0.0; model.frames()];
         let (mut max_w, mut sum_w) = (0.0_f64, 0.0);
         let grid = 201;
@@ -444,12 +635,9 @@ pub fn run(args: &BenchPaperArgs) -> anyhow::Result<()> {
             max_w = max_w.max(w);
             sum_w += w / grid as f64;
         }
-        md += &format!(
-            "Relevance of the irrelevant frame over phi in [0, 1] (seed {}): max {max_w:.3}, mean {sum_w:.3}. \
-             TPGP: training {}; held-out {}.\n\n",
-            args.seeds[0],
-            fmt_summary(&summarise(&ev.train)),
-            fmt_summary(&summarise(&ev.test))
+        let _ = writeln!(
+            md,
+            "Relevance of the irrelevant third frame over phi in [0, 1] (seed {seed0}): max {max_w:.3}, mean {sum_w:.4}.\n"
         );
         write_panels(
             &fig("fig7_irrelevant.png"),
@@ -459,137 +647,210 @@ pub fn run(args: &BenchPaperArgs) -> anyhow::Result<()> {
         )?;
         md += "![Fig. 7](fig7_irrelevant.png)\n\n";
     }
-    section_times.push(("irrelevant frame", t.elapsed().as_secs_f64()));
+    md += &metrics_table(&[(tpgmm.label(), gm), (Variant::Tpgp.label(), ev)], 2);
+    md += "\n";
+    times.push(("irrelevant frame", t.elapsed().as_secs_f64()));
 
     // Fig. 10: the J_g term on the three-frame task.
     let t = Instant::now();
     let task = Task::ThreeFrame;
-    suite.get(task, Variant::Tpgp)?;
     suite.get(task, Variant::NoJg)?;
     let (tp, nj) = (&suite.done[&(task, Variant::Tpgp)], &suite.done[&(task, Variant::NoJg)]);
-    md += "## The classifier's variance term (Fig. 10, three-frame task)\n\n";
+    md += "## The classifier's variance term J_g (Fig. 10, three-frame task)\n\n";
     md += &metrics_table(&[(Variant::NoJg.label(), nj), (Variant::Tpgp.label(), tp)], 3);
-    if let (Some(a), Some(b)) = (&nj.first_model, &tp.first_model) {
+    if let (Some(a), Some(b)) = (nj.first_model(), tp.first_model()) {
+        let panels = [
+            ("(a) without J_g (λ_g = 0)".to_string(), relevance_scene(a)),
+            ("(b) with J_g".to_string(), relevance_scene(b)),
+        ];
         write_panels(
             &fig("fig10_lambda_g.png"),
             "Relevance on the three-frame task",
-            &[
-                ("(a) without J_g (λ_g = 0)".into(), relevance_scene(a)),
-                ("(b) with J_g".into(), relevance_scene(b)),
-            ],
+            &panels,
             (700, 450),
         )?;
         md += "\n![Fig. 10](fig10_lambda_g.png)\n\n";
     }
-    section_times.push(("Fig. 10", t.elapsed().as_secs_f64()));
+    times.push(("Fig. 10", t.elapsed().as_secs_f64()));
 
-    // Writing task (Fig. 8).
-    let t = Instant::now();
-    let task = Task::Letter;
-    let set0 = suite.set(task, args.seeds[0])?.clone();
-    suite.get(task, Variant::Tpgp)?;
-    let ev = &suite.done[&(task, Variant::Tpgp)];
-    md += "## Writing task (Fig. 8)\n\n";
-    md += &metrics_table(&[(Variant::Tpgp.label(), ev)], set0.goals.len());
-    paths_figure(&fig("fig8_letter.png"), "Writing task: TPGP rollouts", &set0, ev, &[], 0)?;
-    md += "\n![Fig. 8](fig8_letter.png)\n\n";
-    section_times.push(("writing task", t.elapsed().as_secs_f64()));
-
-    // Table IV / V: number of demonstrations, on pick-and-place (the paper's robot task).
+    // Tables IV and V: number of demonstrations.
     let t = Instant::now();
     let counts: Vec<usize> =
         if args.quick { vec![4, args.train] } else { vec![4, 6, 8, args.train] };
     md += "## Tables IV and V: number of demonstrations\n\n";
+    md += "Each row trains on the first n training demonstrations; every row is tested on the same held-out configurations. Bold: significantly better than every other row.\n\n";
     for task in [Task::PickPlace, Task::TwoFrame] {
-        let goals = suite.set(task, args.seeds[0])?.goals.len();
-        let mut keys = Vec::new();
-        for &n in &counts {
-            keys.push(Variant::Demos(n));
-        }
-        for &n in [4, args.train].iter() {
-            keys.push(Variant::DemosNoVarMin(n));
-        }
+        let goals = suite.set(task, seed0)?.goals.len();
+        let mut keys: Vec<Variant> = counts.iter().map(|&n| Variant::Demos(n)).collect();
+        keys.extend([4, args.train].map(Variant::DemosNoVarMin));
         for &v in &keys {
             suite.get(task, v)?;
         }
-        let resolve = |v: Variant| match v {
-            Variant::Demos(n) if n == args.train => Variant::Tpgp,
-            Variant::DemosNoVarMin(n) if n == args.train => Variant::NoVarMin,
-            v => v,
-        };
-        md += &format!(
-            "### {}\n\nEach row trains on the first n training demonstrations; test configurations are the same for every row. Bold: significantly better than every other row.\n\n",
-            task.name()
-        );
+        let _ = writeln!(md, "### {}\n", task.name());
         let rows: Vec<(String, &Evaluated)> =
-            keys.iter().map(|&v| (v.label(), &suite.done[&(task, resolve(v))])).collect();
+            keys.iter().map(|&v| (v.label(), &suite.done[&(task, suite.resolve(v))])).collect();
         md += &metrics_table(&rows, goals);
         md += "\n";
     }
-    section_times.push(("Tables IV, V", t.elapsed().as_secs_f64()));
+    times.push(("Tables IV, V", t.elapsed().as_secs_f64()));
 
     // The split the paper leaves open.
     let t = Instant::now();
     md += "## Data split: cross-fitting vs the paper's disjoint split\n\n";
     md += "| task | cross-fit success train | test | disjoint success train | test | cross-fit Fréchet test | disjoint Fréchet test |\n|---|---:|---:|---:|---:|---:|---:|\n";
-    for task in
-        [Task::TwoFrame, Task::ThreeFrame, Task::TwoFrameIrrelevant, Task::Letter, Task::PickPlace]
-    {
-        suite.get(task, Variant::Tpgp)?;
+    for task in COMPARED {
         suite.get(task, Variant::Disjoint)?;
         let (a, b) = (&suite.done[&(task, Variant::Tpgp)], &suite.done[&(task, Variant::Disjoint)]);
-        let (sa, sb) = (summarise(&a.test), summarise(&b.test));
-        let (ta, tb) = (summarise(&a.train), summarise(&b.train));
+        let (ta, sa, tb, sb) =
+            (summarise(&a.train), summarise(&a.test), summarise(&b.train), summarise(&b.test));
         let _ = writeln!(
             md,
-            "| {} | {:.0} % | {:.0} % | {:.0} % | {:.0} % | {:.2} | {:.2} |",
+            "| {} | {} | {} | {} | {} | {} | {} |",
             task.name(),
-            100.0 * ta.success_rate,
-            100.0 * sa.success_rate,
-            100.0 * tb.success_rate,
-            100.0 * sb.success_rate,
-            sa.frechet,
-            sb.frechet
+            pct(ta.success_rate),
+            pct(sa.success_rate),
+            pct(tb.success_rate),
+            pct(sb.success_rate),
+            fmt_distance(sa.frechet),
+            fmt_distance(sb.frechet)
         );
     }
     md += "\n";
-    section_times.push(("split", t.elapsed().as_secs_f64()));
+    times.push(("split", t.elapsed().as_secs_f64()));
+
+    // Out-of-distribution configurations.
+    let t = Instant::now();
+    md += "## Out-of-distribution configurations\n\n";
+    md += "Same models, new configurations outside the training range (`synth::Shift`): **far** (frames beyond the training area), **close** (frames closer together than any training pair), **start** (start moved off the fixed training start), **rotated** (pick-and-place frames tilted; planar training frames already take every yaw). Each cell: success / mean final error (distance between where the reproduction and the configuration's demonstration end). Bold: significantly lower final error than the other method (one-sided Mann-Whitney U, p < 0.05).\n\n";
+    md += "| task | method |";
+    for shift in Shift::ALL {
+        let _ = write!(md, " {shift} |");
+    }
+    md += "\n|---|---|";
+    md += &"---:|".repeat(Shift::ALL.len());
+    md += "\n";
+    for task in COMPARED {
+        let methods = [Variant::Tpgp, tpgmm];
+        let mut cells: Vec<Vec<String>> = vec![Vec::new(); methods.len()];
+        for shift in Shift::ALL {
+            if !shift.applies_to(task) {
+                for c in &mut cells {
+                    c.push("n/a".into());
+                }
+                continue;
+            }
+            let a = suite.get_ood(task, methods[0], shift)?.to_vec();
+            let b = suite.get_ood(task, methods[1], shift)?.to_vec();
+            for (m, (own, other)) in [(&a, &b), (&b, &a)].into_iter().enumerate() {
+                let s = summarise(own);
+                let fe = fmt_distance(s.final_error);
+                let fe = if significantly_lower(own, other, Metric::FinalError) {
+                    format!("**{fe}**")
+                } else {
+                    fe
+                };
+                cells[m].push(format!("{} / {fe}", pct(s.success_rate)));
+            }
+        }
+        for (m, c) in methods.iter().zip(cells) {
+            let _ = writeln!(md, "| {} | {} | {} |", task.name(), m.label(), c.join(" | "));
+        }
+    }
+    let task = Task::TwoFrame;
+    let far = generate_shifted(task, Shift::Far, n_test, seed0)?;
+    let start = generate_shifted(task, Shift::Start, n_test, seed0)?;
+    let names = suite.set(task, seed0)?.frame_names.clone();
+    if let (Some(f), Some(s0)) = (far.first(), start.first()) {
+        let panels = vec![
+            ("frames far".to_string(), f, Pick::Ood(Shift::Far, 0)),
+            ("start moved".to_string(), s0, Pick::Ood(Shift::Start, 0)),
+        ];
+        let (tp, gm) = (&suite.done[&(task, Variant::Tpgp)], &suite.done[&(task, tpgmm)]);
+        let others = [(tpgmm.label(), BASELINE_ORANGE, gm)];
+        paths_figure(
+            &fig("fig_ood_two_frame.png"),
+            "Out of distribution, two-frame task: TPGP and TPGMM-LQR (orange)",
+            &names,
+            &panels,
+            tp,
+            &others,
+        )?;
+        md += "\n![OOD](fig_ood_two_frame.png)\n\n";
+    }
+    times.push(("out of distribution", t.elapsed().as_secs_f64()));
 
     let total = clock.elapsed().as_secs_f64();
     let json_path = args.out.join("results.json");
     let json = results_json(&suite, args, n_test, total);
     write_atomic(&json_path, json.as_bytes())
         .with_context(|| format!("{}: cannot write", json_path.display()))?;
+
     let mut head = String::from("# Results: the paper's section V on our synthetic tasks\n\n");
+    let seeds: Vec<String> = args.seeds.iter().map(u64::to_string).collect();
     let _ = writeln!(
         head,
-        "Generated by `tpgp bench paper{}{}` at commit `{}`; {:.0} s on this machine. Seeds {:?}, {} training demonstrations and {} held-out configurations per seed. Distances are in the task's units; success means every goal reached in order within the task's tolerance. Bold: significantly lower (better) than the other rows, one-sided Mann-Whitney U, p < 0.05.\n",
+        "Generated by `tpgp bench paper{} --seeds {}` at commit `{}`, in {total:.0} s. {} training demonstrations and {n_test} held-out configurations per seed, configurations of all seeds pooled. Distances are in the task's units (pick-and-place: metres); success means every goal reached in order within the task's tolerance (planar 0.5, pick-and-place 0.02). In the tables, bold marks a value significantly lower (better) than the other rows' (one-sided Mann-Whitney U, p < 0.05, exact for small samples without ties).\n",
         if args.quick { " --quick" } else { "" },
-        if args.seeds != [0] {
-            format!(
-                " --seeds {}",
-                args.seeds.iter().map(u64::to_string).collect::<Vec<_>>().join(",")
-            )
-        } else {
-            String::new()
-        },
+        seeds.join(","),
         commit(),
-        total,
-        args.seeds,
         args.train,
-        n_test
     );
+    head += &goals_section(&suite);
     let _ = writeln!(
         head,
         "Time per section: {}.\n",
-        section_times.iter().map(|(n, s)| format!("{n} {s:.1} s")).collect::<Vec<_>>().join(", ")
+        times.iter().map(|(n, s)| format!("{n} {s:.1} s")).collect::<Vec<_>>().join(", ")
     );
     let text = head + &md;
     let out = args.out.join("results.md");
     write_atomic(&out, text.as_bytes())
         .with_context(|| format!("{}: cannot write", out.display()))?;
-    println!("wrote {} ({total:.1} s)", out.display());
+    println!("wrote {} and {} ({total:.1} s)", out.display(), json_path.display());
     Ok(())
+}
+
+/// Where we stand against the evaluation issue's goals, computed from this run.
+fn goals_section(suite: &Suite) -> String {
+    let mut s = String::from("## Goals\n\n| goal | measured | met |\n|---|---|---|\n");
+    let get = |task, v| suite.done.get(&(task, v));
+    let mark = |ok: bool| if ok { "yes" } else { "**no**" };
+    for task in [Task::TwoFrame, Task::ThreeFrame] {
+        let (Some(tp), Some(gm)) = (get(task, Variant::Tpgp), get(task, Variant::TpGmmLqr)) else {
+            continue;
+        };
+        let (a, b) = (summarise(&tp.test), summarise(&gm.test));
+        let ratios: Vec<f64> =
+            a.goal_distances.iter().zip(&b.goal_distances).map(|(x, y)| x / y).collect();
+        let _ = writeln!(
+            s,
+            "| {}: TPGP held-out goal distances at most half of TPGMM-LQR's | ratio per goal {} | {} |",
+            task.name(),
+            ratios.iter().map(|r| format!("{r:.2}")).collect::<Vec<_>>().join(", "),
+            mark(ratios.iter().all(|r| *r <= 0.5))
+        );
+        let _ = writeln!(
+            s,
+            "| {}: TPGP held-out success above TPGMM-LQR's | {} vs {} | {} |",
+            task.name(),
+            pct(a.success_rate),
+            pct(b.success_rate),
+            mark(a.success_rate > b.success_rate)
+        );
+    }
+    for task in [Task::PickPlace, Task::TwoFrame] {
+        if let Some(ev) = get(task, Variant::Demos(4)) {
+            let r = summarise(&ev.test).success_rate;
+            let _ = writeln!(
+                s,
+                "| {}: held-out success with 4 demonstrations at least 70 % | {} | {} |",
+                task.name(),
+                pct(r),
+                mark(r >= 0.7)
+            );
+        }
+    }
+    s.push('\n');
+    s
 }
 
 #[cfg(test)]
@@ -608,9 +869,11 @@ mod tests {
         Evaluated {
             train: outcomes.clone(),
             test: outcomes,
+            ood: HashMap::new(),
             first_train: Vec::new(),
             first_test: Vec::new(),
-            first_model: None,
+            first_ood: HashMap::new(),
+            models: Vec::new(),
             train_s: 0.0,
         }
     }

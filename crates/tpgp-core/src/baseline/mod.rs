@@ -194,7 +194,8 @@ impl Default for TpGmmConfig {
 impl TpGmmConfig {
     /// Check every field's range.
     pub fn validate(&self) -> Result<(), BaselineError> {
-        let bad = |field, value: String, expected| Err(BaselineError::Config { field, value, expected });
+        let bad =
+            |field, value: String, expected| Err(BaselineError::Config { field, value, expected });
         if self.components == 0 {
             return bad("components", "0".into(), "at least 1");
         }
