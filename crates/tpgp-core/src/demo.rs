@@ -51,7 +51,8 @@ pub enum DemoError {
     },
     /// Timestamps must strictly increase.
     #[error(
-        "demonstration {index}: times must strictly increase, but times[{sample}] = {value} follows {previous}"
+        "demonstration {index}: times must strictly increase, but times[{sample}] = {value} follows \
+         {previous}; drop repeated samples (same timestamp) and sort by time before building it"
     )]
     TimesNotIncreasing {
         /// Index of the demonstration.
@@ -77,8 +78,12 @@ pub enum DemoError {
         /// Index of the demonstration.
         index: usize,
     },
-    /// The demonstration never moves.
-    #[error("demonstration {index} never moves (path length {length:.3e})")]
+    /// The demonstration never moves: its path is no longer than the rounding noise of its
+    /// coordinates (see [`Demonstration::validate`]).
+    #[error(
+        "demonstration {index} never moves (path length {length:.3e}); a demonstration must \
+         show the motion to learn"
+    )]
     Stationary {
         /// Index of the demonstration.
         index: usize,
@@ -89,7 +94,11 @@ pub enum DemoError {
     #[error("no demonstrations given")]
     Empty,
     /// Too few demonstrations for training.
-    #[error("{got} demonstration(s) given; training needs at least {min}")]
+    #[error(
+        "{got} demonstration(s) given; training needs at least {min}: alignment and the \
+         relevance classifier learn from how demonstrations differ, so record more (with the \
+         task frames in different poses)"
+    )]
     TooFew {
         /// Number given.
         got: usize,
@@ -301,11 +310,46 @@ impl Demonstration {
             }
         }
         let length = self.path_length();
-        if length <= 1e-12 {
+        if length <= stationary_limit(&self.positions) {
             return Err(DemoError::Stationary { index, length });
         }
         Ok(())
     }
+
+    /// This demonstration with every position and frame origin mapped by `p -> (p - centre) /
+    /// scale` (rotations, times and auxiliary channels unchanged): the frame-local positions
+    /// divide by `scale`. Training works on such normalised copies so that no threshold depends
+    /// on the units. In 2D z stays exactly 0. Not re-validated: the map keeps every invariant
+    /// but the planarity tolerance, which is absolute and for which z is forced to 0.
+    pub(crate) fn normalised(&self, centre: &Vector3<f64>, scale: f64) -> Demonstration {
+        let map = |p: &Vector3<f64>| {
+            let mut q = (p - centre) / scale;
+            if self.dim == 2 {
+                q.z = 0.0;
+            }
+            q
+        };
+        Demonstration {
+            dim: self.dim,
+            times: self.times.clone(),
+            positions: self.positions.iter().map(map).collect(),
+            frames: self
+                .frames
+                .iter()
+                .map(|f| Pose { translation: map(&f.translation), rotation: f.rotation })
+                .collect(),
+            orientations: self.orientations.clone(),
+            gripper: self.gripper.clone(),
+        }
+    }
+}
+
+/// Path length at or below which a demonstration counts as standing still: the rounding noise
+/// of its coordinates (a few ulps of the largest coordinate per sample), so the test means the
+/// same in any units and at any offset from the world origin.
+fn stationary_limit(positions: &[Vector3<f64>]) -> f64 {
+    let largest = positions.iter().fold(0.0_f64, |m, p| m.max(p.amax()));
+    64.0 * f64::EPSILON * positions.len() as f64 * largest
 }
 
 /// Check a training set: non-empty, at least `min` demos, each valid, all sharing dimension,

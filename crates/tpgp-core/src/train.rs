@@ -75,7 +75,9 @@ pub struct TrainConfig {
     /// Rollout step cap as a multiple of the phi grid length.
     pub max_steps_factor: f64,
     /// Samples slower than this share of the demonstration's median speed carry no direction
-    /// (dwells) and are left out of the classifier's loss.
+    /// (dwells) and are left out of the classifier's loss. When the robot stands still for more
+    /// than half of a demonstration its median speed is (nearly) zero, so the reference speed is
+    /// never taken below a tenth of the mean speed (path length per step).
     pub dwell_speed_share: f64,
 }
 
@@ -133,6 +135,10 @@ pub struct TrainReport {
     pub bound_per_frame: Vec<f64>,
     /// Frames with no alignment point (no demonstration visits them).
     pub unvisited_frames: Vec<String>,
+    /// Length unit of training: positions and frame origins were divided by this (the RMS
+    /// distance of the demonstrated positions from their centroid) before training, and the
+    /// model's lengths were multiplied back (see [`train`]).
+    pub data_scale: f64,
 }
 
 /// One demonstration resampled on the uniform phi grid.
@@ -192,6 +198,8 @@ fn local_data(dim: usize, grid: &[&GridDemo], demos: &[&Demonstration], frame: u
     LocalData { x, y }
 }
 
+/// Cosine similarity, 0 when either vector is (numerically) zero. Training runs on normalised
+/// positions, so the cut-off is relative to the size of the demonstrations.
 fn cosine(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
     let na = a.norm();
     let nb = b.norm();
@@ -215,8 +223,11 @@ fn relevance_data(
         let labels: Vec<Vector3<f64>> =
             (0..n - 1).map(|i| g.positions[i + 1] - g.positions[i]).collect();
         let mut speeds: Vec<f64> = labels.iter().map(|l| l.norm()).collect();
+        let mean_speed = speeds.iter().sum::<f64>() / speeds.len() as f64;
         speeds.sort_by(f64::total_cmp);
-        let median = speeds[speeds.len() / 2];
+        // A demonstration that mostly stands still has a median speed of (nearly) zero, which
+        // would call every resting sample "moving"; its mean speed is never zero.
+        let median = speeds[speeds.len() / 2].max(0.1 * mean_speed);
         // Variance of every frame's GP along the demonstration, for the sign g (eq. 14).
         let mut var = vec![vec![0.0; n]; frames];
         let mut predictions = vec![vec![Vector3::zeros(); n]; frames];
@@ -255,6 +266,46 @@ fn relevance_data(
             }
         }
     }
+}
+
+/// Centroid of every demonstrated position and the RMS distance from it: the origin and length
+/// unit training works in. The RMS is taken after dividing by the largest distance, so it
+/// neither overflows nor underflows; a (degenerate) zero spread gives 1.
+fn data_frame(demos: &[Demonstration]) -> (Vector3<f64>, f64) {
+    let count = demos.iter().map(|d| d.len()).sum::<usize>().max(1) as f64;
+    let centre =
+        demos.iter().flat_map(|d| d.positions()).fold(Vector3::zeros(), |acc, p| acc + p / count);
+    let largest =
+        demos.iter().flat_map(|d| d.positions()).fold(0.0_f64, |m, p| m.max((p - centre).amax()));
+    if !(largest > 0.0 && largest.is_finite()) {
+        return (centre, 1.0);
+    }
+    let ms = demos
+        .iter()
+        .flat_map(|d| d.positions())
+        .map(|p| ((p - centre) / largest).norm_squared())
+        .sum::<f64>()
+        / count;
+    let scale = largest * ms.sqrt();
+    (centre, if scale > 0.0 && scale.is_finite() { scale } else { 1.0 })
+}
+
+/// Turn a local policy trained on positions divided by `scale` into one for the original
+/// units: every spatial length (training inputs, inducing inputs, spatial lengthscales, the
+/// output scale of the displacements) is multiplied by `scale`. Variances in normalised units
+/// (signal, noise), the weights and the variance matrix are unit-free and stay; the predicted
+/// variance then scales by `scale^2` through the output scale, as it must.
+fn denormalise(lp: &mut LocalPolicy, dim: usize, scale: f64) {
+    let d = dim + 1;
+    for row in lp.inputs.chunks_exact_mut(d) {
+        row[..dim].iter_mut().for_each(|v| *v *= scale);
+    }
+    let gp = &mut lp.gp;
+    for row in gp.inducing.chunks_exact_mut(d) {
+        row[..dim].iter_mut().for_each(|v| *v *= scale);
+    }
+    gp.lengthscales[..dim].iter_mut().for_each(|l| *l *= scale);
+    gp.output_scale *= scale;
 }
 
 /// Default frame names `frame1`, `frame2`, ... for `n` frames.
@@ -311,6 +362,13 @@ pub struct Stage<'a> {
 }
 
 /// Train a TPGP model on `demos` whose frames are named `frame_names` (in pose order).
+///
+/// Units do not matter: training runs on copies of the demonstrations moved to the centroid of
+/// their positions and divided by their RMS spread ([`TrainReport::data_scale`]), and the
+/// learned lengths are multiplied back into the model. Demonstrations offset by a translation
+/// or scaled by a factor (positions and frame origins alike) therefore give the same policy up
+/// to that transform, except for rounding, and every threshold of training (alignment match
+/// distance, dwell speed, noise floor, jitter) is relative to the data.
 pub fn train(
     demos: &[Demonstration],
     frame_names: &[String],
@@ -337,7 +395,11 @@ pub fn train_with_progress(
             frame_names.join(", ")
         )));
     }
-    let mut report = TrainReport { demos: demos.len(), ..Default::default() };
+    let (centre, data_scale) = data_frame(demos);
+    let normalised: Vec<Demonstration> =
+        demos.iter().map(|d| d.normalised(&centre, data_scale)).collect();
+    let demos = &normalised[..];
+    let mut report = TrainReport { demos: demos.len(), data_scale, ..Default::default() };
     let total = frames + 2;
     progress(Stage { index: 0, total, name: "alignment" });
     let mut clock = Instant::now();
@@ -435,6 +497,9 @@ pub fn train_with_progress(
             policy_grid.iter().flat_map(|g| g.orientations.clone().unwrap_or_default()).collect()
         }),
     };
+    for lp in &mut local_policies {
+        denormalise(lp, dim, data_scale);
+    }
     let c_phi = 1.0 / (config.phi_grid - 1) as f64;
     let model = Model {
         dim,
