@@ -69,11 +69,16 @@ pub enum ClassifierError {
     /// Bad configuration.
     #[error("classifier config: {0}")]
     Config(String),
-    /// The kernel matrix could not be factorised.
+    /// The kernel matrix could not be factorised even with the largest jitter tried.
     #[error(
-        "classifier kernel matrix is not positive definite; increase `lengthscale` or lower `inducing`"
+        "classifier kernel matrix is not positive definite even with relative jitter {jitter:e}; \
+         lower `lengthscale` or `inducing` in ClassifierConfig (inducing points closer than a \
+         lengthscale make it singular)"
     )]
-    NotPositiveDefinite,
+    NotPositiveDefinite {
+        /// Largest jitter tried, relative to `signal_var`.
+        jitter: f64,
+    },
     /// The optimiser failed.
     #[error("classifier optimisation failed: {0}")]
     Optimiser(String),
@@ -120,22 +125,54 @@ pub struct Classifier {
     pub coefficients: Vec<f64>,
 }
 
+/// Jitter on the diagonal of the classifier's K(Z,Z), relative to the signal variance.
+const JITTER: f64 = 1e-6;
+/// How often the jitter is multiplied by 10 when the factorisation fails.
+const JITTER_TRIES: usize = 5;
+
+/// Cholesky factor of `k + jitter sv I`, raising the jitter 10x up to [`JITTER_TRIES`] times.
+fn cholesky_with_jitter(
+    k: &DMatrix<f64>,
+    sv: f64,
+) -> Result<nalgebra::Cholesky<f64, nalgebra::Dyn>, ClassifierError> {
+    let mut jitter = JITTER;
+    for t in 0..JITTER_TRIES {
+        if t > 0 {
+            jitter *= 10.0;
+        }
+        let shifted = k + DMatrix::identity(k.nrows(), k.ncols()) * (jitter * sv);
+        if let Some(c) = shifted.cholesky() {
+            let l = c.l_dirty();
+            if (0..l.nrows()).all(|i| l[(i, i)].is_finite() && l[(i, i)] > 0.0) {
+                return Ok(c);
+            }
+        }
+    }
+    Err(ClassifierError::NotPositiveDefinite { jitter })
+}
+
 impl Classifier {
     /// Relevance weights at progress `phi` into `out` (length `frames`); allocation-free.
     ///
+    /// Always in [0, 1] and summing to 1 (up to rounding), for any `phi` and any parameters:
+    /// a latent value that overflows saturates at +-`f64::MAX` and a NaN one (NaN `phi`,
+    /// a zero lengthscale) counts as -`f64::MAX`, so the weight goes to the frames with the
+    /// largest latent value and is uniform when every latent value is NaN.
     /// `out` shorter than `frames` is filled as far as it goes (callers size it from
-    /// [`Classifier::frames`]).
+    /// [`Classifier::frames`]); a model whose coefficient array is too short reads the
+    /// missing coefficients as 0.
     pub fn weights(&self, phi: f64, out: &mut [f64]) {
         let m = self.inducing.len();
         let inv = 1.0 / (2.0 * self.lengthscale * self.lengthscale);
         let mut max = f64::NEG_INFINITY;
         for (f, o) in out.iter_mut().enumerate().take(self.frames) {
-            let c = &self.coefficients[f * m..(f + 1) * m];
+            let c = self.coefficients.get(f * m..(f + 1) * m).unwrap_or(&[]);
             let mut s = 0.0;
             for (z, b) in self.inducing.iter().zip(c) {
                 let d = phi - z;
                 s += self.signal_var * (-d * d * inv).exp() * b;
             }
+            let s = if s.is_nan() { -f64::MAX } else { s.clamp(-f64::MAX, f64::MAX) };
             *o = s;
             max = max.max(s);
         }
@@ -259,17 +296,14 @@ impl Classifier {
         let mc = config.inducing;
         let (ls, sv) = (config.lengthscale, config.signal_var);
         let inducing: Vec<f64> = (0..mc).map(|j| j as f64 / (mc - 1) as f64).collect();
-        let kzz = DMatrix::from_fn(mc, mc, |a, b| {
-            kernel(inducing[a], inducing[b], ls, sv) + if a == b { 1e-6 * sv } else { 0.0 }
-        });
-        let chol = kzz.cholesky().ok_or(ClassifierError::NotPositiveDefinite)?;
+        let kzz = DMatrix::from_fn(mc, mc, |a, b| kernel(inducing[a], inducing[b], ls, sv));
+        let chol = cholesky_with_jitter(&kzz, sv)?;
+        let not_pd = || ClassifierError::NotPositiveDefinite { jitter: JITTER };
         // Whitened features: f(phi) = k(phi, Z) L^-T u, so features = K_xZ L^-T.
         let kxz = DMatrix::from_fn(n, mc, |i, j| kernel(data.phi[i], inducing[j], ls, sv));
         let l = chol.l();
-        let features = l
-            .solve_lower_triangular(&kxz.transpose())
-            .map(|f| f.transpose())
-            .ok_or(ClassifierError::NotPositiveDefinite)?;
+        let features =
+            l.solve_lower_triangular(&kxz.transpose()).map(|f| f.transpose()).ok_or_else(not_pd)?;
         let cost = costs(data, config.lambda_g);
         let opts = LbfgsOptions { max_iter: config.max_iter, ..LbfgsOptions::default() };
         let result = minimize(
@@ -282,11 +316,11 @@ impl Classifier {
         let mut coefficients = vec![0.0; frames * mc];
         for m in 0..frames {
             let um = DVector::from_column_slice(&result.x[m * mc..(m + 1) * mc]);
-            let beta = l
-                .transpose()
-                .solve_upper_triangular(&um)
-                .ok_or(ClassifierError::NotPositiveDefinite)?;
+            let beta = l.transpose().solve_upper_triangular(&um).ok_or_else(not_pd)?;
             coefficients[m * mc..(m + 1) * mc].copy_from_slice(beta.as_slice());
+        }
+        if let Some(index) = coefficients.iter().position(|c| !c.is_finite()) {
+            return Err(ClassifierError::NonFinite { what: "fitted coefficients", index });
         }
         Ok(Classifier { frames, inducing, lengthscale: ls, signal_var: sv, coefficients })
     }

@@ -43,6 +43,10 @@ use crate::optim::{LbfgsOptions, OptimError, minimize};
 /// signal and noise together.
 pub const NOISE_FLOOR: f64 = 1e-6;
 
+/// Factorisation attempts (the first with the given jitter, each further one with 10x more) of
+/// [`SparseGp::with_hyperparameters`] and [`SparseGp::refit`], which have no config.
+pub const REFIT_JITTER_TRIES: usize = 5;
+
 /// Errors from fitting or evaluating a sparse GP.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum GpError {
@@ -123,7 +127,8 @@ pub struct SparseGpConfig {
     pub seed: u64,
     /// Jitter added to the diagonal of K(Z,Z), relative to the signal variance.
     pub jitter: f64,
-    /// How often the jitter is multiplied by 10 when a Cholesky factorisation fails.
+    /// Factorisation attempts: the first with `jitter`, each further one with 10x more (from
+    /// 1e-10 when `jitter` is 0); then [`GpError::Cholesky`]. 0 counts as 1.
     pub max_jitter_tries: usize,
     /// When N exceeds twice this, the first `max_iter` iterations run on a random subset of
     /// this many points and `max_iter / 3` more on all points (0: always all points).
@@ -417,6 +422,13 @@ fn evaluate(
     });
     let r = sandwich_inverse(l.as_ref(), i_minus_binv.clone());
     let r = Mat::from_fn(m, m, |i, j| 0.5 * (r[(i, j)] + r[(j, i)]));
+    // A factor with tiny but positive pivots can still overflow in the solves; treat that like
+    // a failed factorisation, so the caller raises the jitter instead of storing inf or NaN.
+    let finite =
+        |a: &Mat<f64>| (0..a.ncols()).all(|j| a.col_as_slice(j).iter().all(|x| x.is_finite()));
+    if !finite(&v) || !finite(&r) {
+        return None;
+    }
 
     if let Some(g) = grad {
         // alpha = Sigma^-1 Y = (Y - Kfu v) / sigma^2.
@@ -879,7 +891,8 @@ impl SparseGp {
     /// Compute the optimal q(u) for fixed hyperparameters (normalised output units) and
     /// inducing inputs `inducing` (M x input_dim row-major) on data `x`, `y`; outputs are
     /// normalised by their RMS as in [`SparseGp::fit`]. `jitter` is relative to s^2 and
-    /// raised 10x up to 5 times if K(Z,Z) is not positive definite.
+    /// raised 10x up to [`REFIT_JITTER_TRIES`] - 1 times (from 1e-10 when it is 0) if K(Z,Z) is
+    /// not positive definite; then [`GpError::Cholesky`].
     pub fn with_hyperparameters(
         x: &[f64],
         y: &[f64],
@@ -894,7 +907,7 @@ impl SparseGp {
         let scale = output_scale(y);
         let yn: Vec<f64> = y.iter().map(|v| v / scale).collect();
         let pb = Problem::new(x, &yn, input_dim, output_dim);
-        Self::from_optimum(&pb, hyper.clone(), inducing.to_vec(), scale, jitter, 5)
+        Self::from_optimum(&pb, hyper.clone(), inducing.to_vec(), scale, jitter, REFIT_JITTER_TRIES)
     }
 
     fn check_model_parts(
@@ -963,7 +976,8 @@ impl SparseGp {
     }
 
     /// Keep kernel, noise and inducing inputs; recompute the optimal q(u) for new data
-    /// (used by cross-fitting).
+    /// (used by cross-fitting). Starts from the stored jitter and raises it as
+    /// [`SparseGp::with_hyperparameters`] does.
     pub fn refit(&self, x: &[f64], y: &[f64]) -> Result<Self, GpError> {
         let d = self.input_dim;
         check_data(x, y, d, self.output_dim, 1)?;
@@ -972,7 +986,14 @@ impl SparseGp {
         check_positive("output_scale", self.output_scale)?;
         let yn: Vec<f64> = y.iter().map(|v| v / self.output_scale).collect();
         let pb = Problem::new(x, &yn, d, self.output_dim);
-        Self::from_optimum(&pb, h, self.inducing.clone(), self.output_scale, self.jitter, 5)
+        Self::from_optimum(
+            &pb,
+            h,
+            self.inducing.clone(),
+            self.output_scale,
+            self.jitter,
+            REFIT_JITTER_TRIES,
+        )
     }
 
     /// Number of inducing points M.
