@@ -268,26 +268,24 @@ fn relevance_data(
     }
 }
 
-/// Centroid of every demonstrated position and the RMS distance from it: the origin and length
-/// unit training works in. The RMS is taken after dividing by the largest distance, so it
-/// neither overflows nor underflows; a (degenerate) zero spread gives 1.
+/// The origin and length unit training works in: the first demonstrated position, and the RMS
+/// distance of all demonstrated positions from their centroid. Both are computed from the
+/// differences to that first position, so a translation or a power-of-two scaling of the data
+/// that is exact in floating point gives bit-identical normalised data (and so a bit-identical
+/// model up to the exact transform). The RMS is taken after dividing by the largest distance,
+/// so it neither overflows nor underflows; a (degenerate) zero spread gives 1.
 fn data_frame(demos: &[Demonstration]) -> (Vector3<f64>, f64) {
+    let origin = demos.first().and_then(|d| d.positions().first()).copied().unwrap_or_default();
     let count = demos.iter().map(|d| d.len()).sum::<usize>().max(1) as f64;
-    let centre =
-        demos.iter().flat_map(|d| d.positions()).fold(Vector3::zeros(), |acc, p| acc + p / count);
-    let largest =
-        demos.iter().flat_map(|d| d.positions()).fold(0.0_f64, |m, p| m.max((p - centre).amax()));
+    let offsets = || demos.iter().flat_map(|d| d.positions()).map(|p| p - origin);
+    let centre = offsets().fold(Vector3::zeros(), |acc, q| acc + q / count);
+    let largest = offsets().fold(0.0_f64, |m, q| m.max((q - centre).amax()));
     if !(largest > 0.0 && largest.is_finite()) {
-        return (centre, 1.0);
+        return (origin, 1.0);
     }
-    let ms = demos
-        .iter()
-        .flat_map(|d| d.positions())
-        .map(|p| ((p - centre) / largest).norm_squared())
-        .sum::<f64>()
-        / count;
+    let ms = offsets().map(|q| ((q - centre) / largest).norm_squared()).sum::<f64>() / count;
     let scale = largest * ms.sqrt();
-    (centre, if scale > 0.0 && scale.is_finite() { scale } else { 1.0 })
+    (origin, if scale > 0.0 && scale.is_finite() { scale } else { 1.0 })
 }
 
 /// Turn a local policy trained on positions divided by `scale` into one for the original
@@ -363,8 +361,9 @@ pub struct Stage<'a> {
 
 /// Train a TPGP model on `demos` whose frames are named `frame_names` (in pose order).
 ///
-/// Units do not matter: training runs on copies of the demonstrations moved to the centroid of
-/// their positions and divided by their RMS spread ([`TrainReport::data_scale`]), and the
+/// Units do not matter: training runs on copies of the demonstrations moved so that the first
+/// demonstrated position is the origin and divided by the RMS spread of the positions
+/// ([`TrainReport::data_scale`]), and the
 /// learned lengths are multiplied back into the model. Demonstrations offset by a translation
 /// or scaled by a factor (positions and frame origins alike) therefore give the same policy up
 /// to that transform, except for rounding, and every threshold of training (alignment match
