@@ -79,6 +79,16 @@ pub struct TrainConfig {
     /// than half of a demonstration its median speed is (nearly) zero, so the reference speed is
     /// never taken below a tenth of the mean speed (path length per step).
     pub dwell_speed_share: f64,
+    /// Train in normalised units: positions and frame origins moved so that the first
+    /// demonstrated position is the origin and divided by their RMS spread, with the lengths
+    /// folded back into the model. The policy is then equivariant under translations and
+    /// scalings of the data (exactly so for transforms that are exact in floating point).
+    /// Off by default for now: the L-BFGS path of the GP fit depends on the units (its first
+    /// step is unit length in the mixed space of log hyperparameters and inducing coordinates),
+    /// and the shipped defaults were chosen on the synthetic tasks in their own units (data
+    /// scale about 6.5 in 2D, 0.3 in 3D); in unit RMS the held-out results move within their
+    /// seed-to-seed spread, but the irrelevant-frame check of the end-to-end tests fails.
+    pub normalise: bool,
 }
 
 impl Default for TrainConfig {
@@ -93,6 +103,7 @@ impl Default for TrainConfig {
             gains: GainsConfig::default(),
             max_steps_factor: 3.0,
             dwell_speed_share: 0.2,
+            normalise: false,
         }
     }
 }
@@ -135,9 +146,9 @@ pub struct TrainReport {
     pub bound_per_frame: Vec<f64>,
     /// Frames with no alignment point (no demonstration visits them).
     pub unvisited_frames: Vec<String>,
-    /// Length unit of training: positions and frame origins were divided by this (the RMS
-    /// distance of the demonstrated positions from their centroid) before training, and the
-    /// model's lengths were multiplied back (see [`train`]).
+    /// Length unit of training: with [`TrainConfig::normalise`], positions and frame origins
+    /// were divided by this (the RMS distance of the demonstrated positions from their
+    /// centroid) before training and the model's lengths multiplied back; 1 without.
     pub data_scale: f64,
 }
 
@@ -361,9 +372,9 @@ pub struct Stage<'a> {
 
 /// Train a TPGP model on `demos` whose frames are named `frame_names` (in pose order).
 ///
-/// Units do not matter: training runs on copies of the demonstrations moved so that the first
-/// demonstrated position is the origin and divided by the RMS spread of the positions
-/// ([`TrainReport::data_scale`]), and the
+/// With [`TrainConfig::normalise`] units do not matter: training runs on copies of the
+/// demonstrations moved so that the first demonstrated position is the origin and divided by
+/// the RMS spread of the positions ([`TrainReport::data_scale`]), and the
 /// learned lengths are multiplied back into the model. Demonstrations offset by a translation
 /// or scaled by a factor (positions and frame origins alike) therefore give the same policy up
 /// to that transform, except for rounding, and every threshold of training (alignment match
@@ -394,10 +405,15 @@ pub fn train_with_progress(
             frame_names.join(", ")
         )));
     }
-    let (centre, data_scale) = data_frame(demos);
-    let normalised: Vec<Demonstration> =
-        demos.iter().map(|d| d.normalised(&centre, data_scale)).collect();
-    let demos = &normalised[..];
+    let (centre, data_scale) =
+        if config.normalise { data_frame(demos) } else { (Vector3::zeros(), 1.0) };
+    let normalised: Vec<Demonstration>;
+    let demos = if config.normalise {
+        normalised = demos.iter().map(|d| d.normalised(&centre, data_scale)).collect();
+        &normalised[..]
+    } else {
+        demos
+    };
     let mut report = TrainReport { demos: demos.len(), data_scale, ..Default::default() };
     let total = frames + 2;
     progress(Stage { index: 0, total, name: "alignment" });
@@ -496,8 +512,10 @@ pub fn train_with_progress(
             policy_grid.iter().flat_map(|g| g.orientations.clone().unwrap_or_default()).collect()
         }),
     };
-    for lp in &mut local_policies {
-        denormalise(lp, dim, data_scale);
+    if config.normalise {
+        for lp in &mut local_policies {
+            denormalise(lp, dim, data_scale);
+        }
     }
     let c_phi = 1.0 / (config.phi_grid - 1) as f64;
     let model = Model {

@@ -19,6 +19,7 @@ fn quick() -> TrainConfig {
     c.gp.inducing = 30;
     c.gp.max_iter = 40;
     c.classifier.max_iter = 100;
+    c.normalise = true;
     c
 }
 
@@ -217,7 +218,8 @@ fn spatial_scaled_and_offset_gives_the_transformed_policy() {
 fn inexact_offset_and_scale_give_the_same_skill() {
     let set = generate(Task::TwoFrame, 6, 6, 29).unwrap();
     for (scale, offset) in [(1.0, Vector3::new(1e6, -1e6, 0.0)), (1e-3, Vector3::zeros())] {
-        let c = compare(&set, &TrainConfig::default(), scale, offset);
+        let config = TrainConfig { normalise: true, ..TrainConfig::default() };
+        let c = compare(&set, &config, scale, offset);
         assert!(c.inputs < 1e-9, "scale {scale}: local inputs differ by {:e}", c.inputs);
         assert!(c.lengthscales < 0.1, "scale {scale}: lengthscales differ by {}", c.lengthscales);
         assert_eq!(c.successes.0, c.successes.1, "scale {scale}: successes differ");
