@@ -3,7 +3,7 @@
 //! `cargo run --release -p tpgp-core --example eval_synth -- TASK [SEED] [key=value ...]`
 //!
 //! Keys: p_v, p_phi, k_corr, inducing, gp_iter, lambda_g, cls_ls, prior, grid, folds,
-//! disjoint (classifier share), threshold, settle (tolerance). Used to choose defaults on a
+//! disjoint (classifier share), threshold, normalise (0/1), settle (tolerance). Used to choose defaults on a
 //! validation seed, never on the seed of the shipped test sets.
 
 use tpgp_core::metrics::{frechet, goal_distances, ordered_success};
@@ -65,6 +65,7 @@ fn main() {
             "folds" => c.split = Split::CrossFit { folds: f as usize },
             "disjoint" => c.split = Split::Disjoint { classifier_share: f },
             "threshold" => c.align.threshold = f,
+            "normalise" => c.normalise = f != 0.0,
             "settle" => opts.settle = Some(Settle { tolerance: f, max_steps: 200 }),
             _ => panic!("unknown key {k}"),
         }
