@@ -105,6 +105,9 @@ struct Comparison {
     /// transformed model (same step), in units of the original data scale; phi differences
     /// count too.
     rollout: f64,
+    /// Largest distance between the transformed original end point and the transformed
+    /// model's, in data scales.
+    end: f64,
     /// Largest difference of the frame-local training inputs, in data scales.
     inputs: f64,
     /// Largest relative difference of the lengthscales (spatial ones transformed).
@@ -130,7 +133,8 @@ fn compare(set: &TaskSet, config: &TrainConfig, scale: f64, offset: Vector3<f64>
     );
     let unit = scale * ra.data_scale;
     let dim = a.dim;
-    let mut c = Comparison { rollout: 0.0, inputs: 0.0, lengthscales: 0.0, successes: (0, 0) };
+    let mut c =
+        Comparison { rollout: 0.0, end: 0.0, inputs: 0.0, lengthscales: 0.0, successes: (0, 0) };
     for (la, lb) in a.local_policies.iter().zip(&b.local_policies) {
         for (i, (u, v)) in la.inputs.iter().zip(&lb.inputs).enumerate() {
             let diff =
@@ -155,6 +159,9 @@ fn compare(set: &TaskSet, config: &TrainConfig, scale: f64, offset: Vector3<f64>
         let goals: Vec<Vector3<f64>> =
             set.world_goals(d.frames()).iter().map(|g| g * scale + offset).collect();
         c.successes.1 += usize::from(ordered_success(&tb.positions, &goals, set.tolerance * scale));
+        if let (Some(ea), Some(eb)) = (ta.positions.last(), tb.positions.last()) {
+            c.end = c.end.max((eb - (ea * scale + offset)).norm() / unit);
+        }
         if ta.positions.len() != tb.positions.len() {
             c.rollout = f64::INFINITY;
         }
@@ -193,6 +200,7 @@ fn world_offset_gives_the_offset_policy() {
     let c = compare(&set, &quick(), 1.0, Vector3::new(2f64.powi(20), -(2f64.powi(20)), 0.0));
     assert_eq!((c.inputs, c.lengthscales), (0.0, 0.0), "training saw different data");
     assert!(c.rollout < 1e-6, "offset rollouts differ by {:e} data scales", c.rollout);
+    eprintln!("offset 2^20: rollouts differ by {:e} data scales", c.rollout);
 }
 
 /// The same in 3D, with spatial frame rotations, orientation and gripper channels, scaled by
@@ -204,6 +212,7 @@ fn spatial_scaled_and_offset_gives_the_transformed_policy() {
     let c = compare(&set, &quick(), 2f64.powi(10), offset);
     assert_eq!((c.inputs, c.lengthscales), (0.0, 0.0), "training saw different data");
     assert!(c.rollout < 1e-6, "transformed rollouts differ by {:e} data scales", c.rollout);
+    eprintln!("3D 2^10 and offset: rollouts differ by {:e} data scales", c.rollout);
 }
 
 /// Offsets and scales that are not exact in floating point (1e6 and 1e-3) change the data by
@@ -213,7 +222,8 @@ fn spatial_scaled_and_offset_gives_the_transformed_policy() {
 /// a last-bit difference sends it down another path, so hyperparameters can differ by about
 /// 1e-2 relative (measured with the default configuration). What must hold is that the
 /// skill is the same skill: every test configuration the original reaches, the transformed
-/// one reaches, and the lengthscales agree to a few per cent.
+/// one reaches, the rollouts end within 5% of the data scale of each other, and the
+/// lengthscales agree to 10%.
 #[test]
 fn inexact_offset_and_scale_give_the_same_skill() {
     let set = generate(Task::TwoFrame, 6, 6, 29).unwrap();
@@ -223,9 +233,12 @@ fn inexact_offset_and_scale_give_the_same_skill() {
         assert!(c.inputs < 1e-9, "scale {scale}: local inputs differ by {:e}", c.inputs);
         assert!(c.lengthscales < 0.1, "scale {scale}: lengthscales differ by {}", c.lengthscales);
         assert_eq!(c.successes.0, c.successes.1, "scale {scale}: successes differ");
+        // Measured 2e-3: the skill ends in the same place.
+        assert!(c.end < 0.05, "scale {scale}: end points differ by {} data scales", c.end);
         eprintln!(
-            "scale {scale} offset {offset:?}: rollouts differ by {:e}, ls {:e}, successes {:?}",
-            c.rollout, c.lengthscales, c.successes
+            "scale {scale}: end points differ by {:e} data scales, lengthscales by {:e}, \
+             successes {:?}",
+            c.end, c.lengthscales, c.successes
         );
     }
 }
