@@ -75,8 +75,20 @@ pub struct TrainConfig {
     /// Rollout step cap as a multiple of the phi grid length.
     pub max_steps_factor: f64,
     /// Samples slower than this share of the demonstration's median speed carry no direction
-    /// (dwells) and are left out of the classifier's loss.
+    /// (dwells) and are left out of the classifier's loss. When the robot stands still for more
+    /// than half of a demonstration its median speed is (nearly) zero, so the reference speed is
+    /// never taken below a tenth of the mean speed (path length per step).
     pub dwell_speed_share: f64,
+    /// Train in normalised units: positions and frame origins moved so that the first
+    /// demonstrated position is the origin and divided by their RMS spread, with the lengths
+    /// folded back into the model. The policy is then equivariant under translations and
+    /// scalings of the data (exactly so for transforms that are exact in floating point).
+    /// Off by default for now: the L-BFGS path of the GP fit depends on the units (its first
+    /// step is unit length in the mixed space of log hyperparameters and inducing coordinates),
+    /// and the shipped defaults were chosen on the synthetic tasks in their own units (data
+    /// scale about 6.5 in 2D, 0.3 in 3D); in unit RMS the held-out results move within their
+    /// seed-to-seed spread, but the irrelevant-frame check of the end-to-end tests fails.
+    pub normalise: bool,
 }
 
 impl Default for TrainConfig {
@@ -91,6 +103,7 @@ impl Default for TrainConfig {
             gains: GainsConfig::default(),
             max_steps_factor: 3.0,
             dwell_speed_share: 0.2,
+            normalise: false,
         }
     }
 }
@@ -133,6 +146,10 @@ pub struct TrainReport {
     pub bound_per_frame: Vec<f64>,
     /// Frames with no alignment point (no demonstration visits them).
     pub unvisited_frames: Vec<String>,
+    /// Length unit of training: with [`TrainConfig::normalise`], positions and frame origins
+    /// were divided by this (the RMS distance of the demonstrated positions from their
+    /// centroid) before training and the model's lengths multiplied back; 1 without.
+    pub data_scale: f64,
 }
 
 /// One demonstration resampled on the uniform phi grid.
@@ -192,6 +209,8 @@ fn local_data(dim: usize, grid: &[&GridDemo], demos: &[&Demonstration], frame: u
     LocalData { x, y }
 }
 
+/// Cosine similarity, 0 when either vector is (numerically) zero. Training runs on normalised
+/// positions, so the cut-off is relative to the size of the demonstrations.
 fn cosine(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
     let na = a.norm();
     let nb = b.norm();
@@ -215,8 +234,11 @@ fn relevance_data(
         let labels: Vec<Vector3<f64>> =
             (0..n - 1).map(|i| g.positions[i + 1] - g.positions[i]).collect();
         let mut speeds: Vec<f64> = labels.iter().map(|l| l.norm()).collect();
+        let mean_speed = speeds.iter().sum::<f64>() / speeds.len() as f64;
         speeds.sort_by(f64::total_cmp);
-        let median = speeds[speeds.len() / 2];
+        // A demonstration that mostly stands still has a median speed of (nearly) zero, which
+        // would call every resting sample "moving"; its mean speed is never zero.
+        let median = speeds[speeds.len() / 2].max(0.1 * mean_speed);
         // Variance of every frame's GP along the demonstration, for the sign g (eq. 14).
         let mut var = vec![vec![0.0; n]; frames];
         let mut predictions = vec![vec![Vector3::zeros(); n]; frames];
@@ -255,6 +277,44 @@ fn relevance_data(
             }
         }
     }
+}
+
+/// The origin and length unit training works in: the first demonstrated position, and the RMS
+/// distance of all demonstrated positions from their centroid. Both are computed from the
+/// differences to that first position, so a translation or a power-of-two scaling of the data
+/// that is exact in floating point gives bit-identical normalised data (and so a bit-identical
+/// model up to the exact transform). The RMS is taken after dividing by the largest distance,
+/// so it neither overflows nor underflows; a (degenerate) zero spread gives 1.
+fn data_frame(demos: &[Demonstration]) -> (Vector3<f64>, f64) {
+    let origin = demos.first().and_then(|d| d.positions().first()).copied().unwrap_or_default();
+    let count = demos.iter().map(|d| d.len()).sum::<usize>().max(1) as f64;
+    let offsets = || demos.iter().flat_map(|d| d.positions()).map(|p| p - origin);
+    let centre = offsets().fold(Vector3::zeros(), |acc, q| acc + q / count);
+    let largest = offsets().fold(0.0_f64, |m, q| m.max((q - centre).amax()));
+    if !(largest > 0.0 && largest.is_finite()) {
+        return (origin, 1.0);
+    }
+    let ms = offsets().map(|q| ((q - centre) / largest).norm_squared()).sum::<f64>() / count;
+    let scale = largest * ms.sqrt();
+    (origin, if scale > 0.0 && scale.is_finite() { scale } else { 1.0 })
+}
+
+/// Turn a local policy trained on positions divided by `scale` into one for the original
+/// units: every spatial length (training inputs, inducing inputs, spatial lengthscales, the
+/// output scale of the displacements) is multiplied by `scale`. Variances in normalised units
+/// (signal, noise), the weights and the variance matrix are unit-free and stay; the predicted
+/// variance then scales by `scale^2` through the output scale, as it must.
+fn denormalise(lp: &mut LocalPolicy, dim: usize, scale: f64) {
+    let d = dim + 1;
+    for row in lp.inputs.chunks_exact_mut(d) {
+        row[..dim].iter_mut().for_each(|v| *v *= scale);
+    }
+    let gp = &mut lp.gp;
+    for row in gp.inducing.chunks_exact_mut(d) {
+        row[..dim].iter_mut().for_each(|v| *v *= scale);
+    }
+    gp.lengthscales[..dim].iter_mut().for_each(|l| *l *= scale);
+    gp.output_scale *= scale;
 }
 
 /// Default frame names `frame1`, `frame2`, ... for `n` frames.
@@ -311,6 +371,14 @@ pub struct Stage<'a> {
 }
 
 /// Train a TPGP model on `demos` whose frames are named `frame_names` (in pose order).
+///
+/// With [`TrainConfig::normalise`] units do not matter: training runs on copies of the
+/// demonstrations moved so that the first demonstrated position is the origin and divided by
+/// the RMS spread of the positions ([`TrainReport::data_scale`]), and the
+/// learned lengths are multiplied back into the model. Demonstrations offset by a translation
+/// or scaled by a factor (positions and frame origins alike) therefore give the same policy up
+/// to that transform, except for rounding, and every threshold of training (alignment match
+/// distance, dwell speed, noise floor, jitter) is relative to the data.
 pub fn train(
     demos: &[Demonstration],
     frame_names: &[String],
@@ -337,7 +405,16 @@ pub fn train_with_progress(
             frame_names.join(", ")
         )));
     }
-    let mut report = TrainReport { demos: demos.len(), ..Default::default() };
+    let (centre, data_scale) =
+        if config.normalise { data_frame(demos) } else { (Vector3::zeros(), 1.0) };
+    let normalised: Vec<Demonstration>;
+    let demos = if config.normalise {
+        normalised = demos.iter().map(|d| d.normalised(&centre, data_scale)).collect();
+        &normalised[..]
+    } else {
+        demos
+    };
+    let mut report = TrainReport { demos: demos.len(), data_scale, ..Default::default() };
     let total = frames + 2;
     progress(Stage { index: 0, total, name: "alignment" });
     let mut clock = Instant::now();
@@ -435,6 +512,11 @@ pub fn train_with_progress(
             policy_grid.iter().flat_map(|g| g.orientations.clone().unwrap_or_default()).collect()
         }),
     };
+    if config.normalise {
+        for lp in &mut local_policies {
+            denormalise(lp, dim, data_scale);
+        }
+    }
     let c_phi = 1.0 / (config.phi_grid - 1) as f64;
     let model = Model {
         dim,
