@@ -4,7 +4,7 @@
 //! `cargo run --release -p tpgp-core --example eval_tpgmm -- TASK [SEED] [key=value ...]`
 //!
 //! Keys: k (components), reg, r (control_cost), init (0 time bins, 1 k-means), start (0/1,
-//! start frame), steps, iter, ntest. Defaults are chosen on validation seeds (1-3), never on
+//! start frame), vel (0/1, LQR tracks velocity), steps, iter, tol, ntest. Defaults are chosen on validation seeds (1-3), never on
 //! the seeds of the shipped test sets (0 and 7).
 
 use tpgp_core::baseline::{Init, Reproduction, TpGmm, TpGmmConfig};
@@ -66,8 +66,10 @@ fn main() {
             "r" => c.control_cost = f,
             "init" => c.init = if f > 0.0 { Init::KMeans } else { Init::TimeBins },
             "start" => c.start_frame = f > 0.0,
+            "vel" => c.track_velocity = f > 0.0,
             "steps" => c.steps = Some(f as usize),
             "iter" => c.max_iter = f as usize,
+            "tol" => c.tol = f,
             "ntest" => ntest = f as usize,
             _ => panic!("unknown key {k}"),
         }

@@ -188,8 +188,10 @@ mod tests {
 
     #[test]
     fn one_dimensional_product_closed_form() {
-        let a = Gaussian { mean: DVector::from_vec(vec![1.0]), cov: DMatrix::from_element(1, 1, 4.0) };
-        let b = Gaussian { mean: DVector::from_vec(vec![3.0]), cov: DMatrix::from_element(1, 1, 1.0) };
+        let a =
+            Gaussian { mean: DVector::from_vec(vec![1.0]), cov: DMatrix::from_element(1, 1, 4.0) };
+        let b =
+            Gaussian { mean: DVector::from_vec(vec![3.0]), cov: DMatrix::from_element(1, 1, 1.0) };
         let p = product(&[a, b]).unwrap();
         // 1/s = 1/4 + 1/1, m = s (1/4 + 3/1).
         let s = 1.0 / (0.25 + 1.0);
@@ -204,7 +206,8 @@ mod tests {
             cov: DMatrix::from_row_slice(2, 2, &[2.0, 0.0, 0.0, 0.5]),
         };
         let x = DVector::from_vec(vec![2.0, 0.0]);
-        let expect = -(2.0 * std::f64::consts::PI).ln() - 0.5 * (1.0f64).ln()
+        let expect = -(2.0 * std::f64::consts::PI).ln()
+            - 0.5 * (1.0f64).ln()
             - 0.5 * (1.0 / 2.0 + 1.0 / 0.5);
         assert!((g.log_density(&x).unwrap() - expect).abs() < 1e-12);
     }

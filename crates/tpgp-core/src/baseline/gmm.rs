@@ -207,7 +207,8 @@ fn m_step(
         let mut per_frame = Vec::with_capacity(data.len());
         for x in data {
             let mean = x.transpose() * w / nk;
-            let centred = DMatrix::from_fn(n, x.ncols(), |i, j| (x[(i, j)] - mean[j]) * w[i].sqrt());
+            let centred =
+                DMatrix::from_fn(n, x.ncols(), |i, j| (x[(i, j)] - mean[j]) * w[i].sqrt());
             let scatter = centred.transpose() * &centred;
             let cov = (scatter + lambda) / nk;
             per_frame.push(Gaussian { mean, cov: (&cov + cov.transpose()) * 0.5 });
@@ -239,11 +240,9 @@ fn e_step(
             // All points at once: z = L^-1 (x - mu) column by column.
             let l = chol.l_dirty();
             let centred = DMatrix::from_fn(x.ncols(), n, |r, i| x[(i, r)] - g.mean[r]);
-            let z = l.solve_lower_triangular(&centred).ok_or(BaselineError::SingularCovariance {
-                component: c,
-                frame: j,
-                iteration,
-            })?;
+            let z = l
+                .solve_lower_triangular(&centred)
+                .ok_or(BaselineError::SingularCovariance { component: c, frame: j, iteration })?;
             let log_det: f64 = (0..l.nrows()).map(|r| l[(r, r)].ln()).sum::<f64>() * 2.0;
             let base = -0.5 * (x.ncols() as f64 * LN_2PI + log_det);
             for i in 0..n {

@@ -23,9 +23,10 @@
 //! grid of `steps` points gives a reference mean and covariance of `[x, v]` per step
 //! ([`Reproduction::Gmr`] returns the mean positions as they are). [`Reproduction::Lqr`]
 //! tracks that reference with a double integrator (state `[x, v]`, control the acceleration
-//! per unit progress squared, step `1 / (steps - 1)`), state cost the GMR precision and
-//! control cost `control_cost / s_x^2` (`s_x^2` the pooled position variance, again so the
-//! setting is unit-free), starting at the given start with zero velocity ([`lqr`]).
+//! per unit progress squared, step `1 / (steps - 1)`), state cost the precision of the GMR
+//! position (of the whole `[x, v]` with [`TpGmmConfig::track_velocity`]) and control cost
+//! `control_cost / s_x^2` (`s_x^2` the pooled position variance, again so the setting is
+//! unit-free), starting at the given start with zero velocity ([`lqr`]).
 //!
 //! The paper's implementation decodes the component sequence with an HMM (Viterbi on a
 //! training demonstration) before the LQR; this one uses time-driven GMR, the standard
@@ -173,20 +174,33 @@ pub struct TpGmmConfig {
     pub steps: Option<usize>,
     /// Add the start position as one more frame (world axes).
     pub start_frame: bool,
+    /// Let the LQR track the GMR velocity too (state cost the full `[x, v]` precision). Off:
+    /// only the position precision weighs, which follows the reference more closely because
+    /// the GMR velocity mean is not the derivative of the position mean where demonstrations
+    /// are out of step.
+    pub track_velocity: bool,
 }
 
+/// Defaults chosen on validation seeds 1-3 of the synthetic tasks (two_frame, three_frame,
+/// letter, pick_place; 10 training demonstrations, 20 held-out configurations), not on the
+/// seeds of the shipped sets: 12 components (pick-and-place needs about 12, fewer than 8
+/// fail it), `reg = 1e-4`, `control_cost = 1e-7`, time-bin initialisation (seeded k-means
+/// mixes progress and fails most held-out configurations), the start frame, and position-only
+/// tracking (velocity tracking lags the reference by about 0.2 units at the goals);
+/// `tol = 1e-4` gave the same results as 1e-6 in half the EM iterations.
 impl Default for TpGmmConfig {
     fn default() -> Self {
         Self {
-            components: 8,
-            reg: 1e-3,
+            components: 12,
+            reg: 1e-4,
             max_iter: 200,
-            tol: 1e-6,
+            tol: 1e-4,
             init: Init::TimeBins,
             seed: 0,
-            control_cost: 1e-6,
+            control_cost: 1e-7,
             steps: None,
             start_frame: true,
+            track_velocity: false,
         }
     }
 }
@@ -194,7 +208,8 @@ impl Default for TpGmmConfig {
 impl TpGmmConfig {
     /// Check every field's range.
     pub fn validate(&self) -> Result<(), BaselineError> {
-        let bad = |field, value: String, expected| Err(BaselineError::Config { field, value, expected });
+        let bad =
+            |field, value: String, expected| Err(BaselineError::Config { field, value, expected });
         if self.components == 0 {
             return bad("components", "0".into(), "at least 1");
         }
@@ -249,6 +264,7 @@ pub struct TpGmm {
     start_frame: bool,
     steps: usize,
     control_cost: f64,
+    track_velocity: bool,
     /// Pooled variance of positions (frame coordinates), the unit of the control cost.
     position_scale: f64,
     priors: Vec<f64>,
@@ -425,6 +441,7 @@ impl TpGmm {
             start_frame: config.start_frame,
             steps,
             control_cost: config.control_cost,
+            track_velocity: config.track_velocity,
             position_scale: sx,
             priors: mix.priors,
             components,
@@ -685,7 +702,17 @@ impl TpGmm {
             .cov
             .iter()
             .enumerate()
-            .map(|(i, c)| gaussian::spd_inverse(c, &format!("GMR covariance at step {i}")))
+            .map(|(i, c)| {
+                if !self.track_velocity {
+                    let cx = c.view((0, 0), (dim, dim)).into_owned();
+                    let p = gaussian::spd_inverse(&cx, &format!("GMR covariance at step {i}"))?;
+                    let mut q = DMatrix::zeros(2 * dim, 2 * dim);
+                    q.view_mut((0, 0), (dim, dim)).copy_from(&p);
+                    Ok(q)
+                } else {
+                    gaussian::spd_inverse(c, &format!("GMR covariance at step {i}"))
+                }
+            })
             .collect::<Result<Vec<_>, _>>()?;
         let r = DMatrix::identity(dim, dim) * (self.control_cost / self.position_scale);
         let mut x0 = DVector::zeros(2 * dim);
@@ -698,7 +725,7 @@ impl TpGmm {
 }
 
 /// Features for k-means: progress once, then position and velocity in every frame, each
-/// column divided by its standard deviation.
+/// column divided by its standard deviation (progress then up-weighted).
 fn kmeans_features(data: &[DMatrix<f64>], dim: usize) -> DMatrix<f64> {
     let n = data[0].nrows();
     let cols = 1 + data.len() * 2 * dim;
@@ -711,8 +738,11 @@ fn kmeans_features(data: &[DMatrix<f64>], dim: usize) -> DMatrix<f64> {
     }
     for c in 0..cols {
         let s = column_variance(&f, c).sqrt();
+        // Progress weighs as much as all the spatial columns together: the retrieval is
+        // driven by progress, so clusters must stay local in it.
+        let w = if c == 0 { ((cols - 1) as f64).sqrt() } else { 1.0 };
         if s > 0.0 {
-            f.column_mut(c).scale_mut(1.0 / s);
+            f.column_mut(c).scale_mut(w / s);
         }
     }
     f
