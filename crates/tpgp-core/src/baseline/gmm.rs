@@ -200,7 +200,7 @@ fn m_step(
         let nk: f64 = w.sum();
         // Fewer than one point's worth of weight: the mean is noise and the covariance is
         // nothing but the regulariser.
-        if !(nk >= 1.0) {
+        if nk.is_nan() || nk < 1.0 {
             return Err(BaselineError::EmptyComponent { component: c, weight: nk, iteration });
         }
         priors.push(nk / n as f64);
