@@ -67,7 +67,7 @@ pub fn run(args: &EvalArgs, quiet: bool) -> anyhow::Result<()> {
     let mut rows = Vec::new();
     for s in &sources {
         bar.set_message(s.path.display().to_string());
-        let r = read_for_model(&s.path, &model, args.read.pose_topic.clone())?;
+        let r = read_for_model(&s.path, &model, &args.read)?;
         let start = r.demo.positions().first().copied().unwrap_or_else(Vector3::zeros);
         let traj = rollout(&model, &start, r.demo.frames(), &options)
             .with_context(|| format!("{}: rollout failed", s.path.display()))?;

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use clap::Args;
-use tpgp_core::mcap::{ReadOptions, expand_inputs, inspect, read_source};
+use tpgp_core::mcap::{expand_inputs, inspect_with, read_source};
 
 use crate::ReadArgs;
 
@@ -22,14 +22,10 @@ pub struct InspectArgs {
 
 /// Run `tpgp inspect`.
 pub fn run(args: &InspectArgs) -> anyhow::Result<()> {
-    let options = ReadOptions {
-        pose_topic: args.read.pose_topic.clone(),
-        frames: (!args.frames.is_empty()).then(|| args.frames.clone()),
-        dim: None,
-    };
+    let options = args.read.options((!args.frames.is_empty()).then(|| args.frames.clone()), None);
     let mut failures = 0;
     for source in expand_inputs(&args.inputs)? {
-        let inv = inspect(&source)?;
+        let inv = inspect_with(&source, &options.limits)?;
         println!("{}", source.path.display());
         if source.files.len() > 1 || source.files[0] != source.path {
             for f in &source.files {

@@ -19,6 +19,7 @@ mod train;
 use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand};
+use tpgp_core::mcap::{ReadLimits, ReadOptions};
 
 /// An error in how the command was called (exit code 2), found after argument parsing.
 #[derive(Debug)]
@@ -60,6 +61,31 @@ pub struct ReadArgs {
     /// Trajectory topic (needed when a file has several PoseStamped / PoseInFrame topics).
     #[arg(long, value_name = "TOPIC")]
     pub pose_topic: Option<String>,
+    /// Most trajectory samples in one demonstration (a guard against huge or malicious logs).
+    #[arg(long, value_name = "N", default_value_t = ReadLimits::DEFAULT_MAX_SAMPLES)]
+    pub max_samples: usize,
+    /// Most trajectory, transform and gripper messages decoded from one recording.
+    #[arg(long, value_name = "N", default_value_t = ReadLimits::DEFAULT_MAX_MESSAGES)]
+    pub max_messages: usize,
+    /// Largest MCAP record (message, schema, ...) in bytes.
+    #[arg(long, value_name = "BYTES", default_value_t = ReadLimits::DEFAULT_MAX_RECORD_BYTES)]
+    pub max_record_bytes: usize,
+}
+
+impl ReadArgs {
+    /// The caps these arguments set.
+    pub fn limits(&self) -> ReadLimits {
+        ReadLimits {
+            max_samples: self.max_samples,
+            max_messages: self.max_messages,
+            max_record_bytes: self.max_record_bytes,
+        }
+    }
+
+    /// Reading options with these arguments and the given frames and dimension.
+    pub fn options(&self, frames: Option<Vec<String>>, dim: Option<usize>) -> ReadOptions {
+        ReadOptions { pose_topic: self.pose_topic.clone(), frames, dim, limits: self.limits() }
+    }
 }
 
 #[derive(Debug, Subcommand)]

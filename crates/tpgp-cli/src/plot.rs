@@ -16,7 +16,7 @@ use plotters::prelude::*;
 use plotters::style::FontStyle;
 use tpgp_core::Pose;
 use tpgp_core::align::{AlignConfig, align, resample_uniform};
-use tpgp_core::mcap::{ReadOptions, Recording, read_demonstrations};
+use tpgp_core::mcap::{Recording, read_demonstrations};
 use tpgp_core::model::{Model, write_atomic};
 use tpgp_core::rollout::rollout;
 
@@ -246,11 +246,7 @@ fn read_for_model(
     model: &Model,
     read: &ReadArgs,
 ) -> anyhow::Result<Vec<Recording>> {
-    let options = ReadOptions {
-        pose_topic: read.pose_topic.clone(),
-        frames: Some(model.frame_names.clone()),
-        dim: Some(model.dim),
-    };
+    let options = read.options(Some(model.frame_names.clone()), Some(model.dim));
     Ok(read_demonstrations(inputs, &options)?)
 }
 

@@ -6,7 +6,7 @@ use anyhow::Context;
 use clap::Args;
 use nalgebra::Vector3;
 use tpgp_core::Pose;
-use tpgp_core::mcap::{ReadOptions, Recording, read_demonstration};
+use tpgp_core::mcap::{Recording, read_demonstration};
 use tpgp_core::model::Model;
 use tpgp_core::rollout::{RolloutOptions, Settle, rollout};
 
@@ -47,13 +47,8 @@ pub fn load_model(path: &Path) -> anyhow::Result<Model> {
 }
 
 /// Read a recording with the model's frames and dimension.
-pub fn read_for_model(
-    path: &Path,
-    model: &Model,
-    pose_topic: Option<String>,
-) -> anyhow::Result<Recording> {
-    let options =
-        ReadOptions { pose_topic, frames: Some(model.frame_names.clone()), dim: Some(model.dim) };
+pub fn read_for_model(path: &Path, model: &Model, read: &ReadArgs) -> anyhow::Result<Recording> {
+    let options = read.options(Some(model.frame_names.clone()), Some(model.dim));
     Ok(read_demonstration(path, &options)?)
 }
 
@@ -129,7 +124,7 @@ pub fn run(args: &RolloutArgs) -> anyhow::Result<()> {
     let model = load_model(&args.model)?;
     let (frames, recorded_start) = match &args.frames_from {
         Some(demo) => {
-            let r = read_for_model(demo, &model, args.read.pose_topic.clone())?;
+            let r = read_for_model(demo, &model, &args.read)?;
             let start = r.demo.positions().first().copied();
             (r.demo.frames().to_vec(), start)
         }

@@ -6,7 +6,7 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::Args;
 use tpgp_core::Demonstration;
-use tpgp_core::mcap::{ReadOptions, read_demonstrations_with};
+use tpgp_core::mcap::read_demonstrations_with;
 use tpgp_core::train::{TrainConfig, train_with_progress};
 
 use crate::{ReadArgs, progress, usage};
@@ -34,6 +34,27 @@ pub struct TrainArgs {
     /// Training configuration (JSON; missing fields take their defaults).
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
+    /// Most inducing points a configuration may ask for (local GPs and classifier): the GP
+    /// fit needs memory and time growing with their square and cube.
+    #[arg(long, value_name = "N", default_value_t = DEFAULT_MAX_INDUCING)]
+    pub max_inducing: usize,
+}
+
+/// Default of `--max-inducing`.
+pub const DEFAULT_MAX_INDUCING: usize = 2000;
+
+/// Refuse a configuration whose inducing points exceed `max` before reading anything.
+pub fn check_inducing(config: &TrainConfig, max: usize) -> anyhow::Result<()> {
+    for (field, n) in
+        [("gp.inducing", config.gp.inducing), ("classifier.inducing", config.classifier.inducing)]
+    {
+        if n > max {
+            usage!(
+                "training configuration asks for {n} inducing points ({field}), over the limit of {max}; lower {field} or raise the limit with --max-inducing"
+            );
+        }
+    }
+    Ok(())
 }
 
 /// Read a JSON training configuration.
@@ -72,12 +93,11 @@ pub fn run(args: &TrainArgs, quiet: bool) -> anyhow::Result<()> {
     if let Some(s) = args.seed {
         config.seed = s;
     }
+    check_inducing(&config, args.max_inducing)?;
     check_output(&args.output)?;
-    let options = ReadOptions {
-        pose_topic: args.read.pose_topic.clone(),
-        frames: (!args.frames.is_empty()).then(|| args.frames.clone()),
-        dim: args.dim.map(usize::from),
-    };
+    let options = args
+        .read
+        .options((!args.frames.is_empty()).then(|| args.frames.clone()), args.dim.map(usize::from));
     let clock = Instant::now();
     let bar = progress::bar(0, "reading", quiet);
     let recordings = read_demonstrations_with(&args.inputs, &options, &mut |i, n, path| {

@@ -52,7 +52,7 @@ pub fn py_read_demonstrations(
     dim: Option<usize>,
 ) -> PyResult<Vec<PyDemonstration>> {
     let inputs = self::paths(paths)?;
-    let options = ReadOptions { pose_topic, frames, dim };
+    let options = ReadOptions { pose_topic, frames, dim, ..ReadOptions::default() };
     let recordings = py.detach(|| read_demonstrations(&inputs, &options)).or_raise(py)?;
     Ok(recordings
         .into_iter()

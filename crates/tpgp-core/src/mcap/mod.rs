@@ -34,8 +34,9 @@ mod write;
 use std::path::PathBuf;
 
 pub use read::{
-    ChannelInfo, Inventory, ReadOptions, Recording, Source, expand_inputs, inspect,
-    read_demonstration, read_demonstrations, read_demonstrations_with, read_source,
+    ChannelInfo, Inventory, ReadLimits, ReadOptions, Recording, Source, expand_inputs, inspect,
+    inspect_bytes, inspect_with, read_demonstration, read_demonstration_bytes, read_demonstrations,
+    read_demonstrations_with, read_source,
 };
 pub use write::{
     Compression, FoxgloveRollout, Ros2WriteOptions, write_demonstration_ros2,
@@ -290,6 +291,25 @@ pub enum McapError {
         /// The chain of parents that was followed.
         chain: String,
     },
+    /// A recording over one of the [`ReadLimits`].
+    #[error(
+        "{}: {what}, over the limit of {limit} {unit} (ReadLimits::{field}); if the file is genuine, raise the limit (tpgp: {flag})",
+        path.display()
+    )]
+    LimitExceeded {
+        /// The file.
+        path: PathBuf,
+        /// What went over.
+        what: String,
+        /// The limit in force.
+        limit: u64,
+        /// Its unit ("samples", "messages", "bytes").
+        unit: &'static str,
+        /// The [`ReadLimits`] field that sets it.
+        field: &'static str,
+        /// The `tpgp` option that sets it.
+        flag: &'static str,
+    },
     /// Dimension other than 2 or 3 requested.
     #[error("dimension must be 2 or 3, got {0}")]
     BadDimension(usize),
@@ -370,4 +390,33 @@ pub(crate) struct RawTransform {
     pub(crate) translation: [f64; 3],
     /// `[x, y, z, w]`; `None` when the message left it out (identity).
     pub(crate) rotation: Option<[f64; 4]>,
+}
+
+/// Entry points for the fuzz targets in `fuzz/`: each runs every payload decoder of one
+/// encoding on arbitrary bytes. The decoders themselves stay private; this is no stable API.
+#[doc(hidden)]
+pub mod fuzzing {
+    use super::{cdr, json, protobuf};
+
+    /// Run the CDR decoders (PoseStamped, TFMessage, Float64) on `data`; how many accepted it.
+    pub fn cdr(data: &[u8]) -> usize {
+        usize::from(cdr::pose_stamped(data).is_ok())
+            + usize::from(cdr::tf_message(data).is_ok())
+            + usize::from(cdr::float64(data).is_ok())
+    }
+
+    /// Run the protobuf decoders (PoseInFrame, FrameTransform, FrameTransforms) on `data`.
+    pub fn protobuf(data: &[u8]) -> usize {
+        usize::from(protobuf::pose_in_frame(data).is_ok())
+            + usize::from(protobuf::frame_transform(data).is_ok())
+            + usize::from(protobuf::frame_transforms(data).is_ok())
+    }
+
+    /// Run the JSON decoders (PoseInFrame, FrameTransform(s), gripper) on `data`.
+    pub fn json(data: &[u8]) -> usize {
+        usize::from(json::pose_in_frame(data).is_ok())
+            + usize::from(json::frame_transform(data).is_ok())
+            + usize::from(json::frame_transforms(data).is_ok())
+            + usize::from(json::gripper(data).is_ok())
+    }
 }

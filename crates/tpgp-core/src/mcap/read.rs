@@ -2,6 +2,7 @@
 //! only the channels that matter, then assemble a [`Demonstration`].
 
 use std::collections::{BTreeMap, BTreeSet, HashMap};
+use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -20,6 +21,41 @@ pub struct ReadOptions {
     pub frames: Option<Vec<String>>,
     /// Force 2 or 3 dimensions; `None` detects planar data.
     pub dim: Option<usize>,
+    /// Caps on what one recording may hold.
+    pub limits: ReadLimits,
+}
+
+/// Caps on one recording, so that a huge or malicious log fails with
+/// [`McapError::LimitExceeded`] instead of exhausting memory. Files are streamed: memory
+/// grows with what is decoded (bounded by these caps), never with the file size.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ReadLimits {
+    /// Most trajectory samples in one demonstration (per candidate trajectory topic).
+    pub max_samples: usize,
+    /// Most messages decoded from one recording: trajectory, transform and gripper messages
+    /// (messages on topics tpgp does not use are skipped undecoded and not counted).
+    pub max_messages: usize,
+    /// Largest record in bytes: a message, schema or other record, also inside a chunk.
+    pub max_record_bytes: usize,
+}
+
+impl ReadLimits {
+    /// Default [`ReadLimits::max_samples`]: far beyond what a GP is trained on.
+    pub const DEFAULT_MAX_SAMPLES: usize = 1_000_000;
+    /// Default [`ReadLimits::max_messages`].
+    pub const DEFAULT_MAX_MESSAGES: usize = 10_000_000;
+    /// Default [`ReadLimits::max_record_bytes`] (256 MiB).
+    pub const DEFAULT_MAX_RECORD_BYTES: usize = 256 << 20;
+}
+
+impl Default for ReadLimits {
+    fn default() -> Self {
+        Self {
+            max_samples: Self::DEFAULT_MAX_SAMPLES,
+            max_messages: Self::DEFAULT_MAX_MESSAGES,
+            max_record_bytes: Self::DEFAULT_MAX_RECORD_BYTES,
+        }
+    }
 }
 
 /// One demonstration read from a file or bag, with where it came from.
@@ -325,6 +361,8 @@ struct Collected {
     gripper_topic: Option<String>,
     /// Messages decoded per topic, for indices in errors.
     counts: HashMap<String, usize>,
+    /// Messages decoded in all, against [`ReadLimits::max_messages`].
+    decoded: usize,
 }
 
 impl Collected {
@@ -450,6 +488,7 @@ fn classify(
 fn handle(
     decoder: Decoder,
     at: &At<'_>,
+    limits: &ReadLimits,
     log_ns: i64,
     data: &[u8],
     collected: &mut Collected,
@@ -467,7 +506,18 @@ fn handle(
             at.finite("pose.position", &d.value.position)?;
             at.quaternion("pose.orientation", d.value.orientation)?;
             let sample = Sample { time_ns: stamp(d.stamp_ns), index: at.index, pose: d.value };
-            collected.poses.entry(at.topic.to_string()).or_default().push(sample);
+            let samples = collected.poses.entry(at.topic.to_string()).or_default();
+            if samples.len() >= limits.max_samples {
+                return Err(McapError::LimitExceeded {
+                    path: at.path.to_path_buf(),
+                    what: format!("trajectory topic {} has more samples", at.topic),
+                    limit: limits.max_samples as u64,
+                    unit: "samples",
+                    field: "max_samples",
+                    flag: "--max-samples",
+                });
+            }
+            samples.push(sample);
             return Ok(());
         }
         Decoder::GripperCdr | Decoder::GripperJson => {
@@ -504,8 +554,8 @@ fn handle(
     Ok(())
 }
 
-/// Largest record accepted inside a chunk of a small file (see [`for_each_record`]).
-const MAX_CHUNK_RECORD: usize = 256 << 20;
+/// Bytes handed to the MCAP reader per read: memory follows the records, not the file.
+const READ_BLOCK: usize = 1 << 20;
 
 /// What [`for_each_record`] reports.
 enum Event<'a> {
@@ -515,31 +565,65 @@ enum Event<'a> {
     Message { channel_id: u16, log_time: u64, data: &'a [u8] },
 }
 
-/// The records of one file with chunks unpacked, schemas and channels linked as they come.
+/// Fill `buf` from `input` as far as it goes; fewer bytes only at the end of the input.
+fn read_full(input: &mut impl Read, buf: &mut [u8]) -> std::io::Result<usize> {
+    let mut n = 0;
+    while n < buf.len() {
+        match input.read(&mut buf[n..]) {
+            Ok(0) => break,
+            Ok(k) => n += k,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(n)
+}
+
+/// The MCAP library's error, or [`McapError::LimitExceeded`] when it refused a record for
+/// its length (a corrupt length field, or a genuinely huge record).
+fn mcap_error(path: &Path, limits: &ReadLimits, source: ::mcap::McapError) -> McapError {
+    let too_large = |what: String| McapError::LimitExceeded {
+        path: path.to_path_buf(),
+        what,
+        limit: limits.max_record_bytes as u64,
+        unit: "bytes",
+        field: "max_record_bytes",
+        flag: "--max-record-bytes",
+    };
+    match source {
+        ::mcap::McapError::RecordTooLarge { opcode, len } => {
+            too_large(format!("a record (opcode 0x{opcode:02x}) of {len} bytes"))
+        }
+        ::mcap::McapError::ChunkTooLarge(len) => too_large(format!("a chunk of {len} bytes")),
+        source => McapError::Corrupt { path: path.to_path_buf(), source },
+    }
+}
+
+/// The records of one file, streamed from `input` with chunks unpacked one record at a time,
+/// schemas and channels linked as they come. Memory stays within the largest record.
 fn for_each_record(
     path: &Path,
-    bytes: &[u8],
+    mut input: impl Read,
+    limits: &ReadLimits,
     mut on: impl FnMut(Event<'_>) -> Result<(), McapError>,
 ) -> Result<(), McapError> {
     use ::mcap::records::Record;
     use ::mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
-    let corrupt = |source| McapError::Corrupt { path: path.to_path_buf(), source };
-    // Lengths in a damaged file are untrusted: without a limit a corrupt record length inside
-    // a chunk makes the reader try to allocate it. Real chunks stay far below this bound.
-    let limit = bytes.len().max(MAX_CHUNK_RECORD);
+    let corrupt = |source| mcap_error(path, limits, source);
+    // Lengths in a damaged file are untrusted: the limit keeps a corrupt record length from
+    // making the reader allocate it, and reads come in blocks so a length that runs past the
+    // end of the file fails at the end instead of reserving the whole length up front.
     let mut reader = LinearReader::new_with_options(
-        LinearReaderOptions::default().with_record_length_limit(limit),
+        LinearReaderOptions::default().with_record_length_limit(limits.max_record_bytes),
     );
-    let mut rest = bytes;
     let mut links = ::mcap::read::ChannelAccumulator::<'static>::default();
     let mut seen: BTreeSet<u16> = BTreeSet::new();
     while let Some(event) = reader.next_event() {
         let (opcode, data) = match event.map_err(corrupt)? {
             LinearReadEvent::ReadRequest(need) => {
-                let n = need.min(rest.len());
-                reader.insert(n).copy_from_slice(&rest[..n]);
+                let buf = reader.insert(need.min(READ_BLOCK));
+                let n = read_full(&mut input, buf).map_err(io_err(path, "cannot read"))?;
                 reader.notify_read(n);
-                rest = &rest[n..];
                 continue;
             }
             LinearReadEvent::Record { opcode, data } => (opcode, data),
@@ -577,16 +661,21 @@ fn for_each_record(
     Ok(())
 }
 
-fn scan_file(
+fn open(path: &Path) -> Result<std::fs::File, McapError> {
+    std::fs::File::open(path).map_err(io_err(path, "cannot read"))
+}
+
+fn scan(
     path: &Path,
+    input: impl Read,
     options: &ReadOptions,
     collected: &mut Collected,
 ) -> Result<(), McapError> {
-    let bytes = std::fs::read(path).map_err(io_err(path, "cannot read"))?;
+    let limits = &options.limits;
     // Channel ids are per file; the decision for each is made once, from its schema alone,
     // so payloads of channels that play no part are never looked at.
     let mut decoders: HashMap<u16, (Decoder, String, String)> = HashMap::new();
-    for_each_record(path, &bytes, |event| match event {
+    for_each_record(path, input, limits, |event| match event {
         Event::Channel(channel) => {
             let d = classify(path, channel, options, collected)?;
             decoders.insert(channel.id, (d, channel.topic.clone(), schema_name(channel)));
@@ -599,12 +688,24 @@ fn scan_file(
             if *decoder == Decoder::Skip {
                 return Ok(());
             }
+            if collected.decoded >= limits.max_messages {
+                return Err(McapError::LimitExceeded {
+                    path: path.to_path_buf(),
+                    what: "the recording has more trajectory, transform and gripper messages"
+                        .to_string(),
+                    limit: limits.max_messages as u64,
+                    unit: "messages",
+                    field: "max_messages",
+                    flag: "--max-messages",
+                });
+            }
+            collected.decoded += 1;
             let count = collected.counts.entry(topic.clone()).or_default();
             let index = *count;
             *count += 1;
             let at = At { path, topic, schema, index };
             let log_ns = i64::try_from(log_time).unwrap_or(i64::MAX);
-            handle(*decoder, &at, log_ns, data, collected)
+            handle(*decoder, &at, limits, log_ns, data, collected)
         }
     })
 }
@@ -867,9 +968,22 @@ fn yaw_of(q: &UnitQuaternion<f64>) -> f64 {
 pub fn read_source(source: &Source, options: &ReadOptions) -> Result<Recording, McapError> {
     let mut collected = Collected::default();
     for file in &source.files {
-        scan_file(file, options, &mut collected)?;
+        scan(file, std::io::BufReader::new(open(file)?), options, &mut collected)?;
     }
     assemble(source, options, collected)
+}
+
+/// Read one demonstration from the bytes of one `.mcap` file held in memory; `name` only
+/// names the source in errors and in the [`Recording`].
+pub fn read_demonstration_bytes(
+    bytes: &[u8],
+    name: &Path,
+    options: &ReadOptions,
+) -> Result<Recording, McapError> {
+    let source = Source { path: name.to_path_buf(), files: vec![name.to_path_buf()] };
+    let mut collected = Collected::default();
+    scan(name, bytes, options, &mut collected)?;
+    assemble(&source, options, collected)
 }
 
 /// Read one `.mcap` file or rosbag2 directory as one demonstration.
@@ -935,13 +1049,40 @@ pub fn read_demonstrations_with(
 
 /// List a recording's channels with message counts and times, decoding no payload.
 pub fn inspect(source: &Source) -> Result<Inventory, McapError> {
-    let mut by_topic: BTreeMap<(String, String), ChannelInfo> = BTreeMap::new();
-    let mut bytes = 0u64;
+    inspect_with(source, &ReadLimits::default())
+}
+
+/// [`inspect`] under given limits (only [`ReadLimits::max_record_bytes`] applies).
+pub fn inspect_with(source: &Source, limits: &ReadLimits) -> Result<Inventory, McapError> {
+    let mut tally = Tally::default();
     for path in &source.files {
-        let data = std::fs::read(path).map_err(io_err(path, "cannot read"))?;
-        bytes += data.len() as u64;
+        let file = open(path)?;
+        tally.bytes += file.metadata().map_err(io_err(path, "cannot read"))?.len();
+        tally.add(path, std::io::BufReader::new(file), limits)?;
+    }
+    Ok(tally.finish(source))
+}
+
+/// [`inspect`] of the bytes of one `.mcap` file held in memory; `name` names it.
+pub fn inspect_bytes(bytes: &[u8], name: &Path) -> Result<Inventory, McapError> {
+    let mut tally = Tally { bytes: bytes.len() as u64, ..Tally::default() };
+    tally.add(name, bytes, &ReadLimits::default())?;
+    let source = Source { path: name.to_path_buf(), files: vec![name.to_path_buf()] };
+    Ok(tally.finish(&source))
+}
+
+/// Channels and message counts gathered over the files of one recording.
+#[derive(Default)]
+struct Tally {
+    by_topic: BTreeMap<(String, String), ChannelInfo>,
+    bytes: u64,
+}
+
+impl Tally {
+    fn add(&mut self, path: &Path, input: impl Read, limits: &ReadLimits) -> Result<(), McapError> {
+        let by_topic = &mut self.by_topic;
         let mut keys: HashMap<u16, (String, String)> = HashMap::new();
-        for_each_record(path, &data, |event| {
+        for_each_record(path, input, limits, |event| {
             match event {
                 Event::Channel(c) => {
                     let key = (c.topic.clone(), schema_name(c));
@@ -969,14 +1110,21 @@ pub fn inspect(source: &Source) -> Result<Inventory, McapError> {
                 }
             }
             Ok(())
-        })?;
+        })
     }
-    for c in by_topic.values_mut() {
-        if c.messages == 0 {
-            c.first_log_ns = 0;
+
+    fn finish(mut self, source: &Source) -> Inventory {
+        for c in self.by_topic.values_mut() {
+            if c.messages == 0 {
+                c.first_log_ns = 0;
+            }
+        }
+        Inventory {
+            source: source.clone(),
+            channels: self.by_topic.into_values().collect(),
+            bytes: self.bytes,
         }
     }
-    Ok(Inventory { source: source.clone(), channels: by_topic.into_values().collect(), bytes })
 }
 
 #[cfg(test)]
