@@ -6,7 +6,7 @@ use std::path::Path;
 
 use libfuzzer_sys::fuzz_target;
 use nalgebra::Vector3;
-use tpgp_core::Model;
+use tpgp_core::model::Model;
 use tpgp_core::policy::{Policy, StepInput};
 
 fuzz_target!(|data: &[u8]| {

@@ -27,6 +27,7 @@ mod cdr;
 mod json;
 mod protobuf;
 mod read;
+mod record;
 #[cfg(test)]
 mod tests;
 mod write;
@@ -105,6 +106,14 @@ pub enum McapError {
         path: PathBuf,
         /// The MCAP library's error.
         source: ::mcap::McapError,
+    },
+    /// A record of the MCAP container does not parse.
+    #[error("{}: not a readable MCAP file (truncated or corrupt): {what}", path.display())]
+    CorruptRecord {
+        /// The file.
+        path: PathBuf,
+        /// Which record and field, and why.
+        what: String,
     },
     /// An input path holds nothing to read.
     #[error("{}: {what}", path.display())]

@@ -8,6 +8,7 @@ use std::sync::Arc;
 
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
+use super::record::{self, Parsed};
 use super::{DecodeError, McapError, RawPose, RawTransform, cdr, json, protobuf};
 use crate::demo::Demonstration;
 use crate::geometry::Pose;
@@ -607,9 +608,9 @@ fn for_each_record(
     limits: &ReadLimits,
     mut on: impl FnMut(Event<'_>) -> Result<(), McapError>,
 ) -> Result<(), McapError> {
-    use ::mcap::records::Record;
     use ::mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
     let corrupt = |source| mcap_error(path, limits, source);
+    let bad_record = |what| McapError::CorruptRecord { path: path.to_path_buf(), what };
     // Lengths in a damaged file are untrusted: the limit keeps a corrupt record length from
     // making the reader allocate it, and reads come in blocks so a length that runs past the
     // end of the file fails at the end instead of reserving the whole length up front.
@@ -628,11 +629,11 @@ fn for_each_record(
             }
             LinearReadEvent::Record { opcode, data } => (opcode, data),
         };
-        match ::mcap::parse_record(opcode, data).map_err(corrupt)? {
-            Record::Schema { header, data } => {
-                links.add_schema_from_slice(header, &data).map_err(corrupt)?
+        match record::parse(opcode, data).map_err(bad_record)? {
+            Parsed::Schema { header, data } => {
+                links.add_schema_from_slice(header, data).map_err(corrupt)?
             }
-            Record::Channel(channel) => {
+            Parsed::Channel(channel) => {
                 let id = channel.id;
                 links.add_channel(channel).map_err(corrupt)?;
                 // The summary repeats every channel: act on the first sighting only.
@@ -642,7 +643,7 @@ fn for_each_record(
                     }
                 }
             }
-            Record::Message { header, data } => {
+            Parsed::Message { header, data } => {
                 if !seen.contains(&header.channel_id) {
                     return Err(corrupt(::mcap::McapError::UnknownChannel(
                         header.sequence,
@@ -652,10 +653,10 @@ fn for_each_record(
                 on(Event::Message {
                     channel_id: header.channel_id,
                     log_time: header.log_time,
-                    data: &data,
+                    data,
                 })?;
             }
-            _ => {}
+            Parsed::Other => {}
         }
     }
     Ok(())
