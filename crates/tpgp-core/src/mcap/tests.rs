@@ -427,3 +427,64 @@ fn inventory_lists_channels_without_messages() {
     assert_eq!(inv.channels[0].messages, 0);
     assert_eq!(inv.messages(), 1);
 }
+
+#[test]
+fn limits_refuse_oversized_recordings_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("big.mcap");
+    let frames = tf_static(&[("world", "a", [1.0, 0.0, 0.0])]);
+    let camera = (0..3).map(|i| (i, vec![7u8; 64 << 10])).collect();
+    build(
+        &path,
+        &[
+            ("/pose", "cdr", PS, "ros2msg", poses(50, "world", ID)),
+            ("/tf_static", "cdr", TF, "ros2msg", frames),
+            ("/camera", "cdr", "sensor_msgs/msg/Image", "ros2msg", camera),
+        ],
+    );
+    let with = |limits: ReadLimits| ReadOptions { limits, ..ReadOptions::default() };
+    let base = ReadLimits::default();
+    // At the limits exactly: 50 samples, 51 decoded messages, 64 KiB + header records.
+    let exact = ReadLimits { max_samples: 50, max_messages: 51, max_record_bytes: (64 << 10) + 22 };
+    assert_eq!(read_demonstration(&path, &with(exact)).unwrap().demo.len(), 50);
+
+    let e = read_demonstration(&path, &with(ReadLimits { max_samples: 49, ..base })).unwrap_err();
+    let m = e.to_string();
+    assert!(matches!(e, McapError::LimitExceeded { field: "max_samples", limit: 49, .. }), "{m}");
+    assert!(m.contains("big.mcap") && m.contains("/pose") && m.contains("--max-samples"), "{m}");
+
+    let e = read_demonstration(&path, &with(ReadLimits { max_messages: 50, ..base })).unwrap_err();
+    let m = e.to_string();
+    assert!(matches!(e, McapError::LimitExceeded { field: "max_messages", .. }), "{m}");
+    assert!(m.contains("50 messages") && m.contains("--max-messages"), "{m}");
+
+    // The camera images are never decoded, but a record over the byte limit is still refused.
+    let small = ReadLimits { max_record_bytes: 32 << 10, ..base };
+    let e = read_demonstration(&path, &with(small)).unwrap_err();
+    let m = e.to_string();
+    assert!(matches!(e, McapError::LimitExceeded { field: "max_record_bytes", .. }), "{m}");
+    assert!(m.contains("32768 bytes") && m.contains("--max-record-bytes"), "{m}");
+    let source = expand_inputs(std::slice::from_ref(&path)).unwrap().remove(0);
+    assert!(matches!(inspect_with(&source, &small), Err(McapError::LimitExceeded { .. })));
+    assert_eq!(inspect(&source).unwrap().messages(), 54);
+}
+
+#[test]
+fn bytes_entry_points_match_the_file_readers() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("d.mcap");
+    let demo = planar_demo(30, true);
+    let o = Ros2WriteOptions::default();
+    write_demonstration_ros2(&path, &demo, &names(&["shelf", "cup"]), &o).unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    let from_file = read(&path).unwrap();
+    let from_bytes = read_demonstration_bytes(&bytes, &path, &ReadOptions::default()).unwrap();
+    assert_eq!(from_file, from_bytes);
+    let source = expand_inputs(std::slice::from_ref(&path)).unwrap().remove(0);
+    assert_eq!(inspect(&source).unwrap(), inspect_bytes(&bytes, &path).unwrap());
+    // Every truncation is an error naming the file, never a panic.
+    for n in (0..bytes.len()).step_by(97) {
+        let e = read_demonstration_bytes(&bytes[..n], &path, &ReadOptions::default());
+        assert!(e.unwrap_err().to_string().contains("d.mcap"), "cut at {n}");
+    }
+}
