@@ -116,3 +116,43 @@ fn bless() {
     let text = serde_json::to_string_pretty(&expected).expect("JSON") + "\n";
     std::fs::write(golden("model-v1.rollout.json"), text).expect("write");
 }
+
+#[test]
+fn saving_round_trips_and_is_atomic_under_concurrent_writers() {
+    let model = model();
+    // The committed file is exactly what this build writes for that model.
+    let text = std::fs::read_to_string(golden("model-v1.json")).expect("golden model");
+    assert_eq!(model.to_json(), text.trim_end());
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("m.json");
+    std::thread::scope(|s| {
+        for _ in 0..8 {
+            s.spawn(|| {
+                for _ in 0..10 {
+                    model.save(&path).expect("save");
+                }
+            });
+        }
+    });
+    assert_eq!(Model::load(&path).expect("a complete file"), model);
+    let names: Vec<String> = std::fs::read_dir(dir.path())
+        .expect("list")
+        .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(names, ["m.json"], "temporary files left behind");
+    // A failed save (no such directory) leaves nothing and reports the path.
+    let missing = dir.path().join("no/such/m.json");
+    let e = model.save(&missing).expect_err("cannot save there").to_string();
+    assert!(e.contains("no/such/m.json"), "{e}");
+}
+
+#[test]
+fn hostile_step_cap_is_refused() {
+    let text = std::fs::read_to_string(golden("model-v1.json")).expect("golden model");
+    let model = model();
+    let old = format!("\"max_steps\":{}", model.max_steps);
+    assert!(text.contains(&old));
+    let huge = text.replacen(&old, "\"max_steps\":1000000000000", 1);
+    let e = Model::from_json(&huge, Path::new("m.json")).expect_err("refused").to_string();
+    assert!(e.contains("max_steps is 1000000000000, at most 1000000"), "{e}");
+}

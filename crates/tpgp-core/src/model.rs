@@ -8,6 +8,7 @@
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use serde::{Deserialize, Serialize};
 
@@ -81,6 +82,8 @@ impl Model {
 pub const FORMAT_NAME: &str = "tpgp-model";
 /// Version of the model file format this build writes and reads.
 pub const FORMAT_VERSION: u32 = 1;
+/// Largest [`Model::max_steps`] a model file may hold (training writes a few hundred).
+pub const MAX_STEPS: usize = 1_000_000;
 
 /// Errors reading or writing a model file.
 #[derive(Debug, thiserror::Error)]
@@ -232,6 +235,13 @@ impl Model {
         if g.k_corr == 0 {
             return Err("gains.k_corr must be at least 1".into());
         }
+        // A rollout keeps one row per step: a hostile step cap must not exhaust memory.
+        if self.max_steps > MAX_STEPS {
+            return Err(format!(
+                "max_steps is {}, at most {MAX_STEPS} is accepted",
+                self.max_steps
+            ));
+        }
         if let Some(o) = &self.auxiliary.orientations {
             expect_len("auxiliary.orientations", o.len(), n)?;
             expect_finite("auxiliary.orientations", o.as_flattened())?;
@@ -313,12 +323,21 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
         _ => PathBuf::from("."),
     };
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
+    // Unique per process and call, and never opened if it exists: two threads saving the same
+    // path must not write into one temporary file.
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+    let tmp = dir.join(format!(".{name}.tmp-{}-{n}", std::process::id()));
     let result = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
+        let mut f = std::fs::File::options().write(true).create_new(true).open(&tmp)?;
         f.write_all(bytes)?;
         f.sync_all()?;
-        std::fs::rename(&tmp, path)
+        std::fs::rename(&tmp, path)?;
+        // Persist the rename itself; a directory that cannot be opened is not an error.
+        if let Ok(d) = std::fs::File::open(&dir) {
+            let _ = d.sync_all();
+        }
+        Ok(())
     })();
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
