@@ -156,7 +156,7 @@ fn check_mcap_library(what: &str, bytes: &[u8]) -> bool {
         }
         Ok(Ok(r)) => {
             let d = &r.demo;
-            assert!(d.len() > 0, "{what}");
+            assert!(!d.is_empty(), "{what}");
             assert!(d.positions().iter().all(|p| p.iter().all(|v| v.is_finite())), "{what}");
             assert!(d.times().windows(2).all(|w| w[0] < w[1]), "{what}: times not increasing");
             true
