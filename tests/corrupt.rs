@@ -350,3 +350,36 @@ fn fuzz_findings_stay_fixed() {
     }
     assert!(checked > 0, "no regression inputs under {}", dir.display());
 }
+
+/// The caps reach the binary as flags, and going over one names the flag that raises it.
+#[test]
+fn limits_through_the_cli() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let demo = root().join(MCAP_FILES[0]);
+    let out = tpgp(dir.path(), &["inspect", s(&demo), "--max-samples", "10"]);
+    assert_eq!(check_exit("inspect --max-samples 10", &out), 1);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("over the limit of 10 samples") && stdout.contains("--max-samples"));
+    let out = tpgp(dir.path(), &["inspect", s(&demo), "--max-record-bytes", "100"]);
+    assert_eq!(check_exit("inspect --max-record-bytes 100", &out), 1);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--max-record-bytes"));
+
+    let config = dir.path().join("big.json");
+    std::fs::write(&config, r#"{"gp": {"inducing": 5000}}"#).expect("write config");
+    let model = dir.path().join("m.json");
+    let train = |extra: &[&str]| {
+        let mut args = vec!["-q", "train", s(&demo), s(&demo), "--config", s(&config)];
+        args.extend_from_slice(&["-o", s(&model)]);
+        args.extend_from_slice(extra);
+        tpgp(dir.path(), &args)
+    };
+    let out = train(&[]);
+    assert_eq!(check_exit("train with 5000 inducing points", &out), 2);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("5000 inducing points (gp.inducing)"), "{stderr}");
+    assert!(stderr.contains("over the limit of 2000") && stderr.contains("--max-inducing"));
+    assert!(!model.exists());
+    // Raised, the same configuration gets past the check (and is then capped by the data).
+    let out = train(&["--max-inducing", "5000"]);
+    assert!(!String::from_utf8_lossy(&out.stderr).contains("--max-inducing"));
+}
