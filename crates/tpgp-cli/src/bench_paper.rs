@@ -83,10 +83,8 @@ impl Variant {
     /// Train on `demos`.
     fn fit(self, demos: &[Demonstration], frame_names: &[String]) -> anyhow::Result<Trained> {
         Ok(match self {
-            Variant::TpGmmLqr | Variant::TpGmmGmr => {
-                let how =
-                    if self == Variant::TpGmmLqr { Reproduction::Lqr } else { Reproduction::Gmr };
-                Trained::TpGmm(TpGmm::fit(demos, &TpGmmConfig::default())?, how)
+            Variant::TpGmmLqr => {
+                Trained::TpGmm(TpGmm::fit(demos, &TpGmmConfig::default())?, Reproduction::Lqr)
             }
             _ => Trained::Tpgp(Box::new(train(demos, frame_names, &self.train_config())?.0)),
         })
