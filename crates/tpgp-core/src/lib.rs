@@ -18,6 +18,7 @@ pub mod demo;
 pub mod evaluation;
 pub mod geometry;
 pub mod gp;
+pub mod mean;
 pub mod metrics;
 pub mod model;
 pub mod optim;

@@ -24,6 +24,10 @@ pub struct LocalPolicy {
     /// N x (dim + 1) row-major training inputs (frame-local position, phi). Row n is the same
     /// training sample in every frame.
     pub inputs: Vec<f64>,
+    /// Explicit mean function added to the GP's prediction (the GP models the residual).
+    /// Absent in files written before it existed, and when training had it switched off.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mean: Option<crate::mean::LinearMean>,
 }
 
 /// Gains of the rollout (eqs. 10, 11, 18).
@@ -207,6 +211,12 @@ impl Model {
                 ("var_matrix", &gp.var_matrix),
             ] {
                 expect_finite(&format!("{name}.{what}"), v)?;
+            }
+            if let Some(mean) = &lp.mean {
+                if mean.dim != d {
+                    return Err(format!("{name}.mean is {}D, the model {d}D", mean.dim));
+                }
+                mean.validate().map_err(|e| format!("{name}.mean: {e}"))?;
             }
             if gp.lengthscales.iter().any(|l| *l <= 0.0) {
                 return Err(format!("{name}.lengthscales must be positive"));

@@ -14,6 +14,7 @@ use crate::align::{self, AlignConfig, AlignError, Alignment};
 use crate::classifier::{Classifier, ClassifierConfig, ClassifierError, RelevanceData};
 use crate::demo::{DemoError, Demonstration, validate_set};
 use crate::gp::{GpError, SparseGp, SparseGpConfig};
+use crate::mean::{LinearMean, MeanConfig, MeanError};
 use crate::model::{Auxiliary, Gains, LocalPolicy, Model};
 
 /// How the demonstrations are shared between the local policies and the classifier.
@@ -89,6 +90,10 @@ pub struct TrainConfig {
     /// scale about 6.5 in 2D, 0.3 in 3D); in unit RMS the held-out results move within their
     /// seed-to-seed spread, but the irrelevant-frame check of the end-to-end tests fails.
     pub normalise: bool,
+    /// Give each local policy an explicit mean, linear in the frame-local position with
+    /// coefficients varying over phi ([`crate::mean`]), fitted by least squares before the GP,
+    /// which then models the residual. `None`: zero-mean GPs, as in the paper.
+    pub mean: Option<MeanConfig>,
 }
 
 impl Default for TrainConfig {
@@ -104,6 +109,7 @@ impl Default for TrainConfig {
             max_steps_factor: 3.0,
             dwell_speed_share: 0.2,
             normalise: false,
+            mean: None,
         }
     }
 }
@@ -124,6 +130,14 @@ pub enum TrainError {
         frame: String,
         /// Cause.
         source: GpError,
+    },
+    /// A local policy's mean function could not be fitted.
+    #[error("mean function of frame '{frame}': {source}")]
+    Mean {
+        /// Frame name.
+        frame: String,
+        /// Cause.
+        source: MeanError,
     },
     /// The classifier could not be trained.
     #[error("relevance classifier: {0}")]
@@ -188,6 +202,20 @@ fn to_grid(demo: &Demonstration, alignment: &Alignment, index: usize, grid: usiz
 struct LocalData {
     x: Vec<f64>,
     y: Vec<f64>,
+    /// The mean function the outputs `y` are residuals of, when there is one.
+    mean: Option<LinearMean>,
+}
+
+impl LocalData {
+    /// Fit the configured mean function and replace the outputs by the residuals.
+    fn with_mean(mut self, dim: usize, config: Option<&MeanConfig>) -> Result<Self, MeanError> {
+        if let Some(c) = config {
+            let mean = LinearMean::fit(&self.x, &self.y, dim, c)?;
+            mean.subtract_from(&self.x, &mut self.y);
+            self.mean = Some(mean);
+        }
+        Ok(self)
+    }
 }
 
 fn local_data(dim: usize, grid: &[&GridDemo], demos: &[&Demonstration], frame: usize) -> LocalData {
@@ -206,7 +234,7 @@ fn local_data(dim: usize, grid: &[&GridDemo], demos: &[&Demonstration], frame: u
             y.extend_from_slice(&dl.as_slice()[..dim]);
         }
     }
-    LocalData { x, y }
+    LocalData { x, y, mean: None }
 }
 
 /// Cosine similarity, 0 when either vector is (numerically) zero. Training runs on normalised
@@ -220,7 +248,7 @@ fn cosine(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
 /// Relevance data (eqs. 12-14) for `demos`, with one GP per frame that was not fitted on them.
 fn relevance_data(
     dim: usize,
-    gps: &[SparseGp],
+    gps: &[(SparseGp, Option<LinearMean>)],
     grid: &[&GridDemo],
     demos: &[&Demonstration],
     dwell_share: f64,
@@ -242,13 +270,16 @@ fn relevance_data(
         // Variance of every frame's GP along the demonstration, for the sign g (eq. 14).
         let mut var = vec![vec![0.0; n]; frames];
         let mut predictions = vec![vec![Vector3::zeros(); n]; frames];
-        for (m, gp) in gps.iter().enumerate() {
+        for (m, (gp, mean_fn)) in gps.iter().enumerate() {
             let pose = &d.frames()[m];
             for i in 0..n {
                 let q = pose.point_to_local(&g.positions[i]);
                 x[..dim].copy_from_slice(&q.as_slice()[..dim]);
                 x[dim] = i as f64 / (n - 1) as f64;
                 var[m][i] = gp.predict(&x, &mut mean);
+                if let Some(f) = mean_fn {
+                    f.add_to(&x[..dim], x[dim], &mut mean);
+                }
                 let mut local = Vector3::zeros();
                 local.as_mut_slice()[..dim].copy_from_slice(&mean);
                 predictions[m][i] = pose.vector_to_world(&local);
@@ -315,6 +346,12 @@ fn denormalise(lp: &mut LocalPolicy, dim: usize, scale: f64) {
     }
     gp.lengthscales[..dim].iter_mut().for_each(|l| *l *= scale);
     gp.output_scale *= scale;
+    // m(x) = A x + c in normalised units is A x + scale c in the original ones.
+    if let Some(mean) = &mut lp.mean {
+        for row in mean.weights.chunks_exact_mut(d) {
+            row[dim] *= scale;
+        }
+    }
 }
 
 /// Default frame names `frame1`, `frame2`, ... for `n` frames.
@@ -462,7 +499,9 @@ pub fn train_with_progress(
     for (m, name) in frame_names.iter().enumerate() {
         let stage = format!("local policy {name}");
         progress(Stage { index: 1 + m, total, name: &stage });
-        let data = local_data(dim, &pg, &pd, m);
+        let data = local_data(dim, &pg, &pd, m)
+            .with_mean(dim, config.mean.as_ref())
+            .map_err(|source| TrainError::Mean { frame: name.clone(), source })?;
         let cfg = SparseGpConfig {
             seed: config.gp.seed ^ config.seed.wrapping_add(m as u64),
             ..config.gp.clone()
@@ -470,7 +509,7 @@ pub fn train_with_progress(
         let gp = SparseGp::fit(&data.x, &data.y, dim + 1, dim, &cfg)
             .map_err(|source| TrainError::LocalPolicy { frame: name.clone(), source })?;
         report.bound_per_frame.push(gp.bound_per_point);
-        local_policies.push(LocalPolicy { gp, inputs: data.x });
+        local_policies.push(LocalPolicy { gp, inputs: data.x, mean: data.mean });
         lap(&mut report, stage);
     }
     report.samples = local_policies.first().map_or(0, |l| l.inputs.len() / (dim + 1));
@@ -479,7 +518,7 @@ pub fn train_with_progress(
     let mut relevance = RelevanceData::default();
     for fold in &folds {
         let (fg, fd) = pick(fold);
-        let gps: Vec<SparseGp> = match config.split {
+        let gps: Vec<(SparseGp, Option<LinearMean>)> = match config.split {
             Split::CrossFit { .. } => {
                 let rest: Vec<usize> =
                     policy_set.iter().copied().filter(|i| !fold.contains(i)).collect();
@@ -488,15 +527,21 @@ pub fn train_with_progress(
                     .iter()
                     .enumerate()
                     .map(|(m, lp)| {
-                        let data = local_data(dim, &rg, &rd, m);
-                        lp.gp.refit(&data.x, &data.y).map_err(|source| TrainError::LocalPolicy {
-                            frame: frame_names[m].clone(),
-                            source,
-                        })
+                        let frame = || frame_names[m].clone();
+                        let data = local_data(dim, &rg, &rd, m)
+                            .with_mean(dim, config.mean.as_ref())
+                            .map_err(|source| TrainError::Mean { frame: frame(), source })?;
+                        let gp = lp
+                            .gp
+                            .refit(&data.x, &data.y)
+                            .map_err(|source| TrainError::LocalPolicy { frame: frame(), source })?;
+                        Ok((gp, data.mean))
                     })
-                    .collect::<Result<_, _>>()?
+                    .collect::<Result<_, TrainError>>()?
             }
-            Split::Disjoint { .. } => local_policies.iter().map(|lp| lp.gp.clone()).collect(),
+            Split::Disjoint { .. } => {
+                local_policies.iter().map(|lp| (lp.gp.clone(), lp.mean.clone())).collect()
+            }
         };
         relevance_data(dim, &gps, &fg, &fd, config.dwell_speed_share, &mut relevance);
     }

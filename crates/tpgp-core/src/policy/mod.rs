@@ -59,6 +59,7 @@ use faer::traits::pulp::{Arch, Simd, WithSimd};
 
 use crate::classifier::Classifier;
 use crate::geometry::Pose;
+use crate::mean::LinearMean;
 use crate::model::{Gains, Model};
 use kdtree::{KdTree, Neighbour};
 
@@ -143,6 +144,12 @@ pub enum PolicyError {
         got: usize,
         /// Frame 0's number.
         expected: usize,
+    },
+    /// A local policy's mean function has the wrong dimension or non-finite coefficients.
+    #[error("the mean function of frame {frame} is malformed (wrong dimension or non-finite)")]
+    BadMean {
+        /// Frame index.
+        frame: usize,
     },
     /// A local GP has no inducing points.
     #[error("local GP of frame {frame} has no inducing points")]
@@ -266,6 +273,8 @@ struct FramePolicy {
     tree: KdTree,
     /// The (unscaled) phi column of the training inputs, by training index.
     train_phi: Vec<f64>,
+    /// Explicit mean function added to the GP mean.
+    mean: Option<LinearMean>,
 }
 
 /// What a frame's GP says at one input.
@@ -479,6 +488,11 @@ fn build_frame(model: &Model, frame: usize, n: usize) -> Result<FramePolicy, Pol
         var_upper: packed_upper(frame, m, &gp.var_matrix)?,
         tree: KdTree::build(&scaled_inputs, d),
         train_phi: lp.inputs.chunks_exact(d).map(|r| r[dim]).take(n).collect(),
+        mean: match &lp.mean {
+            Some(mean) if mean.dim == dim && mean.validate().is_ok() => Some(mean.clone()),
+            Some(_) => return Err(PolicyError::BadMean { frame }),
+            None => None,
+        },
     })
 }
 
@@ -675,7 +689,10 @@ impl Policy {
             }
             let xs = &xs[..dim + 1];
 
-            let pred = fp.predict(self.arch, dim, xs, &mut ws.kernel, &mut ws.qk);
+            let mut pred = fp.predict(self.arch, dim, xs, &mut ws.kernel, &mut ws.qk);
+            if let Some(mean) = &fp.mean {
+                mean.add_to(&x[..dim], phi, &mut pred.mean);
+            }
             let v = variance_correction(dim, g.p_v, pred.variance, &pred.grad);
             let mut local_d = Vector3::zeros();
             for i in 0..dim {

@@ -128,6 +128,22 @@ pub fn step_naive(model: &Model, input: &StepInput<'_>) -> Result<NaiveStep, Ste
             }
             grad[i] = -2.0 * os2 * s;
         }
+        if let Some(mf) = &lp.mean {
+            // m(x, phi) = sum_b h_b(phi) W_b [x; 1], written out with every hat function.
+            let kn = mf.knots;
+            let s = phi.clamp(0.0, 1.0) * (kn - 1) as f64;
+            for b in 0..kn {
+                let h = (1.0 - (s - b as f64).abs()).max(0.0);
+                for o in 0..dim {
+                    let w = &mf.weights[(b * dim + o) * d..(b * dim + o + 1) * d];
+                    let mut lin = w[dim];
+                    for c in 0..dim {
+                        lin += w[c] * x[c];
+                    }
+                    mean[o] += h * lin;
+                }
+            }
+        }
         let c = grad[..dim].iter().fold(0.0f64, |c, v| c.max(v.abs()));
         let mut v = [0.0; 3];
         if c.is_finite() && c > 1e-300 {

@@ -144,7 +144,7 @@ pub fn random_model(
             bound_per_point: 0.0,
             jitter: 1e-6,
         };
-        local_policies.push(LocalPolicy { gp, inputs });
+        local_policies.push(LocalPolicy { gp, inputs, mean: None });
     }
     let mc = 11;
     let classifier = Classifier {

@@ -1,0 +1,147 @@
+//! Held-out and out-of-distribution success of TPGP configurations (and TP-GMM) over several
+//! seeds: the measurement behind the training defaults of the generalisation work.
+//!
+//! `cargo run --release -p tpgp-core --example generalise -- SEEDS TASKS [VARIANT ...]`
+//!
+//! SEEDS like `1-6` or `1,2,3` (never 0 or 7: the shipped data and the tests' seed), TASKS
+//! like `two_frame,three_frame` or `all`. Each VARIANT is `name:key=value,key=value` with keys
+//! mean (0/1), knots, ridge, smooth, p_v, p_phi, k_corr, normalise, lambda_g; `tpgmm` is the
+//! baseline. Without variants: `default` and `tpgmm`.
+
+use tpgp_core::baseline::{Reproduction, TpGmm, TpGmmConfig};
+use tpgp_core::demo::Demonstration;
+use tpgp_core::evaluation::{Outcome, score, summarise};
+use tpgp_core::mean::MeanConfig;
+use tpgp_core::rollout::{RolloutOptions, rollout};
+use tpgp_core::synth::{Shift, Task, TaskSet, generate, generate_shifted};
+use tpgp_core::train::{TrainConfig, train};
+
+enum Method {
+    Tpgp(TrainConfig),
+    TpGmm,
+}
+
+fn parse_variant(spec: &str) -> (String, Method) {
+    let (name, keys) = spec.split_once(':').unwrap_or((spec, ""));
+    if name == "tpgmm" {
+        return (name.into(), Method::TpGmm);
+    }
+    let mut c = TrainConfig::default();
+    for kv in keys.split(',').filter(|s| !s.is_empty()) {
+        let (k, v) = kv.split_once('=').expect("key=value");
+        let f: f64 = v.parse().expect("number");
+        match k {
+            "mean" => c.mean = (f != 0.0).then(MeanConfig::default),
+            "knots" => c.mean.get_or_insert_with(MeanConfig::default).knots = f as usize,
+            "ridge" => c.mean.get_or_insert_with(MeanConfig::default).ridge = f,
+            "smooth" => c.mean.get_or_insert_with(MeanConfig::default).smooth = f,
+            "p_v" => c.gains.p_v = f,
+            "p_phi" => c.gains.p_phi = f,
+            "k_corr" => c.gains.k_corr = f as usize,
+            "normalise" => c.normalise = f != 0.0,
+            "lambda_g" => c.classifier.lambda_g = f,
+            _ => panic!("unknown key {k}"),
+        }
+    }
+    (name.into(), Method::Tpgp(c))
+}
+
+fn run(method: &Method, set: &TaskSet, configs: &[&[Demonstration]]) -> Vec<Vec<Outcome>> {
+    enum Fitted {
+        Tpgp(Box<tpgp_core::model::Model>),
+        TpGmm(TpGmm),
+    }
+    let fitted = match method {
+        Method::Tpgp(c) => {
+            Fitted::Tpgp(Box::new(train(&set.train, &set.frame_names, c).expect("train").0))
+        }
+        Method::TpGmm => {
+            Fitted::TpGmm(TpGmm::fit(&set.train, &TpGmmConfig::default()).expect("fit"))
+        }
+    };
+    configs
+        .iter()
+        .map(|cs| {
+            cs.iter()
+                .map(|d| {
+                    let start = d.positions()[0];
+                    let path = match &fitted {
+                        Fitted::Tpgp(m) => {
+                            rollout(m, &start, d.frames(), &RolloutOptions::default())
+                                .expect("rollout")
+                                .positions
+                        }
+                        Fitted::TpGmm(g) => {
+                            g.reproduce(&start, d.frames(), Reproduction::Lqr).expect("reproduce")
+                        }
+                    };
+                    score(set, d, &path)
+                })
+                .collect()
+        })
+        .collect()
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let seeds: Vec<u64> = match args.first().map(String::as_str).unwrap_or("1-3").split_once('-') {
+        Some((a, b)) => (a.parse().unwrap()..=b.parse().unwrap()).collect(),
+        None => args[0].split(',').map(|s| s.parse().unwrap()).collect(),
+    };
+    assert!(!seeds.contains(&0) && !seeds.contains(&7), "seeds 0 and 7 are not for tuning");
+    let tasks: Vec<Task> = match args.get(1).map(String::as_str).unwrap_or("all") {
+        "all" => Task::ALL.to_vec(),
+        list => list.split(',').map(|t| t.parse().unwrap()).collect(),
+    };
+    let specs: Vec<String> =
+        if args.len() > 2 { args[2..].to_vec() } else { vec!["default".into(), "tpgmm".into()] };
+    let variants: Vec<(String, Method)> = specs.iter().map(|s| parse_variant(s)).collect();
+    println!(
+        "{:<22} {:<14} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6}  {:>7} {:>7}",
+        "task", "method", "train", "test", "far", "close", "start", "rot", "fr_test", "fe_ood"
+    );
+    for task in &tasks {
+        for (name, method) in &variants {
+            let mut pooled: Vec<Vec<Outcome>> = vec![Vec::new(); 2 + Shift::ALL.len()];
+            for &seed in &seeds {
+                let set = generate(*task, 10, 20, seed).unwrap();
+                let shifted: Vec<Vec<Demonstration>> = Shift::ALL
+                    .iter()
+                    .map(|s| {
+                        if s.applies_to(*task) {
+                            generate_shifted(*task, *s, 20, seed).unwrap()
+                        } else {
+                            Vec::new()
+                        }
+                    })
+                    .collect();
+                let mut configs: Vec<&[Demonstration]> = vec![&set.train, &set.test];
+                configs.extend(shifted.iter().map(Vec::as_slice));
+                for (p, o) in pooled.iter_mut().zip(run(method, &set, &configs)) {
+                    p.extend(o);
+                }
+            }
+            let rate = |o: &[Outcome]| {
+                if o.is_empty() {
+                    "-".to_string()
+                } else {
+                    format!("{:.2}", summarise(o).success_rate)
+                }
+            };
+            let ood: Vec<Outcome> = pooled[2..].iter().flatten().cloned().collect();
+            println!(
+                "{:<22} {:<14} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6}  {:>7.3} {:>7.3}",
+                task.name(),
+                name,
+                rate(&pooled[0]),
+                rate(&pooled[1]),
+                rate(&pooled[2]),
+                rate(&pooled[3]),
+                rate(&pooled[4]),
+                rate(&pooled[5]),
+                summarise(&pooled[1]).frechet,
+                summarise(&ood).final_error,
+            );
+        }
+    }
+}
