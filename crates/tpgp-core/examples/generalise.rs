@@ -17,7 +17,7 @@ use tpgp_core::synth::{Shift, Task, TaskSet, generate, generate_shifted};
 use tpgp_core::train::{TrainConfig, train};
 
 enum Method {
-    Tpgp(TrainConfig),
+    Tpgp(Box<TrainConfig>),
     TpGmm,
 }
 
@@ -43,7 +43,7 @@ fn parse_variant(spec: &str) -> (String, Method) {
             _ => panic!("unknown key {k}"),
         }
     }
-    (name.into(), Method::Tpgp(c))
+    (name.into(), Method::Tpgp(Box::new(c)))
 }
 
 fn run(method: &Method, set: &TaskSet, configs: &[&[Demonstration]]) -> Vec<Vec<Outcome>> {
