@@ -63,6 +63,8 @@ enum Variant {
     Demos(usize),
     /// The same without variance minimisation (paper Table V).
     DemosNoVarMin(usize),
+    /// The paper's method as written (`TrainConfig::paper`).
+    Paper,
     /// The paper's baseline: TP-GMM with GMR, tracked by an LQR.
     TpGmmLqr,
 }
@@ -76,6 +78,7 @@ impl Variant {
             Variant::Disjoint => "TPGP, disjoint split".into(),
             Variant::Demos(n) => format!("{n} demos"),
             Variant::DemosNoVarMin(n) => format!("{n} demos w/o var. min."),
+            Variant::Paper => "TPGP (paper)".into(),
             Variant::TpGmmLqr => "TPGMM-LQR".into(),
         }
     }
@@ -91,13 +94,16 @@ impl Variant {
     }
 
     fn train_config(self) -> TrainConfig {
+        if self == Variant::Paper {
+            return TrainConfig::paper();
+        }
         let mut c = TrainConfig::default();
         match self {
             Variant::Tpgp | Variant::Demos(_) => {}
             Variant::NoVarMin | Variant::DemosNoVarMin(_) => c.gains.p_v = 0.0,
             Variant::NoJg => c.classifier.lambda_g = 0.0,
             Variant::Disjoint => c.split = Split::Disjoint { classifier_share: 0.5 },
-            Variant::TpGmmLqr => {}
+            Variant::TpGmmLqr | Variant::Paper => {}
         }
         c
     }
@@ -247,6 +253,14 @@ impl Suite {
 
     /// Training on all demonstrations is the default variant: do not train it twice.
     fn resolve(&self, variant: Variant) -> Variant {
+        // The same configuration under two names is trained once.
+        if variant == Variant::Paper {
+            for same in [Variant::Tpgp, Variant::Disjoint] {
+                if same.train_config() == TrainConfig::paper() {
+                    return same;
+                }
+            }
+        }
         match variant {
             Variant::Demos(n) if n == self.n_train => Variant::Tpgp,
             Variant::DemosNoVarMin(n) if n == self.n_train => Variant::NoVarMin,
@@ -777,6 +791,49 @@ pub fn run(args: &BenchPaperArgs) -> anyhow::Result<()> {
     }
     times.push(("out of distribution", t.elapsed().as_secs_f64()));
 
+    // Paper-faithful TPGP, the default and TPGMM-LQR side by side on every task.
+    let t = Instant::now();
+    md += "## Generalisation: paper-faithful TPGP, default TPGP and TPGMM-LQR\n\n";
+    md += "`TPGP (paper)` is `TrainConfig::paper()` (zero-mean local GPs, disjoint split); `TPGP` the default configuration. Success on training, held-out and each out-of-distribution set; Fréchet distance and final error on the held-out configurations; final error pooled over the out-of-distribution sets.\n\n";
+    md += "| task | method | success train | test |";
+    for shift in Shift::ALL {
+        let _ = write!(md, " {shift} |");
+    }
+    md += " Fréchet test | final error test | final error OOD |\n|---|---|---:|---:|";
+    md += &"---:|".repeat(Shift::ALL.len() + 3);
+    md += "\n";
+    for task in COMPARED {
+        for v in [Variant::Paper, Variant::Tpgp, tpgmm] {
+            let mut ood_all = Vec::new();
+            let mut cells = Vec::new();
+            for shift in Shift::ALL {
+                if shift.applies_to(task) {
+                    let o = suite.get_ood(task, v, shift)?.to_vec();
+                    cells.push(pct(summarise(&o).success_rate));
+                    ood_all.extend(o);
+                } else {
+                    cells.push("n/a".into());
+                }
+            }
+            let ev = suite.get(task, v)?;
+            let (tr, te) = (summarise(&ev.train), summarise(&ev.test));
+            let _ = writeln!(
+                md,
+                "| {} | {} | {} | {} | {} | {} | {} | {} |",
+                task.name(),
+                v.label(),
+                pct(tr.success_rate),
+                pct(te.success_rate),
+                cells.join(" | "),
+                fmt_distance(te.frechet),
+                fmt_distance(te.final_error),
+                fmt_distance(summarise(&ood_all).final_error)
+            );
+        }
+    }
+    md += "\n";
+    times.push(("generalisation", t.elapsed().as_secs_f64()));
+
     let total = clock.elapsed().as_secs_f64();
     let json_path = args.out.join("results.json");
     let json = results_json(&suite, args, n_test, total);
@@ -844,6 +901,60 @@ fn goals_section(suite: &Suite) -> String {
                 task.name(),
                 pct(r),
                 mark(r >= 0.7)
+            );
+        }
+    }
+    for task in COMPARED {
+        let (Some(tp), Some(gm)) = (get(task, Variant::Tpgp), get(task, Variant::TpGmmLqr)) else {
+            continue;
+        };
+        let paper = get(task, suite.resolve(Variant::Paper));
+        let ood_rate = |ev: &Evaluated| {
+            let all: Vec<Outcome> = ev.ood.values().flatten().cloned().collect();
+            summarise(&all).success_rate
+        };
+        let mut row = |goal: String, a: f64, b: f64| {
+            let _ = writeln!(
+                s,
+                "| {}: {goal} | {} vs {} | {} |",
+                task.name(),
+                pct(a),
+                pct(b),
+                mark(a >= b)
+            );
+        };
+        match task {
+            Task::TwoFrame | Task::ThreeFrame | Task::TwoFrameIrrelevant => {
+                let (a, b) = (summarise(&tp.test).success_rate, summarise(&gm.test).success_rate);
+                row("default held-out success at least TPGMM-LQR's".into(), a, b);
+                row(
+                    "default out-of-distribution success at least TPGMM-LQR's".into(),
+                    ood_rate(tp),
+                    ood_rate(gm),
+                );
+            }
+            _ => {
+                if let Some(p) = paper {
+                    let (a, b) =
+                        (summarise(&tp.test).success_rate, summarise(&p.test).success_rate);
+                    row("default held-out success at least paper-faithful TPGP's".into(), a, b);
+                    row(
+                        "default out-of-distribution success at least paper-faithful TPGP's".into(),
+                        ood_rate(tp),
+                        ood_rate(p),
+                    );
+                }
+            }
+        }
+        if let Some(p) = paper {
+            let (a, b) = (summarise(&tp.test).frechet, summarise(&p.test).frechet);
+            let _ = writeln!(
+                s,
+                "| {}: default held-out Fréchet no worse than paper-faithful TPGP's | {} vs {} | {} |",
+                task.name(),
+                fmt_distance(a),
+                fmt_distance(b),
+                mark(a <= b)
             );
         }
     }

@@ -114,6 +114,22 @@ impl Default for TrainConfig {
     }
 }
 
+impl TrainConfig {
+    /// The paper's method as written (section IV): zero-mean local GPs, and local policies and
+    /// classifier trained on disjoint halves of the demonstrations (the paper does not say how
+    /// it splits; half each is the plain reading). Alignment, the variance-gradient sign and
+    /// the rotation in eq. 17 stay corrected, since the paper's versions are bugs, not choices.
+    /// Keeps the paper's tables reproducible while the default moves on.
+    pub fn paper() -> Self {
+        Self {
+            split: Split::Disjoint { classifier_share: 0.5 },
+            mean: None,
+            normalise: false,
+            ..Self::default()
+        }
+    }
+}
+
 /// Errors from training.
 #[derive(Debug, thiserror::Error)]
 pub enum TrainError {
