@@ -149,10 +149,22 @@ fn is_mcap(p: &Path) -> bool {
     p.extension().is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
 }
 
+/// Largest `metadata.yaml` read whole.
+const MAX_METADATA_BYTES: u64 = 16 << 20;
+
 /// The file list of a rosbag2 directory, from `metadata.yaml` (`relative_file_paths`), else
 /// its `.mcap` files by name.
 fn bag_files(dir: &Path) -> Result<Vec<PathBuf>, McapError> {
     let meta_path = dir.join("metadata.yaml");
+    let size = std::fs::metadata(&meta_path).map_err(io_err(&meta_path, "cannot read"))?.len();
+    if size > MAX_METADATA_BYTES {
+        return Err(McapError::Rosbag {
+            path: dir.to_path_buf(),
+            what: format!(
+                "metadata.yaml is {size} bytes; a rosbag2 metadata file is a few KiB (at most {MAX_METADATA_BYTES} bytes are read)"
+            ),
+        });
+    }
     let meta = std::fs::read_to_string(&meta_path).map_err(io_err(&meta_path, "cannot read"))?;
     if let Some(id) = yaml_scalar(&meta, "storage_identifier") {
         if id != "mcap" {

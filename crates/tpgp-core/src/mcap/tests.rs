@@ -488,3 +488,15 @@ fn bytes_entry_points_match_the_file_readers() {
         assert!(e.unwrap_err().to_string().contains("d.mcap"), "cut at {n}");
     }
 }
+
+#[test]
+fn oversized_bag_metadata_is_refused_unread() {
+    let dir = tempfile::tempdir().unwrap();
+    let bag = dir.path().join("bag");
+    std::fs::create_dir(&bag).unwrap();
+    // Sparse: 17 MiB on paper, nothing on disk.
+    let f = std::fs::File::create(bag.join("metadata.yaml")).unwrap();
+    f.set_len(17 << 20).unwrap();
+    let e = expand_inputs(&[bag]).unwrap_err().to_string();
+    assert!(e.contains("metadata.yaml is 17825792 bytes"), "{e}");
+}
