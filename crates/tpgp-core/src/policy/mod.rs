@@ -929,8 +929,8 @@ impl WithSimd for SymMatVec<'_> {
                 let mut v = *o;
                 for b in 0..ROW_BLOCK {
                     let qb = q_simd[b].0[c];
-                    v = simd.add_f64s(v, simd.mul_f64s(kv[b], qb));
-                    acc[b] = simd.add_f64s(acc[b], simd.mul_f64s(qb, *kk));
+                    v = simd.mul_add_e_f64s(kv[b], qb, v);
+                    acc[b] = simd.mul_add_e_f64s(qb, *kk, acc[b]);
                 }
                 *o = v;
             }
