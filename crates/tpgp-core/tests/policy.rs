@@ -188,6 +188,57 @@ fn step_matches_reference() {
 }
 
 #[test]
+fn step_matches_reference_far_from_the_data() {
+    // From on the data out to where every kernel value is subnormal or zero (the step's
+    // vectorised exp hands those to the standard library), at progress values inside and
+    // outside [0, 1]; distances in units of the largest spatial lengthscale.
+    for (dim, frames, inducing, n) in [(2, 2, 40, 1500), (3, 3, 61, 2500)] {
+        let model = random_model(dim, frames, inducing, n, 23);
+        let policy = Policy::new(&model).unwrap();
+        let mut ws = policy.workspace();
+        let mut out = policy.output();
+        let base = random_frames(dim, frames, 23);
+        let train = random_training_positions(dim, n, 23);
+        let reach = model
+            .local_policies
+            .iter()
+            .flat_map(|lp| lp.gp.lengthscales[..dim].iter().copied())
+            .fold(0.0f64, f64::max);
+        let mut rng = ChaCha8Rng::seed_from_u64(29);
+        let mut corrected = [0; 2];
+        for far in [0.0, 1.0, 3.0, 6.0, 10.0, 20.0, 40.0, 100.0] {
+            for _ in 0..100 {
+                let (p, poses, _) = random_state(&mut rng, &model, &base, &train);
+                let mut dir =
+                    Vector3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), 0.0);
+                if dim == 3 {
+                    dir.z = rng.random_range(-1.0..1.0);
+                }
+                let p = p + dir.normalize() * (far * reach);
+                let phi = [-1.0, 0.5, 2.0][rng.random_range(0..3)];
+                let input = StepInput { position: p, frames: &poses, phi };
+                policy.step(&mut ws, &input, &mut out).unwrap();
+                let want = step_naive(&model, &input).unwrap();
+                for i in 0..3 {
+                    assert_close("displacement", out.displacement()[i], want.displacement[i]);
+                }
+                assert_close("phi", out.phi(), want.phi);
+                for m in 0..frames {
+                    assert_close("variance", out.variance()[m], want.variance[m]);
+                    assert_eq!(out.phi_corr()[m], want.phi_corr[m]);
+                }
+                assert_eq!(out.nearest_training_point(), want.nearest);
+                let active = want.grad.iter().any(|g| g.iter().any(|v| v.abs() > 1e-300));
+                corrected[usize::from(active)] += 1;
+            }
+        }
+        // Both regimes occur: a variance correction, and none at all (every gradient term
+        // underflows).
+        assert!(corrected[0] > 50 && corrected[1] > 300, "{corrected:?}");
+    }
+}
+
+#[test]
 fn reference_gradient_matches_finite_differences_and_lowers_variance() {
     // With the frame at the world origin the local input is the world position, so moving the
     // position moves the GP input.

@@ -6,18 +6,109 @@
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use tpgp_core::policy::{Policy, StepInput, step_naive};
+use tpgp_core::model::Model;
+use tpgp_core::policy::{Policy, StepInput, StepOutput, Workspace, step_naive};
 use tpgp_core::rollout::{RolloutOptions, rollout};
 use tpgp_core::synth::{Task, generate};
 use tpgp_core::train::{TrainConfig, train};
 
-/// Relative agreement with the reference. Not 1e-15: the latent variance `s^2 - k^T Q k`
-/// cancels near the data, so its last digits depend on the summation order (the policy sums
-/// in SIMD blocks), and `sqrt(variance)` carries that into the displacement.
+/// Relative agreement with the reference for the well-conditioned outputs (mean, alpha, phi).
 const TOL: f64 = 1e-11;
 
+/// Unit roundoff of f64.
+const U: f64 = f64::EPSILON / 2.0;
+
 fn close(what: &str, a: f64, b: f64, tol: f64) {
-    assert!((a - b).abs() <= tol * (1.0 + b.abs()), "{what}: policy {a} vs reference {b}");
+    assert!((a - b).abs() <= tol, "{what}: policy {a} vs reference {b} (tolerance {tol:e})");
+}
+
+/// How far two correct f64 implementations of the variance correction may disagree at `x`.
+///
+/// The latent variance `s^2 - k^T Q k` cancels near the data: for a trained Q with entries
+/// of 1e3 the terms `k_j Q_jl k_l` reach 1e3 times the result. Each implementation sums
+/// them in its own order (the policy in SIMD blocks with fused multiply-adds, the reference
+/// row by row), and the standard bound for a sum of n products puts each within about
+/// `n u sum |terms|` of the exact value, so the two agree only to the *kernel's magnitude*
+/// `os^2 (s^2 + sum_jl |k_j Q_jl k_l|)` times `4 M u`, not to a fixed relative tolerance.
+/// The same holds for the gradient `2 os^2 / l_i^2 sum_l k_l (Q k)_l (x_i - z_li)`. This
+/// returns those two bounds; [`check_step`] carries them through `sqrt` and the
+/// normalisation of the gradient into the displacement. A wrong term (not rounding) is
+/// orders of magnitude larger.
+fn rounding_bounds(model: &Model, frame: usize, x: &[f64]) -> (f64, [f64; 3]) {
+    let gp = &model.local_policies[frame].gp;
+    let (dim, d) = (model.dim, model.dim + 1);
+    let m = gp.inducing.len() / d;
+    let k: Vec<f64> = (0..m)
+        .map(|j| {
+            let r2: f64 = (0..d)
+                .map(|c| ((x[c] - gp.inducing[j * d + c]) / gp.lengthscales[c]).powi(2))
+                .sum();
+            gp.signal_var * (-0.5 * r2).exp()
+        })
+        .collect();
+    // (|Q| k)_l
+    let abs_qk: Vec<f64> =
+        (0..m).map(|l| (0..m).map(|j| gp.var_matrix[l * m + j].abs() * k[j]).sum()).collect();
+    let os2 = gp.output_scale * gp.output_scale;
+    let gamma = 4.0 * (m + 2) as f64 * U;
+    let quad: f64 = k.iter().zip(&abs_qk).map(|(a, b)| a * b).sum();
+    let var = gamma * os2 * (gp.signal_var + quad);
+    let mut grad = [0.0; 3];
+    for (i, g) in grad.iter_mut().enumerate().take(dim) {
+        let l2 = gp.lengthscales[i] * gp.lengthscales[i];
+        let s: f64 = (0..m).map(|l| k[l] * abs_qk[l] * (x[i] - gp.inducing[l * d + i]).abs()).sum();
+        *g = gamma * 2.0 * os2 * s / l2;
+    }
+    (var, grad)
+}
+
+/// One state: the policy's step against the reference, with the tolerances of
+/// [`rounding_bounds`] on top of [`TOL`].
+fn check_step(
+    model: &Model,
+    policy: &Policy,
+    ws: &mut Workspace,
+    out: &mut StepOutput,
+    input: &StepInput<'_>,
+) {
+    let want = step_naive(model, input).unwrap();
+    policy.step(ws, input, out).unwrap();
+    let p_v = model.gains.p_v;
+    let mut disp_tol = TOL * (1.0 + want.displacement.norm());
+    for (m, pose) in input.frames.iter().enumerate() {
+        let local = pose.point_to_local(&input.position);
+        let mut x: Vec<f64> = local.as_slice()[..model.dim].to_vec();
+        x.push(input.phi);
+        let (var_b, grad_b) = rounding_bounds(model, m, &x);
+        let var = want.variance[m];
+        close("variance", out.variance()[m], var, TOL * (1.0 + var) + var_b);
+        // |sqrt a - sqrt b| <= min(sqrt|a - b|, |a - b| / sqrt b)
+        let sigma = var.sqrt();
+        let d_sigma = if sigma > 0.0 { var_b.sqrt().min(var_b / sigma) } else { var_b.sqrt() };
+        // |a/|a| - b/|b|| <= 2 |a - b| / |b|, and at most 2; no freedom at all where every
+        // term of the gradient underflows (far from the data).
+        let g = Vector3::from_column_slice(&want.grad[m]).norm();
+        let gb = Vector3::from_column_slice(&grad_b).norm();
+        let d_dir = if g > 0.0 {
+            (2.0 * gb / g).min(2.0)
+        } else if gb > 0.0 {
+            2.0
+        } else {
+            0.0
+        };
+        disp_tol += want.alpha[m] * p_v * (d_sigma + (sigma + d_sigma) * d_dir);
+    }
+    for k in 0..3 {
+        close("displacement", out.displacement()[k], want.displacement[k], disp_tol);
+    }
+    close("phi", out.phi(), want.phi, TOL * (1.0 + want.phi.abs()));
+    for m in 0..model.frames() {
+        close("alpha", out.alpha()[m], want.alpha[m], TOL);
+    }
+    assert_eq!(out.phi_corr(), &want.phi_corr[..]);
+    assert_eq!(out.nearest_training_point(), want.nearest);
+    assert_eq!(out.gripper(), want.gripper);
+    assert_eq!(out.orientation(), want.orientation);
 }
 
 fn check(task: Task) {
@@ -42,24 +133,29 @@ fn check(task: Task) {
             }
             let phi = (i as f64 / demo.len() as f64 + rng.random_range(-0.05..0.05)).max(0.0);
             let input = StepInput { position: p, frames: demo.frames(), phi };
-            let want = step_naive(&model, &input).unwrap();
-            policy.step(&mut ws, &input, &mut out).unwrap();
-            for k in 0..3 {
-                close("displacement", out.displacement()[k], want.displacement[k], TOL);
-            }
-            close("phi", out.phi(), want.phi, TOL);
-            for m in 0..model.frames() {
-                close("alpha", out.alpha()[m], want.alpha[m], TOL);
-                close("variance", out.variance()[m], want.variance[m], TOL);
-            }
-            assert_eq!(out.gripper(), want.gripper);
-            let q = want.orientation;
-            if let (Some(a), Some(b)) = (out.orientation(), q) {
-                for k in 0..4 {
-                    close("orientation", a[k], b[k], TOL);
-                }
-            } else {
-                assert_eq!(out.orientation().is_some(), q.is_some());
+            check_step(&model, &policy, &mut ws, &mut out, &input);
+        }
+        // Far from the data: far outside the workspace (in units of the largest spatial
+        // lengthscale, up to where every kernel value underflows) and at progress values
+        // outside [0, 1].
+        let reach = model
+            .local_policies
+            .iter()
+            .flat_map(|lp| lp.gp.lengthscales[..model.dim].iter().copied())
+            .fold(0.0f64, f64::max);
+        for (i, far) in [2.0, 5.0, 10.0, 20.0, 40.0, 100.0].iter().enumerate() {
+            let dir = Vector3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), 0.0);
+            let mut dir = dir
+                + if model.dim == 3 {
+                    Vector3::z() * rng.random_range(-1.0..1.0)
+                } else {
+                    Vector3::zeros()
+                };
+            dir /= dir.norm();
+            let p = demo.positions()[i * 13 % demo.len()] + dir * (far * reach);
+            for phi in [-0.5, 0.3, 1.7] {
+                let input = StepInput { position: p, frames: demo.frames(), phi };
+                check_step(&model, &policy, &mut ws, &mut out, &input);
             }
         }
         // The offline rollout and the stepping policy: the same path, bit for bit.

@@ -12,20 +12,31 @@
 //!   of a point inside, and a subtree is skipped only when its bound is *strictly* worse than
 //!   the current k-th candidate (an equal bound may still hide a tie with a lower index).
 
-/// Points per leaf; small enough that a leaf scan is cheap, large enough to keep the tree shallow.
-const LEAF_SIZE: usize = 12;
+/// Points per leaf. Leaves are full (only the last one may be short), so a leaf scan is a
+/// fixed-length loop over coordinate columns that the compiler vectorises.
+pub(crate) const LEAF_SIZE: usize = 16;
 
-/// Marks a leaf in [`Node::left`].
-const NO_CHILD: usize = usize::MAX;
+/// Largest point dimension (3 spatial coordinates + phi).
+pub(crate) const MAX_DIM: usize = 4;
+
+/// Marks an internal node in [`Node::leaf`].
+const NO_LEAF: usize = usize::MAX;
+
+/// Traversal stack size: one entry per tree level, and halving splits keep the depth far
+/// below this for any N that fits in memory.
+const MAX_DEPTH: usize = 64;
 
 #[derive(Debug, Clone, Copy)]
 struct Node {
-    /// Range of this node's points in the permuted arrays.
-    start: usize,
-    end: usize,
-    /// Children (internal nodes only).
-    left: usize,
+    /// Tight bounding box of this node's points (first D entries used).
+    lo: [f64; MAX_DIM],
+    hi: [f64; MAX_DIM],
+    /// Internal nodes: the right child (the left child is the next node, preorder).
     right: usize,
+    /// Leaves: block number in [`KdTree::leaves`]; [`NO_LEAF`] for internal nodes.
+    leaf: usize,
+    /// Leaves: number of real points in the block (the rest is padding).
+    len: usize,
 }
 
 /// One candidate of a k-NN query: squared scaled distance and training index.
@@ -38,18 +49,19 @@ pub(crate) struct Neighbour {
 }
 
 impl Neighbour {
-    const EMPTY: Neighbour = Neighbour { dist2: f64::INFINITY, index: usize::MAX };
+    /// No candidate: what an unused slot holds.
+    pub(crate) const EMPTY: Neighbour = Neighbour { dist2: f64::INFINITY, index: usize::MAX };
 
     /// Strict order (distance, then index): ties go to the lower index.
-    #[inline]
+    #[inline(always)]
     fn before(&self, other: &Neighbour) -> bool {
         self.dist2 < other.dist2 || (self.dist2 == other.dist2 && self.index < other.index)
     }
 }
 
 /// Squared distance between two scaled points, summed over coordinates in index order.
-#[inline]
-pub(crate) fn dist2(a: &[f64], b: &[f64]) -> f64 {
+#[cfg(test)]
+fn dist2(a: &[f64], b: &[f64]) -> f64 {
     let mut s = 0.0;
     for (x, y) in a.iter().zip(b) {
         let d = x - y;
@@ -58,45 +70,48 @@ pub(crate) fn dist2(a: &[f64], b: &[f64]) -> f64 {
     s
 }
 
-/// k-d tree over N points of dimension D (row-major, already scaled).
+/// k-d tree over N points of dimension D <= [`MAX_DIM`] (row-major, already scaled).
 #[derive(Debug, Clone)]
 pub(crate) struct KdTree {
     dim: usize,
-    /// Points permuted into leaf order, N x D.
-    points: Vec<f64>,
-    /// Original training index of each permuted point.
+    /// Points permuted into leaf order, one block of D columns x [`LEAF_SIZE`] per leaf
+    /// (coordinate c of the i-th point of leaf b at `(b * D + c) * LEAF_SIZE + i`); the short
+    /// last leaf is padded with zeros that are never offered.
+    leaves: Vec<f64>,
+    /// Original training index of each permuted point (padding: `usize::MAX`).
     index: Vec<usize>,
+    /// Preorder: a node's left child follows it.
     nodes: Vec<Node>,
-    /// Per node: D lower bounds then D upper bounds.
-    bounds: Vec<f64>,
     depth: usize,
 }
 
 impl KdTree {
-    /// Build over `points` (N x `dim`, row-major). `dim` must be at least 1.
+    /// Build over `points` (N x `dim`, row-major). Returns an empty tree (every query finds
+    /// nothing) unless 1 <= `dim` <= [`MAX_DIM`].
     pub(crate) fn build(points: &[f64], dim: usize) -> KdTree {
-        let n = points.len() / dim.max(1);
+        let valid = (1..=MAX_DIM).contains(&dim);
+        let n = if valid { points.len() / dim } else { 0 };
         let mut order: Vec<usize> = (0..n).collect();
-        let mut tree = KdTree {
-            dim,
-            points: Vec::with_capacity(n * dim),
-            index: Vec::with_capacity(n),
-            nodes: Vec::new(),
-            bounds: Vec::new(),
-            depth: 0,
-        };
+        let mut tree =
+            KdTree { dim, leaves: Vec::new(), index: Vec::new(), nodes: Vec::new(), depth: 0 };
         if n > 0 {
             tree.build_node(points, &mut order, 0, 1);
         }
-        for &i in &order {
-            tree.points.extend_from_slice(&points[i * dim..(i + 1) * dim]);
-            tree.index.push(i);
+        let blocks = n.div_ceil(LEAF_SIZE);
+        tree.leaves = vec![0.0; blocks * dim * LEAF_SIZE];
+        tree.index = vec![usize::MAX; blocks * LEAF_SIZE];
+        for (slot, &i) in order.iter().enumerate() {
+            let (b, lane) = (slot / LEAF_SIZE, slot % LEAF_SIZE);
+            for c in 0..dim {
+                tree.leaves[(b * dim + c) * LEAF_SIZE + lane] = points[i * dim + c];
+            }
+            tree.index[slot] = i;
         }
         tree
     }
 
     /// Recursively build the node over `order` (which sits at `start` in the final
-    /// permutation); returns the node id.
+    /// permutation, a multiple of [`LEAF_SIZE`]); returns the node id.
     fn build_node(
         &mut self,
         points: &[f64],
@@ -107,10 +122,9 @@ impl KdTree {
         let dim = self.dim;
         self.depth = self.depth.max(depth);
         let id = self.nodes.len();
-        self.nodes.push(Node { start, end: start + order.len(), left: NO_CHILD, right: NO_CHILD });
         // Tight bounding box of this node's points.
-        let mut lo = vec![f64::INFINITY; dim];
-        let mut hi = vec![f64::NEG_INFINITY; dim];
+        let mut lo = [f64::INFINITY; MAX_DIM];
+        let mut hi = [f64::NEG_INFINITY; MAX_DIM];
         for &i in order.iter() {
             for c in 0..dim {
                 let v = points[i * dim + c];
@@ -118,9 +132,9 @@ impl KdTree {
                 hi[c] = hi[c].max(v);
             }
         }
-        self.bounds.extend_from_slice(&lo);
-        self.bounds.extend_from_slice(&hi);
-        if order.len() <= LEAF_SIZE {
+        let leaf = if order.len() <= LEAF_SIZE { start / LEAF_SIZE } else { NO_LEAF };
+        self.nodes.push(Node { lo, hi, right: 0, leaf, len: order.len() });
+        if leaf != NO_LEAF {
             return id;
         }
         let mut axis = 0;
@@ -129,14 +143,15 @@ impl KdTree {
                 axis = c;
             }
         }
-        let mid = order.len() / 2;
+        // Split near the median but on a leaf boundary, so that every leaf but the last is
+        // full.
+        let mid = order.len().div_ceil(LEAF_SIZE) / 2 * LEAF_SIZE;
         order.select_nth_unstable_by(mid, |&a, &b| {
             points[a * dim + axis].total_cmp(&points[b * dim + axis]).then(a.cmp(&b))
         });
         let (left_ids, right_ids) = order.split_at_mut(mid);
-        let left = self.build_node(points, left_ids, start, depth + 1);
+        self.build_node(points, left_ids, start, depth + 1);
         let right = self.build_node(points, right_ids, start + mid, depth + 1);
-        self.nodes[id].left = left;
         self.nodes[id].right = right;
         id
     }
@@ -144,141 +159,137 @@ impl KdTree {
     /// Number of indexed points.
     #[cfg(test)]
     pub(crate) fn len(&self) -> usize {
-        self.index.len()
+        self.index.iter().filter(|&&i| i != usize::MAX).count()
     }
 
-    /// Depth of the tree (recursion depth of a query).
+    /// Depth of the tree (levels a query descends).
     #[cfg(test)]
     pub(crate) fn depth(&self) -> usize {
         self.depth
     }
 
-    /// Squared distance from `q` to node `id`'s bounding box, in coordinate order.
-    #[inline]
-    fn box_dist2(&self, id: usize, q: &[f64]) -> f64 {
-        let b = &self.bounds[id * 2 * self.dim..(id + 1) * 2 * self.dim];
-        let (lo, hi) = b.split_at(self.dim);
+    /// The `best.len()` nearest points to `q` (scaled, length D), sorted by (distance,
+    /// index) into `best`. When there are fewer points than `best.len()`, the tail is left
+    /// as [`Neighbour::EMPTY`]; returns how many entries are real.
+    ///
+    /// Always inlined, so that inside a SIMD dispatch (`pulp::Arch::dispatch`) the leaf
+    /// scans are compiled, and vectorised, for that instruction set.
+    #[inline(always)]
+    pub(crate) fn nearest(&self, q: &[f64], best: &mut [Neighbour]) -> usize {
+        if best.is_empty() || self.nodes.is_empty() || q.len() != self.dim {
+            return 0;
+        }
+        let filled = match self.dim {
+            1 => self.search::<1>(q, best),
+            2 => self.search::<2>(q, best),
+            3 => self.search::<3>(q, best),
+            4 => self.search::<4>(q, best),
+            _ => 0,
+        };
+        for slot in best.iter_mut().skip(filled) {
+            *slot = Neighbour::EMPTY;
+        }
+        filled
+    }
+
+    /// Squared distance from `q` to node `id`'s bounding box, in coordinate order (a
+    /// coordinate inside the box adds an exact 0).
+    #[inline(always)]
+    fn box_dist2<const D: usize>(&self, id: usize, q: &[f64; D]) -> f64 {
+        let Some(node) = self.nodes.get(id) else { return f64::INFINITY };
         let mut s = 0.0;
-        for ((x, l), h) in q.iter().zip(lo).zip(hi) {
-            let d = if x < l {
-                x - l
-            } else if x > h {
-                x - h
-            } else {
-                0.0
-            };
+        for ((x, l), h) in q.iter().zip(&node.lo).zip(&node.hi) {
+            let d = (l - x).max(x - h).max(0.0);
             s += d * d;
         }
         s
     }
 
-    /// The `heap.len()` nearest points to `q` (scaled, length D), sorted by (distance,
-    /// index) into `heap`. When there are fewer points than `heap.len()`, the tail is
-    /// left as empty candidates (infinite distance, index `usize::MAX`); returns how many
-    /// entries are real.
-    pub(crate) fn nearest(&self, q: &[f64], heap: &mut [Neighbour]) -> usize {
-        let k = heap.len();
-        if k == 0 || self.nodes.is_empty() || q.len() != self.dim {
-            return 0;
-        }
-        let mut state = Search { heap, filled: 0 };
-        let root_bound = self.box_dist2(0, q);
-        self.search(0, root_bound, q, &mut state);
-        let filled = state.filled;
-        for slot in state.heap.iter_mut().skip(filled) {
-            *slot = Neighbour::EMPTY;
-        }
-        // Heap sort of the filled part: ascending (distance, index).
-        let heap = &mut state.heap[..filled];
-        for end in (1..heap.len()).rev() {
-            heap.swap(0, end);
-            sift_down(&mut heap[..end], 0);
+    /// Depth-first, nearer child first, with an explicit stack; `best[..filled]` stays
+    /// sorted. Returns how many candidates were found.
+    #[inline(always)]
+    fn search<const D: usize>(&self, q: &[f64], best: &mut [Neighbour]) -> usize {
+        let mut qa = [0.0; D];
+        qa.copy_from_slice(&q[..D]);
+        let q = &qa;
+        let k = best.len();
+        let mut filled = 0;
+        let mut worst = f64::INFINITY;
+        let mut stack = [(0usize, 0.0f64); MAX_DEPTH];
+        let mut sp = 0;
+        let (mut id, mut bound) = (0, self.box_dist2(0, q));
+        loop {
+            // A subtree is skipped only when strictly worse: an equal bound may hide a tie
+            // with a lower index.
+            if bound <= worst {
+                let Some(node) = self.nodes.get(id) else { break };
+                if node.leaf == NO_LEAF {
+                    let (l, r) = (id + 1, node.right);
+                    let (bl, br) = (self.box_dist2(l, q), self.box_dist2(r, q));
+                    let (near, nb, far, fb) =
+                        if bl <= br { (l, bl, r, br) } else { (r, br, l, bl) };
+                    if fb <= worst && sp < MAX_DEPTH {
+                        stack[sp] = (far, fb);
+                        sp += 1;
+                    }
+                    (id, bound) = (near, nb);
+                    continue;
+                }
+                let b = node.leaf;
+                let Some(block) = self.leaves.get(b * D * LEAF_SIZE..(b + 1) * D * LEAF_SIZE)
+                else {
+                    break;
+                };
+                let Some(index) = self.index.get(b * LEAF_SIZE..(b + 1) * LEAF_SIZE) else {
+                    break;
+                };
+                // Distances of the whole block, column by column: per point the same sum in
+                // coordinate order as a full scan computes.
+                let mut d2 = [0.0f64; LEAF_SIZE];
+                for (col, &qc) in block.chunks_exact(LEAF_SIZE).zip(q) {
+                    for (s, y) in d2.iter_mut().zip(col) {
+                        let t = qc - y;
+                        *s += t * t;
+                    }
+                }
+                for (&dist2, &index) in d2.iter().zip(index).take(node.len) {
+                    if dist2 <= worst {
+                        let c = Neighbour { dist2, index };
+                        filled = offer(best, filled, c);
+                        if filled == k {
+                            worst = best[k - 1].dist2;
+                        }
+                    }
+                }
+            }
+            if sp == 0 {
+                break;
+            }
+            sp -= 1;
+            (id, bound) = stack[sp];
         }
         filled
     }
-
-    fn search(&self, id: usize, bound: f64, q: &[f64], state: &mut Search<'_>) {
-        if state.full() && bound > state.worst().dist2 {
-            return;
-        }
-        let node = self.nodes[id];
-        if node.left == NO_CHILD {
-            let (start, end) = (node.start, node.end);
-            let pts = &self.points[start * self.dim..end * self.dim];
-            for (row, &index) in pts.chunks_exact(self.dim).zip(&self.index[start..end]) {
-                state.offer(Neighbour { dist2: dist2(q, row), index });
-            }
-            return;
-        }
-        let (l, r) = (node.left, node.right);
-        let (bl, br) = (self.box_dist2(l, q), self.box_dist2(r, q));
-        if bl <= br {
-            self.search(l, bl, q, state);
-            self.search(r, br, q, state);
-        } else {
-            self.search(r, br, q, state);
-            self.search(l, bl, q, state);
-        }
-    }
 }
 
-/// A bounded max-heap of candidates, worst on top.
-struct Search<'a> {
-    heap: &'a mut [Neighbour],
-    filled: usize,
-}
-
-impl Search<'_> {
-    #[inline]
-    fn full(&self) -> bool {
-        self.filled == self.heap.len()
+/// Insert `c` into the sorted `best[..filled]` (dropping the last when full and `c` comes
+/// before it); returns the new fill.
+#[inline(always)]
+fn offer(best: &mut [Neighbour], filled: usize, c: Neighbour) -> usize {
+    let k = best.len();
+    let (mut i, filled) = if filled < k {
+        (filled, filled + 1)
+    } else if k > 0 && c.before(&best[k - 1]) {
+        (k - 1, k)
+    } else {
+        return filled;
+    };
+    while i > 0 && c.before(&best[i - 1]) {
+        best[i] = best[i - 1];
+        i -= 1;
     }
-
-    #[inline]
-    fn worst(&self) -> Neighbour {
-        self.heap[0]
-    }
-
-    #[inline]
-    fn offer(&mut self, c: Neighbour) {
-        if self.filled < self.heap.len() {
-            let mut i = self.filled;
-            self.heap[i] = c;
-            self.filled += 1;
-            while i > 0 {
-                let parent = (i - 1) / 2;
-                if self.heap[parent].before(&self.heap[i]) {
-                    self.heap.swap(parent, i);
-                    i = parent;
-                } else {
-                    break;
-                }
-            }
-        } else if c.before(&self.heap[0]) {
-            self.heap[0] = c;
-            sift_down(self.heap, 0);
-        }
-    }
-}
-
-/// Restore the max-heap property below `i`.
-fn sift_down(heap: &mut [Neighbour], mut i: usize) {
-    let n = heap.len();
-    loop {
-        let (l, r) = (2 * i + 1, 2 * i + 2);
-        let mut largest = i;
-        if l < n && heap[largest].before(&heap[l]) {
-            largest = l;
-        }
-        if r < n && heap[largest].before(&heap[r]) {
-            largest = r;
-        }
-        if largest == i {
-            return;
-        }
-        heap.swap(i, largest);
-        i = largest;
-    }
+    best[i] = c;
+    filled
 }
 
 #[cfg(test)]

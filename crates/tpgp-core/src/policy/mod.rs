@@ -256,10 +256,11 @@ struct FramePolicy {
     output_scale: f64,
     /// ARD lengthscales (D).
     lengthscales: Vec<f64>,
-    /// Inducing inputs divided by the lengthscales, M x D.
-    scaled_inducing: Vec<f64>,
-    /// M x dim.
-    weights: Vec<f64>,
+    /// Inducing inputs divided by the lengthscales, by coordinate: D columns of M (column
+    /// layouts make every pass over the inducing points a plain vector loop).
+    inducing_cols: Vec<f64>,
+    /// Mean weights by output: dim columns of M.
+    weight_cols: Vec<f64>,
     /// Upper triangle of the symmetrised variance matrix (Q + Q^T) / 2, packed by rows.
     var_upper: Vec<f64>,
     /// Training inputs divided by the lengthscales.
@@ -469,13 +470,17 @@ fn build_frame(model: &Model, frame: usize, n: usize) -> Result<FramePolicy, Pol
             .collect()
     };
     let scaled_inputs = scale(&lp.inputs);
+    let scaled_inducing = scale(&gp.inducing);
+    let columns = |rows: &[f64], width: usize| -> Vec<f64> {
+        (0..width).flat_map(|c| rows.chunks_exact(width).map(move |r| r[c])).collect()
+    };
     Ok(FramePolicy {
         inducing: m,
         signal_var: gp.signal_var,
         output_scale: gp.output_scale,
         lengthscales: gp.lengthscales.clone(),
-        scaled_inducing: scale(&gp.inducing),
-        weights: gp.weights.clone(),
+        inducing_cols: columns(&scaled_inducing, d),
+        weight_cols: columns(&gp.weights, dim),
         var_upper: packed_upper(frame, m, &gp.var_matrix)?,
         tree: KdTree::build(&scaled_inputs, d),
         train_phi: lp.inputs.chunks_exact(d).map(|r| r[dim]).take(n).collect(),
@@ -675,7 +680,14 @@ impl Policy {
             }
             let xs = &xs[..dim + 1];
 
-            let pred = fp.predict(self.arch, dim, xs, &mut ws.kernel, &mut ws.qk);
+            let (pred, found) = self.arch.dispatch(FrameStep {
+                fp,
+                dim,
+                xs,
+                kernel: &mut ws.kernel,
+                qk: &mut ws.qk,
+                heap: &mut ws.heap,
+            });
             let v = variance_correction(dim, g.p_v, pred.variance, &pred.grad);
             let mut local_d = Vector3::zeros();
             for i in 0..dim {
@@ -684,7 +696,6 @@ impl Policy {
             displacement += out.alpha[m] * pose.vector_to_world(&local_d);
             out.variance[m] = pred.variance;
 
-            let found = fp.tree.nearest(xs, &mut ws.heap);
             let mut sum = 0.0;
             for nb in &ws.heap[..found] {
                 sum += fp.train_phi.get(nb.index).copied().unwrap_or(0.0);
@@ -780,7 +791,8 @@ impl Policy {
             *s = v / l;
         }
         let k = out.len().min(ws.heap.len());
-        let found = fp.tree.nearest(&xs[..self.dim + 1], &mut ws.heap[..k]);
+        let (tree, xs, heap) = (&fp.tree, &xs[..self.dim + 1], &mut ws.heap[..k]);
+        let found = self.arch.dispatch(|| tree.nearest(xs, heap));
         for (o, nb) in out.iter_mut().zip(&ws.heap[..found]) {
             *o = nb.index;
         }
@@ -788,59 +800,178 @@ impl Policy {
     }
 }
 
+/// One frame's share of a step, run under one SIMD dispatch so that every loop in it is
+/// compiled for the CPU's vector width: the local GP prediction and the k-NN query.
+struct FrameStep<'a> {
+    fp: &'a FramePolicy,
+    dim: usize,
+    /// Scaled local input, length dim + 1.
+    xs: &'a [f64],
+    kernel: &'a mut [f64],
+    qk: &'a mut [f64],
+    heap: &'a mut [Neighbour],
+}
+
+impl WithSimd for FrameStep<'_> {
+    type Output = (LocalPrediction, usize);
+
+    #[inline(always)]
+    fn with_simd<S: Simd>(self, simd: S) -> Self::Output {
+        let FrameStep { fp, dim, xs, kernel, qk, heap } = self;
+        let pred = fp.predict(simd, dim, xs, kernel, qk);
+        let found = fp.tree.nearest(xs, heap);
+        (pred, found)
+    }
+}
+
 impl FramePolicy {
     /// Mean, latent variance and its gradient over the spatial inputs at the scaled input
-    /// `xs`. Sums over inducing points run in index order, except inside [`SymMatVec`].
-    #[inline]
-    fn predict(
+    /// `xs`. Sums over inducing points are SIMD partial sums (see [`SymMatVec`] for the
+    /// rounding this implies).
+    #[inline(always)]
+    fn predict<S: Simd>(
         &self,
-        arch: Arch,
+        simd: S,
         dim: usize,
         xs: &[f64],
         kernel: &mut [f64],
         qk: &mut [f64],
     ) -> LocalPrediction {
-        let m = self.inducing;
-        let d = dim + 1;
+        let m = self.inducing.min(kernel.len()).min(qk.len());
         let kernel = &mut kernel[..m];
         let qk = &mut qk[..m];
-        let mut mean = [0.0; 3];
-        for ((kj, z), w) in kernel
-            .iter_mut()
-            .zip(self.scaled_inducing.chunks_exact(d))
-            .zip(self.weights.chunks_exact(dim))
-        {
-            let r2 = kdtree::dist2(xs, z);
-            *kj = self.signal_var * (-0.5 * r2).exp();
-            for (mo, wo) in mean.iter_mut().zip(w) {
-                *mo += *kj * wo;
+        // Squared scaled distances, kept in qk until the matvec overwrites it.
+        qk.fill(0.0);
+        for (col, x) in self.inducing_cols.chunks_exact(m).zip(xs) {
+            for (r2, z) in qk.iter_mut().zip(col) {
+                let t = x - z;
+                *r2 += t * t;
             }
+        }
+        kernel_from_dist2(self.signal_var, qk, kernel);
+        let mut mean = [0.0; 3];
+        for (mo, w) in mean.iter_mut().zip(self.weight_cols.chunks_exact(m)) {
+            *mo = self.output_scale * dot(simd, kernel, w);
         }
         // qk = Q k (= Q^T k: Q is symmetric).
-        arch.dispatch(SymMatVec { upper: &self.var_upper, k: kernel, out: qk });
-        let mut kqk = 0.0;
-        let mut acc = [0.0; 3];
-        for ((kl, ql), z) in kernel.iter().zip(qk.iter()).zip(self.scaled_inducing.chunks_exact(d))
-        {
-            let kw = kl * ql;
-            kqk += kw;
-            for ((a, x), zc) in acc.iter_mut().zip(xs).zip(z).take(dim) {
-                *a += kw * (x - zc);
-            }
-        }
+        SymMatVec { upper: &self.var_upper, k: kernel, out: qk }.with_simd(simd);
+        let kqk = dot(simd, kernel, qk);
         let os2 = self.output_scale * self.output_scale;
         let variance = (os2 * (self.signal_var - kqk)).max(0.0);
         // d var / d x_i = -2 os^2 sum_l qk_l dk_l/dx_i with dk_l/dx_i = -k_l (x_i - z_li) / l_i^2,
         // and (x_i - z_li) / l_i^2 = (xs_i - zs_li) / l_i.
         let mut grad = [0.0; 3];
-        for ((gi, a), l) in grad.iter_mut().zip(&acc).zip(&self.lengthscales).take(dim) {
-            *gi = 2.0 * os2 * a / l;
-        }
-        for mo in mean.iter_mut() {
-            *mo *= self.output_scale;
+        for (((gi, x), col), l) in grad
+            .iter_mut()
+            .zip(xs)
+            .zip(self.inducing_cols.chunks_exact(m))
+            .zip(&self.lengthscales)
+            .take(dim)
+        {
+            *gi = 2.0 * os2 * weighted_offset_sum(simd, kernel, qk, *x, col) / l;
         }
         LocalPrediction { mean, variance, grad }
     }
+}
+
+/// `sum_i a_i b_i` in SIMD partial sums (two accumulators to hide the add latency).
+#[inline(always)]
+fn dot<S: Simd>(simd: S, a: &[f64], b: &[f64]) -> f64 {
+    let (ah, at) = S::as_simd_f64s(a);
+    let (bh, bt) = S::as_simd_f64s(b);
+    let mut acc = [simd.splat_f64s(0.0); 2];
+    let (ah2, ah1) = (ah.chunks_exact(2), ah.chunks_exact(2).remainder());
+    let bh1 = bh.chunks_exact(2).remainder();
+    for (x, y) in ah2.zip(bh.chunks_exact(2)) {
+        acc[0] = simd.mul_add_e_f64s(x[0], y[0], acc[0]);
+        acc[1] = simd.mul_add_e_f64s(x[1], y[1], acc[1]);
+    }
+    for (x, y) in ah1.iter().zip(bh1) {
+        acc[0] = simd.mul_add_e_f64s(*x, *y, acc[0]);
+    }
+    let mut s = simd.reduce_sum_f64s(simd.add_f64s(acc[0], acc[1]));
+    for (x, y) in at.iter().zip(bt) {
+        s += x * y;
+    }
+    s
+}
+
+/// `sum_l k_l q_l (x - z_l)` in SIMD partial sums: the variance gradient along one axis.
+#[inline(always)]
+fn weighted_offset_sum<S: Simd>(simd: S, k: &[f64], q: &[f64], x: f64, z: &[f64]) -> f64 {
+    let (kh, kt) = S::as_simd_f64s(k);
+    let (qh, qt) = S::as_simd_f64s(q);
+    let (zh, zt) = S::as_simd_f64s(z);
+    let xv = simd.splat_f64s(x);
+    let mut acc = simd.splat_f64s(0.0);
+    for ((kv, qv), zv) in kh.iter().zip(qh).zip(zh) {
+        acc = simd.mul_add_e_f64s(simd.mul_f64s(*kv, *qv), simd.sub_f64s(xv, *zv), acc);
+    }
+    let mut s = simd.reduce_sum_f64s(acc);
+    for ((kv, qv), zv) in kt.iter().zip(qt).zip(zt) {
+        s += kv * qv * (x - zv);
+    }
+    s
+}
+
+/// Below this exponent [`exp_nonpositive`]'s scaling by 2^n would leave the normal range;
+/// such (far, tiny) kernel values come from the standard library's `exp` instead.
+const EXP_FAST_MIN: f64 = -708.0;
+
+/// `k_j = s2 exp(-r2_j / 2)`. A plain loop over [`exp_nonpositive`], which the compiler
+/// vectorises (the libm call it replaces cannot be), then a pass that recomputes the rare
+/// values below [`EXP_FAST_MIN`] (37 lengthscales from the inducing point, subnormal or 0)
+/// with `f64::exp`.
+#[inline(always)]
+fn kernel_from_dist2(s2: f64, r2: &[f64], k: &mut [f64]) {
+    for (kj, r) in k.iter_mut().zip(r2) {
+        *kj = s2 * exp_nonpositive((-0.5 * r).max(EXP_FAST_MIN));
+    }
+    for (kj, r) in k.iter_mut().zip(r2) {
+        let x = -0.5 * r;
+        if x < EXP_FAST_MIN {
+            *kj = s2 * x.exp();
+        }
+    }
+}
+
+/// `exp(x)` for `EXP_FAST_MIN <= x <= 0` within 2 ulp (a test checks it against `f64::exp`):
+/// x = n ln2 + r with |r| <= ln2 / 2 (n by the round-to-integer trick of adding 1.5 2^52,
+/// ln2 split in two so that n ln2_hi is exact), exp(r) by its Taylor series to degree 13
+/// (truncation below 1e-17), times 2^n built from its bits. Branch-free, so vectorisable.
+#[inline(always)]
+fn exp_nonpositive(x: f64) -> f64 {
+    const ROUND: f64 = 6_755_399_441_055_744.0; // 1.5 * 2^52
+    // ln 2 = LN2_HI + LN2_LO, LN2_HI with 21 trailing zero bits (fdlibm's split).
+    const LN2_HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000);
+    const LN2_LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76);
+    // 1 / i! for i = 13 down to 2.
+    const C: [f64; 12] = [
+        1.0 / 6_227_020_800.0,
+        1.0 / 479_001_600.0,
+        1.0 / 39_916_800.0,
+        1.0 / 3_628_800.0,
+        1.0 / 362_880.0,
+        1.0 / 40_320.0,
+        1.0 / 5_040.0,
+        1.0 / 720.0,
+        1.0 / 120.0,
+        1.0 / 24.0,
+        1.0 / 6.0,
+        0.5,
+    ];
+    let t = x * std::f64::consts::LOG2_E + ROUND;
+    let n = t - ROUND;
+    let r = (x - n * LN2_HI) - n * LN2_LO;
+    let mut p = C[0];
+    for c in &C[1..] {
+        p = p.mul_add(r, *c);
+    }
+    p = p.mul_add(r, 1.0);
+    p = p.mul_add(r, 1.0);
+    // t's low mantissa bits hold n in two's complement; n + 1023 is the biased exponent.
+    let scale = f64::from_bits(t.to_bits().wrapping_add(1023) << 52);
+    p * scale
 }
 
 /// v = -p_v sqrt(var) g / |g| (eq. 10 with the true gradient), zero when |g| is negligible.
@@ -869,10 +1000,10 @@ fn variance_correction(dim: usize, p_v: f64, variance: f64, grad: &[f64; 3]) -> 
 /// `out[l]` and gives `out[j]` its own `Q[j, j..] . k[j..]`. Half the memory traffic of the
 /// full matrix, and that traffic is what bounds this step.
 ///
-/// Dispatched at run time to the CPU's SIMD width (AVX2 where present). Multiply and add stay
-/// separate (no fusing); the dot products are summed in SIMD partial sums, so the last bits
-/// can differ between CPUs of different SIMD width (relative 1e-16, far inside the 1e-12 the
-/// reference tests ask for).
+/// Runs inside the step's SIMD dispatch (AVX2 and FMA where present). Multiply-adds are fused
+/// where the CPU has FMA and the dot products are summed in SIMD partial sums, so the last
+/// bits can differ between CPUs of different SIMD width (relative 1e-16, far inside the
+/// 1e-12 the reference tests ask for).
 struct SymMatVec<'a> {
     upper: &'a [f64],
     k: &'a [f64],
@@ -959,5 +1090,56 @@ impl WithSimd for SymMatVec<'_> {
             out[j] += k_j * row.first().copied().unwrap_or(0.0) + dot;
             j += 1;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// Distance in units in the last place of `b`.
+    fn ulps(a: f64, b: f64) -> f64 {
+        let ulp = f64::from_bits(b.to_bits() + 1) - b;
+        (a - b).abs() / ulp
+    }
+
+    #[test]
+    fn fast_exp_is_within_two_ulp_of_std() {
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let mut xs: Vec<f64> = (0..200_000).map(|_| rng.random_range(EXP_FAST_MIN..=0.0)).collect();
+        // Dense near 0 (where the kernel lives) and at the edges of the reduction.
+        xs.extend((0..100_000).map(|_| -rng.random_range(0.0..1.0f64).powi(4) * 20.0));
+        let half_ln2 = 0.5 * std::f64::consts::LN_2;
+        for n in 0..1022 {
+            for dx in [-1e-12, 0.0, 1e-12] {
+                xs.push((-(n as f64) * std::f64::consts::LN_2 - half_ln2 + dx).max(EXP_FAST_MIN));
+            }
+        }
+        xs.extend([0.0, -0.0, -1e-300, -5e-324, EXP_FAST_MIN, -1.0, -0.5]);
+        let mut worst = 0.0f64;
+        for &x in &xs {
+            let (got, want) = (exp_nonpositive(x), x.exp());
+            worst = worst.max(ulps(got, want));
+            assert!(ulps(got, want) <= 2.0, "exp({x:e}) = {got:e}, std {want:e}");
+        }
+        assert!(worst > 0.0, "suspiciously exact: is the fast path used?");
+    }
+
+    #[test]
+    fn kernel_values_far_away_come_from_std_exp() {
+        // Squared distances past 2 * 708: subnormal and zero kernel values.
+        let r2 = [0.0, 3.0, 1415.9, 1416.1, 1450.0, 1489.0, 1500.0, 1e6, f64::MAX];
+        let mut k = [0.0; 9];
+        kernel_from_dist2(1.7, &r2, &mut k);
+        for (kj, r) in k.iter().zip(&r2) {
+            let want = 1.7 * (-0.5 * r).exp();
+            assert!(ulps(*kj, want) <= 2.0, "r2 {r}: {kj:e} vs {want:e}");
+            if *r > 1416.0 {
+                assert_eq!(*kj, want);
+            }
+        }
+        assert!(k[5] > 0.0 && k[5] < f64::MIN_POSITIVE && k[7] == 0.0);
     }
 }
