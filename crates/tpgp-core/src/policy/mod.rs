@@ -261,8 +261,9 @@ struct FramePolicy {
     inducing_cols: Vec<f64>,
     /// Mean weights by output: dim columns of M.
     weight_cols: Vec<f64>,
-    /// Upper triangle of the symmetrised variance matrix (Q + Q^T) / 2, packed by rows.
-    var_upper: Vec<f64>,
+    /// The symmetrised variance matrix (Q + Q^T) / 2 in the upper row-block panels of
+    /// [`block_panels`].
+    var_panels: Vec<f64>,
     /// Training inputs divided by the lengthscales.
     tree: KdTree,
     /// The (unscaled) phi column of the training inputs, by training index.
@@ -424,21 +425,46 @@ fn validate_classifier(c: &Classifier, frames: usize) -> Result<(), PolicyError>
 /// Relative asymmetry accepted in a variance matrix (it is symmetric in exact arithmetic).
 const SYMMETRY_TOL: f64 = 1e-6;
 
-/// The upper triangle of (Q + Q^T) / 2, row by row. The step's gradient assumes a symmetric
-/// Q; a trained one is, up to rounding, and a clearly asymmetric one is an error.
-fn packed_upper(frame: usize, m: usize, q: &[f64]) -> Result<Vec<f64>, PolicyError> {
+/// M rounded up to whole row blocks of [`SymMatVec`].
+fn padded(m: usize) -> usize {
+    m.div_ceil(ROW_BLOCK) * ROW_BLOCK
+}
+
+/// The symmetrised variance matrix (Q + Q^T) / 2 as the row-block panels [`SymMatVec`]
+/// reads, zero-padded to [`padded`]`(m)` rows. The step's gradient assumes a symmetric Q; a
+/// trained one is, up to rounding, and a clearly asymmetric one is an error.
+fn block_panels(frame: usize, m: usize, q: &[f64]) -> Result<Vec<f64>, PolicyError> {
     let scale = q.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-    let mut upper = Vec::with_capacity(m * (m + 1) / 2);
-    for j in 0..m {
-        for l in j..m {
-            let (a, b) = (q[j * m + l], q[l * m + j]);
-            if (a - b).abs() > SYMMETRY_TOL * scale {
-                return Err(PolicyError::AsymmetricVarMatrix { frame, row: j, col: l, a, b });
+    let entry = |j: usize, l: usize| -> Result<f64, PolicyError> {
+        if j >= m || l >= m {
+            return Ok(0.0);
+        }
+        let (a, b) = (q[j * m + l], q[l * m + j]);
+        if (a - b).abs() > SYMMETRY_TOL * scale {
+            let (row, col) = (j.min(l), j.max(l));
+            let (a, b) = (q[row * m + col], q[col * m + row]);
+            return Err(PolicyError::AsymmetricVarMatrix { frame, row, col, a, b });
+        }
+        Ok(0.5 * (a + b))
+    };
+    let mp = padded(m);
+    let b = ROW_BLOCK;
+    let blocks = mp / b;
+    let mut panels = Vec::with_capacity(b * b * (blocks + blocks * blocks.saturating_sub(1) / 2));
+    for j in (0..mp).step_by(b) {
+        // The full (symmetric) B x B diagonal block, then the B rows right of it.
+        for r in j..j + b {
+            for c in j..j + b {
+                panels.push(entry(r, c)?);
             }
-            upper.push(0.5 * (a + b));
+        }
+        for r in j..j + b {
+            for c in j + b..mp {
+                panels.push(entry(r, c)?);
+            }
         }
     }
-    Ok(upper)
+    Ok(panels)
 }
 
 fn build_frame(model: &Model, frame: usize, n: usize) -> Result<FramePolicy, PolicyError> {
@@ -481,7 +507,7 @@ fn build_frame(model: &Model, frame: usize, n: usize) -> Result<FramePolicy, Pol
         lengthscales: gp.lengthscales.clone(),
         inducing_cols: columns(&scaled_inducing, d),
         weight_cols: columns(&gp.weights, dim),
-        var_upper: packed_upper(frame, m, &gp.var_matrix)?,
+        var_panels: block_panels(frame, m, &gp.var_matrix)?,
         tree: KdTree::build(&scaled_inputs, d),
         train_phi: lp.inputs.chunks_exact(d).map(|r| r[dim]).take(n).collect(),
     })
@@ -532,7 +558,8 @@ impl Policy {
         }
         let frame_policies =
             (0..frames).map(|f| build_frame(model, f, n)).collect::<Result<Vec<_>, _>>()?;
-        let max_inducing = frame_policies.iter().map(|f| f.inducing).max().unwrap_or(0);
+        // Scratch for k and Q k, padded to whole row blocks.
+        let max_inducing = frame_policies.iter().map(|f| padded(f.inducing)).max().unwrap_or(0);
         Ok(Policy {
             dim,
             frames: frame_policies,
@@ -837,24 +864,28 @@ impl FramePolicy {
         kernel: &mut [f64],
         qk: &mut [f64],
     ) -> LocalPrediction {
-        let m = self.inducing.min(kernel.len()).min(qk.len());
-        let kernel = &mut kernel[..m];
-        let qk = &mut qk[..m];
+        let mp = padded(self.inducing).min(kernel.len()).min(qk.len());
+        let m = self.inducing.min(mp);
+        let (kernel, qk) = (&mut kernel[..mp], &mut qk[..mp]);
         // Squared scaled distances, kept in qk until the matvec overwrites it.
-        qk.fill(0.0);
+        let r2 = &mut qk[..m];
+        r2.fill(0.0);
         for (col, x) in self.inducing_cols.chunks_exact(m).zip(xs) {
-            for (r2, z) in qk.iter_mut().zip(col) {
+            for (r, z) in r2.iter_mut().zip(col) {
                 let t = x - z;
-                *r2 += t * t;
+                *r += t * t;
             }
         }
-        kernel_from_dist2(self.signal_var, qk, kernel);
+        kernel_from_dist2(self.signal_var, r2, &mut kernel[..m]);
+        // The padding rows of Q are zero; a zero k there keeps them out of every sum.
+        kernel[m..].fill(0.0);
+        // qk = Q k (= Q^T k: Q is symmetric).
+        SymMatVec { panels: &self.var_panels, k: kernel, out: qk }.with_simd(simd);
+        let (kernel, qk) = (&kernel[..m], &qk[..m]);
         let mut mean = [0.0; 3];
         for (mo, w) in mean.iter_mut().zip(self.weight_cols.chunks_exact(m)) {
             *mo = self.output_scale * dot(simd, kernel, w);
         }
-        // qk = Q k (= Q^T k: Q is symmetric).
-        SymMatVec { upper: &self.var_upper, k: kernel, out: qk }.with_simd(simd);
         let kqk = dot(simd, kernel, qk);
         let os2 = self.output_scale * self.output_scale;
         let variance = (os2 * (self.signal_var - kqk)).max(0.0);
@@ -995,23 +1026,25 @@ fn variance_correction(dim: usize, p_v: f64, variance: f64, grad: &[f64; 3]) -> 
     v
 }
 
-/// `out = Q k` for a symmetric Q stored as its packed upper triangle (row j holds
-/// `Q[j, j..M]`), reading each stored entry once: row j adds `k_j Q[j, l]` to every later
-/// `out[l]` and gives `out[j]` its own `Q[j, j..] . k[j..]`. Half the memory traffic of the
-/// full matrix, and that traffic is what bounds this step.
+/// `out = Q k` for a symmetric Q stored as the upper row-block panels of [`block_panels`],
+/// reading each stored entry once. Panel j holds rows j..j+B: their full B x B diagonal
+/// block, then their entries right of it. One pass over those B rows adds `k_r Q[r, c]` to
+/// every later `out[c]` and collects `out[r]`'s own `Q[r, c..] . k[c..]`, so each load and
+/// store of `out` carries B rows. About half the memory traffic and arithmetic of the full
+/// matrix, and those are what bound this step.
 ///
-/// Runs inside the step's SIMD dispatch (AVX2 and FMA where present). Multiply-adds are fused
+/// `k` and `out` have the padded length (a multiple of B); k is zero in the padding. Runs
+/// inside the step's SIMD dispatch (AVX2 and FMA where present). Multiply-adds are fused
 /// where the CPU has FMA and the dot products are summed in SIMD partial sums, so the last
 /// bits can differ between CPUs of different SIMD width (relative 1e-16, far inside the
 /// 1e-12 the reference tests ask for).
 struct SymMatVec<'a> {
-    upper: &'a [f64],
+    panels: &'a [f64],
     k: &'a [f64],
     out: &'a mut [f64],
 }
 
-/// Rows of the packed triangle handled together: each load and store of `out` then carries
-/// this many rows' contributions, which is what limits the plain one-row loop.
+/// Rows handled together by [`SymMatVec`].
 const ROW_BLOCK: usize = 4;
 
 impl WithSimd for SymMatVec<'_> {
@@ -1019,76 +1052,57 @@ impl WithSimd for SymMatVec<'_> {
 
     #[inline(always)]
     fn with_simd<S: Simd>(self, simd: S) {
-        let SymMatVec { upper, k, out } = self;
-        let m = k.len().min(out.len());
-        let (k, out) = (&k[..m], &mut out[..m]);
+        const B: usize = ROW_BLOCK;
+        let SymMatVec { panels, k, out } = self;
+        let mp = k.len().min(out.len()) / B * B;
+        let (k, out) = (&k[..mp], &mut out[..mp]);
         out.fill(0.0);
-        let mut rows = upper;
-        let mut j = 0;
-        while j + ROW_BLOCK <= m {
-            // Packed rows j..j+B; row j+b starts at column j+b.
-            let mut block: [&[f64]; ROW_BLOCK] = [&[]; ROW_BLOCK];
-            for (b, slot) in block.iter_mut().enumerate() {
-                let (row, rest) = rows.split_at((m - j - b).min(rows.len()));
-                *slot = row;
-                rows = rest;
-            }
-            // The B x B corner, row by row, so each out[j+b] has every earlier row's share
-            // before its own dot product is added.
-            let mut dots = [0.0; ROW_BLOCK];
-            for b in 0..ROW_BLOCK {
-                let kb = k[j + b];
-                for b2 in b + 1..ROW_BLOCK {
-                    let q = block[b][b2 - b];
-                    out[j + b2] += kb * q;
-                    dots[b] += q * k[j + b2];
+        let mut rest = panels;
+        for j in (0..mp).step_by(B) {
+            let cols = mp - j - B;
+            let Some((diag, tail)) = rest.split_at_checked(B * B) else { return };
+            let Some((right, tail)) = tail.split_at_checked(B * cols) else { return };
+            rest = tail;
+            let (k_head, k_right) = k[j..].split_at(B);
+            let (o_head, o_right) = out[j..].split_at_mut(B);
+            let kb: [f64; B] = core::array::from_fn(|b| k_head[b]);
+            let mut dots = [0.0; B];
+            for (d, row) in dots.iter_mut().zip(diag.chunks_exact(B)) {
+                for (q, kc) in row.iter().zip(&kb) {
+                    *d += q * kc;
                 }
             }
-            // Columns j+B.. are shared by all B rows: one load and store of out per SIMD
-            // vector for B rows, rows added in order.
-            let start = j + ROW_BLOCK;
-            let cols = m - start;
-            let q: [&[f64]; ROW_BLOCK] =
-                core::array::from_fn(|b| &block[b][ROW_BLOCK - b..][..cols]);
-            let kv: [S::f64s; ROW_BLOCK] = core::array::from_fn(|b| simd.splat_f64s(k[j + b]));
-            let (k_head, k_tail) = S::as_simd_f64s(&k[start..]);
-            let (o_head, o_tail) = S::as_mut_simd_f64s(&mut out[start..]);
-            let q_simd: [(&[S::f64s], &[f64]); ROW_BLOCK] =
-                core::array::from_fn(|b| S::as_simd_f64s(q[b]));
-            let mut acc = [simd.splat_f64s(0.0); ROW_BLOCK];
-            for (c, (o, kk)) in o_head.iter_mut().zip(k_head).enumerate() {
-                let mut v = *o;
-                for b in 0..ROW_BLOCK {
-                    let qb = q_simd[b].0[c];
-                    v = simd.mul_add_e_f64s(kv[b], qb, v);
-                    acc[b] = simd.mul_add_e_f64s(qb, *kk, acc[b]);
+            if cols > 0 {
+                let rows: [&[f64]; B] = core::array::from_fn(|b| &right[b * cols..(b + 1) * cols]);
+                let q_simd: [(&[S::f64s], &[f64]); B] =
+                    core::array::from_fn(|b| S::as_simd_f64s(rows[b]));
+                let kv: [S::f64s; B] = core::array::from_fn(|b| simd.splat_f64s(kb[b]));
+                let (k_vec, k_tail) = S::as_simd_f64s(k_right);
+                let (o_vec, o_tail) = S::as_mut_simd_f64s(o_right);
+                let mut acc = [simd.splat_f64s(0.0); B];
+                for (c, (o, kk)) in o_vec.iter_mut().zip(k_vec).enumerate() {
+                    let mut v = *o;
+                    for b in 0..B {
+                        let q = q_simd[b].0[c];
+                        v = simd.mul_add_e_f64s(kv[b], q, v);
+                        acc[b] = simd.mul_add_e_f64s(q, *kk, acc[b]);
+                    }
+                    *o = v;
                 }
-                *o = v;
-            }
-            for (c, (o, kk)) in o_tail.iter_mut().zip(k_tail).enumerate() {
-                for b in 0..ROW_BLOCK {
-                    let qb = q_simd[b].1[c];
-                    *o += k[j + b] * qb;
-                    dots[b] += qb * kk;
+                for (c, (o, kk)) in o_tail.iter_mut().zip(k_tail).enumerate() {
+                    for b in 0..B {
+                        let q = q_simd[b].1[c];
+                        *o += kb[b] * q;
+                        dots[b] += q * kk;
+                    }
+                }
+                for (d, a) in dots.iter_mut().zip(acc) {
+                    *d += simd.reduce_sum_f64s(a);
                 }
             }
-            for b in 0..ROW_BLOCK {
-                out[j + b] += k[j + b] * block[b][0] + (dots[b] + simd.reduce_sum_f64s(acc[b]));
+            for (o, d) in o_head.iter_mut().zip(dots) {
+                *o += d;
             }
-            j += ROW_BLOCK;
-        }
-        // The last m mod B rows one at a time (short: at most B - 1 entries each).
-        while j < m {
-            let (row, rest) = rows.split_at((m - j).min(rows.len()));
-            rows = rest;
-            let k_j = k[j];
-            let mut dot = 0.0;
-            for (t, q) in row.iter().enumerate().skip(1) {
-                out[j + t] += k_j * q;
-                dot += q * k[j + t];
-            }
-            out[j] += k_j * row.first().copied().unwrap_or(0.0) + dot;
-            j += 1;
         }
     }
 }
