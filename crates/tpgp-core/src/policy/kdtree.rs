@@ -1,8 +1,10 @@
 //! An exact k-nearest-neighbour index over the lengthscale-scaled training inputs of one frame.
 //!
-//! Built once at model load; a query allocates nothing (the candidate heap lives in the
-//! caller's workspace) and visits every node at most once, so its work is bounded by the tree
-//! size. Exactness, including ties, is part of the contract: the result is the first `k`
+//! Built once at model load; a query allocates nothing (the sorted candidate list lives in
+//! the caller's workspace, the traversal stack on the call stack) and visits every node at
+//! most once, so its work is bounded by the tree size. Depth first, nearer child first; each
+//! leaf is one contiguous block of coordinate columns (plus the points' values and indices),
+//! so its distances are one vectorised pass. Exactness, including ties, is part of the contract: the result is the first `k`
 //! training points in the order (squared scaled distance, training index), the same set a
 //! full scan sorted that way returns. Two things make that hold in floating point:
 //! - a point's distance is always computed the same way (sum over coordinates in index order
@@ -33,24 +35,41 @@ struct Node {
     hi: [f64; MAX_DIM],
     /// Internal nodes: the right child (the left child is the next node, preorder).
     right: usize,
-    /// Leaves: block number in [`KdTree::leaves`]; [`NO_LEAF`] for internal nodes.
+    /// Leaves: index in [`KdTree::leaves`]; [`NO_LEAF`] for internal nodes.
     leaf: usize,
-    /// Leaves: number of real points in the block (the rest is padding).
+    /// Leaves: number of real points (the rest is padding).
     len: usize,
 }
 
-/// One candidate of a k-NN query: squared scaled distance and training index.
+/// The points of one leaf by coordinate, with their values and training indices: one
+/// contiguous block, so a visit streams a few adjacent cache lines.
+#[derive(Debug, Clone)]
+#[repr(C, align(64))]
+struct Leaf {
+    /// Coordinate c of the i-th point at `[c][i]` (first D columns used).
+    cols: [[f64; LEAF_SIZE]; MAX_DIM],
+    /// The value each point carries (phi for the policy).
+    value: [f64; LEAF_SIZE],
+    /// Training index of each point (padding: `usize::MAX`).
+    index: [usize; LEAF_SIZE],
+}
+
+/// One candidate of a k-NN query: squared scaled distance, training index and the value the
+/// point carries.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct Neighbour {
     /// Squared distance in lengthscale-scaled space.
     pub dist2: f64,
     /// Row of the training sample in [`crate::model::LocalPolicy::inputs`].
     pub index: usize,
+    /// The point's value given to [`KdTree::build`].
+    pub value: f64,
 }
 
 impl Neighbour {
     /// No candidate: what an unused slot holds.
-    pub(crate) const EMPTY: Neighbour = Neighbour { dist2: f64::INFINITY, index: usize::MAX };
+    pub(crate) const EMPTY: Neighbour =
+        Neighbour { dist2: f64::INFINITY, index: usize::MAX, value: 0.0 };
 
     /// Strict order (distance, then index): ties go to the lower index.
     #[inline(always)]
@@ -74,38 +93,40 @@ fn dist2(a: &[f64], b: &[f64]) -> f64 {
 #[derive(Debug, Clone)]
 pub(crate) struct KdTree {
     dim: usize,
-    /// Points permuted into leaf order, one block of D columns x [`LEAF_SIZE`] per leaf
-    /// (coordinate c of the i-th point of leaf b at `(b * D + c) * LEAF_SIZE + i`); the short
-    /// last leaf is padded with zeros that are never offered.
-    leaves: Vec<f64>,
-    /// Original training index of each permuted point (padding: `usize::MAX`).
-    index: Vec<usize>,
+    /// The points in leaf order; the short last leaf is padded with zeros that are never
+    /// offered.
+    leaves: Vec<Leaf>,
     /// Preorder: a node's left child follows it.
     nodes: Vec<Node>,
     depth: usize,
 }
 
 impl KdTree {
-    /// Build over `points` (N x `dim`, row-major). Returns an empty tree (every query finds
-    /// nothing) unless 1 <= `dim` <= [`MAX_DIM`].
-    pub(crate) fn build(points: &[f64], dim: usize) -> KdTree {
+    /// Build over `points` (N x `dim`, row-major), point i carrying `values[i]` (0 where
+    /// `values` is short). Returns an empty tree (every query finds nothing) unless
+    /// 1 <= `dim` <= [`MAX_DIM`].
+    pub(crate) fn build(points: &[f64], dim: usize, values: &[f64]) -> KdTree {
         let valid = (1..=MAX_DIM).contains(&dim);
         let n = if valid { points.len() / dim } else { 0 };
         let mut order: Vec<usize> = (0..n).collect();
-        let mut tree =
-            KdTree { dim, leaves: Vec::new(), index: Vec::new(), nodes: Vec::new(), depth: 0 };
+        let mut tree = KdTree { dim, leaves: Vec::new(), nodes: Vec::new(), depth: 0 };
         if n > 0 {
             tree.build_node(points, &mut order, 0, 1);
         }
-        let blocks = n.div_ceil(LEAF_SIZE);
-        tree.leaves = vec![0.0; blocks * dim * LEAF_SIZE];
-        tree.index = vec![usize::MAX; blocks * LEAF_SIZE];
+        let empty = Leaf {
+            cols: [[0.0; LEAF_SIZE]; MAX_DIM],
+            value: [0.0; LEAF_SIZE],
+            index: [usize::MAX; LEAF_SIZE],
+        };
+        tree.leaves = vec![empty; n.div_ceil(LEAF_SIZE)];
         for (slot, &i) in order.iter().enumerate() {
-            let (b, lane) = (slot / LEAF_SIZE, slot % LEAF_SIZE);
+            let leaf = &mut tree.leaves[slot / LEAF_SIZE];
+            let lane = slot % LEAF_SIZE;
             for c in 0..dim {
-                tree.leaves[(b * dim + c) * LEAF_SIZE + lane] = points[i * dim + c];
+                leaf.cols[c][lane] = points[i * dim + c];
             }
-            tree.index[slot] = i;
+            leaf.value[lane] = values.get(i).copied().unwrap_or(0.0);
+            leaf.index[lane] = i;
         }
         tree
     }
@@ -159,7 +180,7 @@ impl KdTree {
     /// Number of indexed points.
     #[cfg(test)]
     pub(crate) fn len(&self) -> usize {
-        self.index.iter().filter(|&&i| i != usize::MAX).count()
+        self.leaves.iter().flat_map(|l| l.index).filter(|&i| i != usize::MAX).count()
     }
 
     /// Depth of the tree (levels a query descends).
@@ -235,26 +256,20 @@ impl KdTree {
                     (id, bound) = (near, nb);
                     continue;
                 }
-                let b = node.leaf;
-                let Some(block) = self.leaves.get(b * D * LEAF_SIZE..(b + 1) * D * LEAF_SIZE)
-                else {
-                    break;
-                };
-                let Some(index) = self.index.get(b * LEAF_SIZE..(b + 1) * LEAF_SIZE) else {
-                    break;
-                };
-                // Distances of the whole block, column by column: per point the same sum in
+                let Some(leaf) = self.leaves.get(node.leaf) else { break };
+                // Distances of the whole leaf, column by column: per point the same sum in
                 // coordinate order as a full scan computes.
                 let mut d2 = [0.0f64; LEAF_SIZE];
-                for (col, &qc) in block.chunks_exact(LEAF_SIZE).zip(q) {
+                for (col, &qc) in leaf.cols.iter().zip(q) {
                     for (s, y) in d2.iter_mut().zip(col) {
                         let t = qc - y;
                         *s += t * t;
                     }
                 }
-                for (&dist2, &index) in d2.iter().zip(index).take(node.len) {
+                let points = d2.iter().zip(&leaf.index).zip(&leaf.value).take(node.len);
+                for ((&dist2, &index), &value) in points {
                     if dist2 <= worst {
-                        let c = Neighbour { dist2, index };
+                        let c = Neighbour { dist2, index, value };
                         filled = offer(best, filled, c);
                         if filled == k {
                             worst = best[k - 1].dist2;
@@ -302,7 +317,7 @@ mod tests {
         let mut all: Vec<Neighbour> = points
             .chunks_exact(dim)
             .enumerate()
-            .map(|(index, p)| Neighbour { dist2: dist2(q, p), index })
+            .map(|(index, p)| Neighbour { dist2: dist2(q, p), index, value: index as f64 })
             .collect();
         all.sort_by(|a, b| a.dist2.total_cmp(&b.dist2).then(a.index.cmp(&b.index)));
         all.truncate(k);
@@ -321,7 +336,8 @@ mod tests {
                 if grid { (v * 3.0).round() / 3.0 } else { v }
             };
             let points: Vec<f64> = (0..n * dim).map(|_| coord(&mut rng)).collect();
-            let tree = KdTree::build(&points, dim);
+            let values: Vec<f64> = (0..n).map(|i| i as f64).collect();
+            let tree = KdTree::build(&points, dim, &values);
             assert_eq!(tree.len(), n);
             let mut heap = vec![Neighbour::EMPTY; k];
             for _ in 0..300 {
@@ -338,7 +354,7 @@ mod tests {
     fn depth_is_logarithmic() {
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let points: Vec<f64> = (0..10_000 * 4).map(|_| rng.random::<f64>()).collect();
-        let tree = KdTree::build(&points, 4);
+        let tree = KdTree::build(&points, 4, &[]);
         assert!(tree.depth() <= 12, "depth {}", tree.depth());
     }
 }

@@ -264,10 +264,8 @@ struct FramePolicy {
     /// The symmetrised variance matrix (Q + Q^T) / 2 in the upper row-block panels of
     /// [`block_panels`].
     var_panels: Vec<f64>,
-    /// Training inputs divided by the lengthscales.
+    /// Training inputs divided by the lengthscales, each carrying its (unscaled) phi.
     tree: KdTree,
-    /// The (unscaled) phi column of the training inputs, by training index.
-    train_phi: Vec<f64>,
 }
 
 /// What a frame's GP says at one input.
@@ -496,6 +494,7 @@ fn build_frame(model: &Model, frame: usize, n: usize) -> Result<FramePolicy, Pol
             .collect()
     };
     let scaled_inputs = scale(&lp.inputs);
+    let train_phi: Vec<f64> = lp.inputs.chunks_exact(d).map(|r| r[dim]).take(n).collect();
     let scaled_inducing = scale(&gp.inducing);
     let columns = |rows: &[f64], width: usize| -> Vec<f64> {
         (0..width).flat_map(|c| rows.chunks_exact(width).map(move |r| r[c])).collect()
@@ -508,8 +507,7 @@ fn build_frame(model: &Model, frame: usize, n: usize) -> Result<FramePolicy, Pol
         inducing_cols: columns(&scaled_inducing, d),
         weight_cols: columns(&gp.weights, dim),
         var_panels: block_panels(frame, m, &gp.var_matrix)?,
-        tree: KdTree::build(&scaled_inputs, d),
-        train_phi: lp.inputs.chunks_exact(d).map(|r| r[dim]).take(n).collect(),
+        tree: KdTree::build(&scaled_inputs, d, &train_phi),
     })
 }
 
@@ -601,7 +599,7 @@ impl Policy {
         Workspace {
             kernel: vec![0.0; self.max_inducing],
             qk: vec![0.0; self.max_inducing],
-            heap: vec![Neighbour { dist2: f64::INFINITY, index: usize::MAX }; self.k_corr],
+            heap: vec![Neighbour::EMPTY; self.k_corr],
             nearest: vec![0; self.frames.len()],
         }
     }
@@ -725,7 +723,7 @@ impl Policy {
 
             let mut sum = 0.0;
             for nb in &ws.heap[..found] {
-                sum += fp.train_phi.get(nb.index).copied().unwrap_or(0.0);
+                sum += nb.value;
             }
             let phi_corr = sum / found.max(1) as f64;
             out.phi_corr[m] = phi_corr;
