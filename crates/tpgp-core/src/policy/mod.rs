@@ -304,6 +304,8 @@ pub struct Workspace {
     heap: Vec<Neighbour>,
     /// Nearest training index per frame.
     nearest: Vec<usize>,
+    /// The classifier's kernel at phi, one value per classifier inducing point.
+    relevance_kernel: Vec<f64>,
 }
 
 /// Input of one step.
@@ -601,6 +603,7 @@ impl Policy {
             qk: vec![0.0; self.max_inducing],
             heap: vec![Neighbour::EMPTY; self.k_corr],
             nearest: vec![0; self.frames.len()],
+            relevance_kernel: vec![0.0; self.classifier.inducing.len()],
         }
     }
 
@@ -626,7 +629,7 @@ impl Policy {
     fn check_scratch(&self, ws: &Workspace, out: &StepOutput) -> Result<(), StepError> {
         let expected = self.sizes();
         let got = (ws.nearest.len(), ws.kernel.len().min(ws.qk.len()), ws.heap.len());
-        if got != expected {
+        if got != expected || ws.relevance_kernel.len() != self.classifier.inducing.len() {
             return Err(StepError::Mismatch { what: "workspace", got, expected });
         }
         let got = (out.alpha.len(), out.variance.len(), out.phi_corr.len());
@@ -674,6 +677,37 @@ impl Policy {
         Ok(())
     }
 
+    /// The classifier's relevance weights at phi, as [`Classifier::weights`] computes them
+    /// (the same operations in the same order, so bit for bit) but with its kernel over phi
+    /// evaluated once rather than once per frame.
+    fn relevance(&self, phi: f64, kernel: &mut [f64], alpha: &mut [f64]) {
+        let c = &self.classifier;
+        let m = c.inducing.len();
+        let inv = 1.0 / (2.0 * c.lengthscale * c.lengthscale);
+        for (e, z) in kernel.iter_mut().zip(&c.inducing) {
+            let d = phi - z;
+            *e = (-d * d * inv).exp();
+        }
+        let mut max = f64::NEG_INFINITY;
+        for (f, a) in alpha.iter_mut().enumerate() {
+            let coefficients = c.coefficients.get(f * m..(f + 1) * m).unwrap_or(&[]);
+            let mut s = 0.0;
+            for (e, b) in kernel.iter().zip(coefficients) {
+                s += c.signal_var * e * b;
+            }
+            *a = s;
+            max = max.max(s);
+        }
+        let mut total = 0.0;
+        for a in alpha.iter_mut() {
+            *a = (*a - max).exp();
+            total += *a;
+        }
+        for a in alpha.iter_mut() {
+            *a /= total;
+        }
+    }
+
     /// One control tick: see the [module documentation](self) for the seven parts.
     ///
     /// Never allocates, locks or panics; the work is bounded by the model's sizes. Invalid
@@ -690,7 +724,7 @@ impl Policy {
         let dim = self.dim;
         let phi = input.phi;
         let g = &self.gains;
-        self.classifier.weights(phi, &mut out.alpha);
+        self.relevance(phi, &mut ws.relevance_kernel, &mut out.alpha);
 
         let mut displacement = Vector3::zeros();
         let mut dphi_sum = 0.0;
