@@ -32,9 +32,12 @@
 //! training demonstration) before the LQR; this one uses time-driven GMR, the standard
 //! TP-GMM retrieval of Calinon's tutorial, which needs no demonstration at run time.
 
+pub mod file;
 pub mod gaussian;
 pub mod gmm;
 pub mod lqr;
+
+pub use file::{AnyModel, AnyModelError, TpGmmFileError, TpGmmModel};
 
 use nalgebra::{DMatrix, DVector, Vector3};
 use serde::{Deserialize, Serialize};
