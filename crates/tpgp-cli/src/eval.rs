@@ -1,4 +1,6 @@
 //! `tpgp eval`: roll out for each recording's frames and start, compare with the recording.
+//!
+//! Either kind of model file (a TP-GMM plans each trajectory at once, see `rollout`).
 
 use std::path::PathBuf;
 
@@ -8,15 +10,15 @@ use nalgebra::Vector3;
 use serde_json::json;
 use tpgp_core::mcap::expand_inputs;
 use tpgp_core::metrics::{frechet, goal_distances, ordered_success};
-use tpgp_core::rollout::rollout;
 
-use crate::rollout::{StepLimits, load_model, read_for_model};
+use crate::rollout::{StepLimits, load_any, read_for_model, trajectory};
 use crate::{ReadArgs, progress, usage};
 
 /// Arguments of `tpgp eval`.
 #[derive(Debug, Args)]
 pub struct EvalArgs {
-    /// Model file written by `tpgp train`.
+    /// Model file written by `tpgp train` (either --method; --max-steps and --settle apply to
+    /// TPGP models only).
     #[arg(value_name = "MODEL")]
     pub model: PathBuf,
     /// Recordings to evaluate on (.mcap files, rosbag2 directories or folders).
@@ -41,27 +43,29 @@ pub struct EvalArgs {
 
 /// Run `tpgp eval`.
 pub fn run(args: &EvalArgs, quiet: bool) -> anyhow::Result<()> {
-    let model = load_model(&args.model)?;
-    let tol = args.tolerance.unwrap_or(if model.dim == 2 { 0.5 } else { 0.02 });
+    let model = load_any(&args.model)?;
+    let frame_names = model.frame_names();
+    let tol = args.tolerance.unwrap_or(if model.dim() == 2 { 0.5 } else { 0.02 });
     if !(tol.is_finite() && tol >= 0.0) {
         usage!("--tolerance must be a finite distance >= 0, got {tol}");
     }
     let goal_frames: Vec<usize> = if args.goals.is_empty() {
-        (0..model.frame_names.len()).collect()
+        (0..frame_names.len()).collect()
     } else {
         let mut v = Vec::new();
         for g in &args.goals {
-            match model.frame_names.iter().position(|n| n == g) {
+            match frame_names.iter().position(|n| n == g) {
                 Some(i) => v.push(i),
                 None => usage!(
                     "--goals: the model has no frame '{g}'; its frames are {}",
-                    model.frame_names.join(", ")
+                    frame_names.join(", ")
                 ),
             }
         }
         v
     };
-    let options = args.limits.options()?;
+    // Refuse bad step options before reading anything.
+    args.limits.options_for(&model)?;
     let sources = expand_inputs(&args.inputs)?;
     let bar = progress::bar(sources.len(), "evaluating", quiet);
     let mut rows = Vec::new();
@@ -69,7 +73,7 @@ pub fn run(args: &EvalArgs, quiet: bool) -> anyhow::Result<()> {
         bar.set_message(s.path.display().to_string());
         let r = read_for_model(&s.path, &model, &args.read)?;
         let start = r.demo.positions().first().copied().unwrap_or_else(Vector3::zeros);
-        let traj = rollout(&model, &start, r.demo.frames(), &options)
+        let traj = trajectory(&model, &start, r.demo.frames(), &args.limits)
             .with_context(|| format!("{}: rollout failed", s.path.display()))?;
         let origins: Vec<Vector3<f64>> = r.demo.frames().iter().map(|f| f.translation).collect();
         let goals: Vec<Vector3<f64>> = goal_frames.iter().map(|i| origins[*i]).collect();
@@ -84,7 +88,7 @@ pub fn run(args: &EvalArgs, quiet: bool) -> anyhow::Result<()> {
     }
     bar.finish_and_clear();
     let n = rows.len().max(1) as f64;
-    let frames = model.frame_names.len();
+    let frames = frame_names.len();
     let mean_dist: Vec<f64> =
         (0..frames).map(|k| rows.iter().map(|r| r.1[k]).sum::<f64>() / n).collect();
     let mean_frechet = rows.iter().map(|r| r.2).sum::<f64>() / n;
@@ -98,8 +102,9 @@ pub fn run(args: &EvalArgs, quiet: bool) -> anyhow::Result<()> {
             .collect();
         let doc = json!({
             "model": args.model.display().to_string(),
-            "frame_names": model.frame_names,
-            "goals": goal_frames.iter().map(|i| &model.frame_names[*i]).collect::<Vec<_>>(),
+            "method": model.method(),
+            "frame_names": frame_names,
+            "goals": goal_frames.iter().map(|i| &frame_names[*i]).collect::<Vec<_>>(),
             "tolerance": tol,
             "recordings": per,
             "mean": {"goal_distance": mean_dist, "frechet": mean_frechet, "success_rate": successes as f64 / n},
@@ -109,7 +114,7 @@ pub fn run(args: &EvalArgs, quiet: bool) -> anyhow::Result<()> {
     }
     let name_w = rows.iter().map(|r| r.0.display().to_string().len()).max().unwrap_or(9).max(9);
     let mut header = format!("{:name_w$}", "recording");
-    for f in &model.frame_names {
+    for f in frame_names {
         header += &format!("  {:>10}", format!("d_{f}"));
     }
     println!("{header}  {:>10}  {:>7}  success", "frechet", "steps");

@@ -7,7 +7,7 @@ use anyhow::Context;
 use serde_json::json;
 use tpgp_core::Pose;
 use tpgp_core::mcap::{FoxgloveRollout, write_rollout_foxglove};
-use tpgp_core::model::Model;
+use tpgp_core::baseline::AnyModel;
 use tpgp_core::rollout::Trajectory;
 
 use crate::usage;
@@ -39,14 +39,22 @@ impl Format {
     }
 }
 
+/// Whether a trajectory has relevance weights (a TP-GMM's has none).
+fn has_alpha(traj: &Trajectory) -> bool {
+    !traj.alpha.is_empty()
+}
+
 /// The CSV text: `step,phi,x,y[,z],alpha_<frame>...[,gripper][,qx,qy,qz,qw]`, one row per
-/// step, the first row the start.
-pub fn csv(model: &Model, traj: &Trajectory) -> String {
+/// step, the first row the start. A TP-GMM trajectory has no alpha columns (phi is its
+/// progress).
+pub fn csv(model: &AnyModel, traj: &Trajectory) -> String {
+    let dim = model.dim();
+    let frame_names = if has_alpha(traj) { model.frame_names() } else { &[] };
     let mut out = String::from("step,phi,x,y");
-    if model.dim == 3 {
+    if dim == 3 {
         out.push_str(",z");
     }
-    for n in &model.frame_names {
+    for n in frame_names {
         let _ = write!(out, ",alpha_{n}");
     }
     let gripper = traj.gripper.as_ref().filter(|g| g.len() == traj.positions.len());
@@ -60,10 +68,10 @@ pub fn csv(model: &Model, traj: &Trajectory) -> String {
     out.push('\n');
     for (i, p) in traj.positions.iter().enumerate() {
         let _ = write!(out, "{i},{}", traj.phi.get(i).copied().unwrap_or(f64::NAN));
-        for k in 0..model.dim {
+        for k in 0..dim {
             let _ = write!(out, ",{}", p[k]);
         }
-        for k in 0..model.frame_names.len() {
+        for k in 0..frame_names.len() {
             let a = traj.alpha.get(i).and_then(|a| a.get(k)).copied().unwrap_or(f64::NAN);
             let _ = write!(out, ",{a}");
         }
@@ -79,13 +87,13 @@ pub fn csv(model: &Model, traj: &Trajectory) -> String {
     out
 }
 
-/// The JSON document of a rollout.
-pub fn json_value(model: &Model, frames: &[Pose], traj: &Trajectory) -> serde_json::Value {
-    let dim = model.dim;
+/// The JSON document of a rollout; `alpha` and `variance` are null for a TP-GMM.
+pub fn json_value(model: &AnyModel, frames: &[Pose], traj: &Trajectory) -> serde_json::Value {
+    let dim = model.dim();
     let positions: Vec<Vec<f64>> =
         traj.positions.iter().map(|p| p.as_slice()[..dim].to_vec()).collect();
     let frames: serde_json::Map<String, serde_json::Value> = model
-        .frame_names
+        .frame_names()
         .iter()
         .zip(frames)
         .map(|(n, f)| (n.clone(), json!(f.to_vec(dim))))
@@ -98,15 +106,21 @@ pub fn json_value(model: &Model, frames: &[Pose], traj: &Trajectory) -> serde_js
             })
             .collect::<Vec<_>>()
     });
+    let (alpha, variance) = if has_alpha(traj) {
+        (json!(traj.alpha), json!(traj.variance))
+    } else {
+        (serde_json::Value::Null, serde_json::Value::Null)
+    };
     json!({
+        "method": model.method(),
         "dim": dim,
-        "frame_names": model.frame_names,
+        "frame_names": model.frame_names(),
         "frames": frames,
         "steps": traj.positions.len().saturating_sub(1),
         "phi": traj.phi,
         "positions": positions,
-        "alpha": traj.alpha,
-        "variance": traj.variance,
+        "alpha": alpha,
+        "variance": variance,
         "gripper": traj.gripper,
         "orientations": orientations,
     })
@@ -116,7 +130,7 @@ pub fn json_value(model: &Model, frames: &[Pose], traj: &Trajectory) -> serde_js
 pub fn write_trajectory(
     path: &Path,
     format: Format,
-    model: &Model,
+    model: &AnyModel,
     frames: &[Pose],
     traj: &Trajectory,
     dt: f64,
@@ -129,7 +143,7 @@ pub fn write_trajectory(
                 positions: &traj.positions,
                 orientations: traj.orientations.as_deref(),
                 frames,
-                frame_names: &model.frame_names,
+                frame_names: model.frame_names(),
                 dt,
                 world_frame: "world",
                 start_ns: 1_700_000_000_000_000_000,

@@ -1,4 +1,8 @@
 //! `tpgp rollout`: run a model for given frames and start, write the result.
+//!
+//! Either kind of model file: a TPGP model steps its policy until phi reaches 1; a TP-GMM
+//! model (`tpgp train --method tpgmm`) plans the whole trajectory at once for the fixed frames,
+//! over the number of steps it was trained with, and has no relevance weights or variances.
 
 use std::path::{Path, PathBuf};
 
@@ -6,9 +10,10 @@ use anyhow::Context;
 use clap::Args;
 use nalgebra::Vector3;
 use tpgp_core::Pose;
+use tpgp_core::baseline::{AnyModel, TpGmmModel};
 use tpgp_core::mcap::{Recording, read_demonstration};
 use tpgp_core::model::Model;
-use tpgp_core::rollout::{RolloutOptions, Settle, rollout};
+use tpgp_core::rollout::{RolloutOptions, Settle, Trajectory, rollout};
 
 use crate::frame_spec::{FrameSpec, parse_frame, parse_start};
 use crate::output::{Format, write_trajectory};
@@ -16,8 +21,12 @@ use crate::{ReadArgs, usage};
 
 /// Arguments of `tpgp rollout`.
 #[derive(Debug, Args)]
+#[command(after_help = "A TP-GMM model (tpgp train --method tpgmm) plans the whole trajectory \
+at once for fixed frames, over the number of steps it was trained with: it has no real-time \
+step, no relevance weights and no variances (the alpha columns are left out), and \
+--max-steps / --settle apply to TPGP models only.")]
 pub struct RolloutArgs {
-    /// Model file written by `tpgp train`.
+    /// Model file written by `tpgp train` (either --method).
     #[arg(value_name = "MODEL")]
     pub model: PathBuf,
     /// Take the frames and the start from this recording (.mcap or rosbag2 directory).
@@ -41,22 +50,40 @@ pub struct RolloutArgs {
     pub output: PathBuf,
 }
 
-/// Load a model file.
+/// Load a TPGP model file, for the commands that need one (relevance, alignment, a per-step
+/// policy): a TP-GMM file is a usage error that says so.
 pub fn load_model(path: &Path) -> anyhow::Result<Model> {
-    Ok(Model::load(path)?)
+    match load_any(path)? {
+        AnyModel::Tpgp(m) => Ok(m),
+        AnyModel::TpGmm(_) => usage!(
+            "{}: is a TP-GMM model (tpgp train --method tpgmm); this command needs a TPGP model \
+             (relevance weights and a per-step policy); use rollout or eval for TP-GMM models",
+            path.display()
+        ),
+    }
+}
+
+/// Load a model file of either format.
+pub fn load_any(path: &Path) -> anyhow::Result<AnyModel> {
+    Ok(AnyModel::load(path)?)
 }
 
 /// Read a recording with the model's frames and dimension.
-pub fn read_for_model(path: &Path, model: &Model, read: &ReadArgs) -> anyhow::Result<Recording> {
-    let options = read.options(Some(model.frame_names.clone()), Some(model.dim));
+pub fn read_for_model(
+    path: &Path,
+    model: &AnyModel,
+    read: &ReadArgs,
+) -> anyhow::Result<Recording> {
+    let options = read.options(Some(model.frame_names().to_vec()), Some(model.dim()));
     Ok(read_demonstration(path, &options)?)
 }
 
 /// Order `--frame` values as the model's frames, checking names, count and planarity.
-pub fn frames_from_specs(model: &Model, specs: &[FrameSpec]) -> anyhow::Result<Vec<Pose>> {
-    let names = model.frame_names.join(", ");
+pub fn frames_from_specs(model: &AnyModel, specs: &[FrameSpec]) -> anyhow::Result<Vec<Pose>> {
+    let frame_names = model.frame_names();
+    let names = frame_names.join(", ");
     for (i, s) in specs.iter().enumerate() {
-        if !model.frame_names.contains(&s.name) {
+        if !frame_names.contains(&s.name) {
             usage!(
                 "--frame {}: the model has no frame '{}'; its frames are {names}",
                 s.name,
@@ -66,15 +93,15 @@ pub fn frames_from_specs(model: &Model, specs: &[FrameSpec]) -> anyhow::Result<V
         if specs[..i].iter().any(|o| o.name == s.name) {
             usage!("--frame {}: given twice", s.name);
         }
-        if model.dim == 2 && !s.pose.is_planar(1e-9) {
+        if model.dim() == 2 && !s.pose.is_planar(1e-9) {
             usage!(
                 "--frame {}: the model is 2D but this pose is not planar (z = 0, yaw only)",
                 s.name
             );
         }
     }
-    let mut out = Vec::with_capacity(model.frame_names.len());
-    for n in &model.frame_names {
+    let mut out = Vec::with_capacity(frame_names.len());
+    for n in frame_names {
         match specs.iter().find(|s| &s.name == n) {
             Some(s) => out.push(s.pose),
             None => usage!("--frame {n}=... is missing; the model needs every frame: {names}"),
@@ -113,6 +140,51 @@ impl StepLimits {
     }
 }
 
+/// The trajectory of either kind of model for fixed frames: a TPGP rollout with the step
+/// options of `limits`, or a TP-GMM's planned trajectory (for which step options are a usage
+/// error: it has a fixed number of steps and no phi to settle).
+pub fn trajectory(
+    model: &AnyModel,
+    start: &Vector3<f64>,
+    frames: &[Pose],
+    limits: &StepLimits,
+) -> anyhow::Result<Trajectory> {
+    let options = limits.options_for(model)?;
+    match model {
+        AnyModel::Tpgp(m) => Ok(rollout(m, start, frames, &options)?),
+        AnyModel::TpGmm(m) => tpgmm_trajectory(m, start, frames),
+    }
+}
+
+/// A TP-GMM reproduction as a [`Trajectory`]: phi is the progress of each row; no relevance,
+/// variances, gripper or orientations.
+pub fn tpgmm_trajectory(
+    model: &TpGmmModel,
+    start: &Vector3<f64>,
+    frames: &[Pose],
+) -> anyhow::Result<Trajectory> {
+    let positions = model.reproduce(start, frames)?;
+    Ok(Trajectory { phi: model.progress(), positions, ..Trajectory::default() })
+}
+
+impl StepLimits {
+    /// [`StepLimits::options`], refusing step options for a TP-GMM model (a fixed number of
+    /// steps, and no phi to settle).
+    pub fn options_for(&self, model: &AnyModel) -> anyhow::Result<RolloutOptions> {
+        let options = self.options()?;
+        if let AnyModel::TpGmm(m) = model {
+            if self.max_steps.is_some() || self.settle.is_some() {
+                usage!(
+                    "--max-steps and --settle apply to TPGP models only; a TP-GMM model plans \
+                     its whole trajectory of {} points at once",
+                    m.gmm.steps()
+                );
+            }
+        }
+        Ok(options)
+    }
+}
+
 /// Run `tpgp rollout`.
 pub fn run(args: &RolloutArgs) -> anyhow::Result<()> {
     let format = Format::from_path(&args.output)?;
@@ -120,8 +192,8 @@ pub fn run(args: &RolloutArgs) -> anyhow::Result<()> {
     if !(args.dt.is_finite() && args.dt > 0.0) {
         usage!("--dt must be a positive number of seconds, got {}", args.dt);
     }
-    let options = args.limits.options()?;
-    let model = load_model(&args.model)?;
+    let model = load_any(&args.model)?;
+    args.limits.options_for(&model)?;
     let (frames, recorded_start) = match &args.frames_from {
         Some(demo) => {
             let r = read_for_model(demo, &model, &args.read)?;
@@ -131,7 +203,7 @@ pub fn run(args: &RolloutArgs) -> anyhow::Result<()> {
         None if args.frames.is_empty() => {
             usage!(
                 "give the frames: --frames-from DEMO or --frame NAME=POSE for each of {}",
-                model.frame_names.join(", ")
+                model.frame_names().join(", ")
             )
         }
         None => (frames_from_specs(&model, &args.frames)?, None),
@@ -141,17 +213,17 @@ pub fn run(args: &RolloutArgs) -> anyhow::Result<()> {
         (None, Some(s)) => s,
         (None, None) => usage!("give the start position with --start x,y[,z]"),
     };
-    if model.dim == 2 && start.z != 0.0 {
+    if model.dim() == 2 && start.z != 0.0 {
         usage!("--start has z = {} but the model is 2D", start.z);
     }
-    let traj = rollout(&model, &start, &frames, &options).context("rollout failed")?;
+    let traj = trajectory(&model, &start, &frames, &args.limits).context("rollout failed")?;
     write_trajectory(&args.output, format, &model, &frames, &traj, args.dt)?;
     let last = traj.positions.last().copied().unwrap_or(start);
     println!(
         "{} steps, final phi {:.3}, end at ({}) -> {}",
         traj.positions.len().saturating_sub(1),
         traj.phi.last().copied().unwrap_or(0.0),
-        (0..model.dim).map(|k| format!("{:.4}", last[k])).collect::<Vec<_>>().join(", "),
+        (0..model.dim()).map(|k| format!("{:.4}", last[k])).collect::<Vec<_>>().join(", "),
         args.output.display()
     );
     Ok(())

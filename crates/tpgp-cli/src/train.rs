@@ -1,18 +1,40 @@
 //! `tpgp train`: demonstrations in, model file out, with a summary.
+//!
+//! `--method tpgp` (the default) trains a TPGP model; `--method tpgmm` fits the TP-GMM
+//! baseline (TPGMM-LQR, [`tpgp_core::baseline`]) from the same inputs and writes a
+//! `tpgp-tpgmm` model file, which `rollout` and `eval` take as well.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Context;
-use clap::Args;
+use clap::{Args, ValueEnum};
 use tpgp_core::Demonstration;
+use tpgp_core::baseline::{Reproduction, TpGmmConfig, TpGmmModel};
 use tpgp_core::mcap::read_demonstrations_with;
 use tpgp_core::train::{TrainConfig, train_with_progress};
 
 use crate::{ReadArgs, progress, usage};
 
+/// Which model `tpgp train` fits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ValueEnum)]
+pub enum Method {
+    /// Task-Parameterised Gaussian Processes: a per-step policy with frame relevance.
+    #[default]
+    Tpgp,
+    /// The TP-GMM baseline (GMR + LQR): plans a whole trajectory for fixed frames; no
+    /// relevance weights, no real-time step.
+    Tpgmm,
+}
+
 /// Arguments of `tpgp train`.
 #[derive(Debug, Args)]
+#[command(after_help = "--method tpgmm fits a TP-GMM (GMR tracked by an LQR) instead: it \
+reached the goals of every held-out configuration of the synthetic two- and three-frame \
+tasks, but it plans the whole trajectory at once for fixed frames (no real-time step, no \
+relevance weights). Its --config is a TP-GMM configuration (JSON: components, reg, max_iter, \
+tol, init, seed, control_cost, steps, start_frame, track_velocity, and reproduction = \
+\"lqr\" or \"gmr\"; missing fields take their defaults, unknown ones are refused).")]
 pub struct TrainArgs {
     /// .mcap files, rosbag2 directories or folders of them; one file or bag per demonstration.
     #[arg(required = true, value_name = "INPUT")]
@@ -28,10 +50,14 @@ pub struct TrainArgs {
     /// Force 2 or 3 dimensions (default: 2 for planar data with yaw-only frames).
     #[arg(long, value_parser = clap::value_parser!(u8).range(2..=3))]
     pub dim: Option<u8>,
-    /// Seed of training (overrides the config file's).
+    /// Model to fit.
+    #[arg(long, value_enum, default_value_t = Method::Tpgp)]
+    pub method: Method,
+    /// Seed of training (overrides the config file's; for tpgmm, the seed of k-means).
     #[arg(long)]
     pub seed: Option<u64>,
-    /// Training configuration (JSON; missing fields take their defaults).
+    /// Training configuration (JSON; missing fields take their defaults). For --method tpgmm a
+    /// TP-GMM configuration (see below).
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
     /// Most inducing points a configuration may ask for (local GPs and classifier): the GP
@@ -65,6 +91,38 @@ pub fn load_config(path: &Path) -> anyhow::Result<TrainConfig> {
         .with_context(|| format!("{}: not a valid training configuration", path.display()))
 }
 
+/// Read a JSON TP-GMM configuration: the fields of [`TpGmmConfig`] plus `reproduction`.
+/// Unknown fields are refused, so a TPGP configuration given by mistake does not silently
+/// train with the defaults.
+pub fn load_tpgmm_config(path: &Path) -> anyhow::Result<(TpGmmConfig, Reproduction)> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("{}: cannot read", path.display()))?;
+    let bad = || format!("{}: not a valid TP-GMM configuration", path.display());
+    let mut value: serde_json::Value = serde_json::from_str(&text).with_context(bad)?;
+    let Some(map) = value.as_object_mut() else {
+        anyhow::bail!("{}: expected a JSON object", bad());
+    };
+    let reproduction = match map.remove("reproduction") {
+        None => Reproduction::default(),
+        Some(v) => serde_json::from_value(v).with_context(|| {
+            format!("{}: reproduction must be \"lqr\" or \"gmr\"", bad())
+        })?,
+    };
+    let known = serde_json::to_value(TpGmmConfig::default())?;
+    let known: Vec<&String> = known.as_object().map(|m| m.keys().collect()).unwrap_or_default();
+    if let Some(k) = map.keys().find(|k| !known.contains(k)) {
+        let names: Vec<&str> = known.iter().map(|s| s.as_str()).collect();
+        anyhow::bail!(
+            "{}: unknown field '{k}'; the fields are {}, reproduction",
+            bad(),
+            names.join(", ")
+        );
+    }
+    let config: TpGmmConfig = serde_json::from_value(value).with_context(bad)?;
+    config.validate().with_context(bad)?;
+    Ok((config, reproduction))
+}
+
 /// Refuse an output that cannot be written before spending time on training.
 pub fn check_output(path: &Path) -> anyhow::Result<()> {
     if path.is_dir() {
@@ -84,17 +142,12 @@ pub fn check_output(path: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Run `tpgp train`.
-pub fn run(args: &TrainArgs, quiet: bool) -> anyhow::Result<()> {
-    let mut config = match &args.config {
-        Some(p) => load_config(p)?,
-        None => TrainConfig::default(),
-    };
-    if let Some(s) = args.seed {
-        config.seed = s;
-    }
-    check_inducing(&config, args.max_inducing)?;
-    check_output(&args.output)?;
+/// Read the inputs as `tpgp train` does: recordings with the requested frames and dimension,
+/// and the seconds it took.
+fn read_inputs(
+    args: &TrainArgs,
+    quiet: bool,
+) -> anyhow::Result<(Vec<String>, Vec<Demonstration>, f64)> {
     let options = args
         .read
         .options((!args.frames.is_empty()).then(|| args.frames.clone()), args.dim.map(usize::from));
@@ -106,10 +159,73 @@ pub fn run(args: &TrainArgs, quiet: bool) -> anyhow::Result<()> {
         bar.set_message(path.display().to_string());
     })?;
     bar.finish_and_clear();
-    let read_s = clock.elapsed().as_secs_f64();
     let first = recordings.first().context("no demonstrations read")?;
     let frame_names = first.frame_names.clone();
-    let demos: Vec<Demonstration> = recordings.iter().map(|r| r.demo.clone()).collect();
+    let demos = recordings.iter().map(|r| r.demo.clone()).collect();
+    Ok((frame_names, demos, clock.elapsed().as_secs_f64()))
+}
+
+/// `tpgp train --method tpgmm`.
+fn run_tpgmm(args: &TrainArgs, quiet: bool) -> anyhow::Result<()> {
+    let (mut config, reproduction) = match &args.config {
+        Some(p) => load_tpgmm_config(p)?,
+        None => (TpGmmConfig::default(), Reproduction::default()),
+    };
+    if let Some(s) = args.seed {
+        config.seed = s;
+    }
+    check_output(&args.output)?;
+    let (frame_names, demos, read_s) = read_inputs(args, quiet)?;
+    let clock = Instant::now();
+    let model = TpGmmModel::fit(&demos, &frame_names, &config, reproduction)
+        .context("TP-GMM training failed")?;
+    let fit_s = clock.elapsed().as_secs_f64();
+    model.save(&args.output)?;
+
+    let samples: usize = demos.iter().map(Demonstration::len).sum();
+    let gmm = &model.gmm;
+    let info = gmm.fit_info();
+    println!(
+        "trained a TP-GMM on {} demonstrations ({samples} samples), {}D",
+        demos.len(),
+        model.dim()
+    );
+    println!("frames: {}", frame_names.join(", "));
+    println!(
+        "  {} components{}, EM {} iterations ({}), log-likelihood per point {:.4}",
+        gmm.components(),
+        if gmm.has_start_frame() { " with the start frame" } else { "" },
+        info.iterations,
+        if info.converged { "converged" } else { "stopped at max_iter" },
+        info.log_likelihood.last().copied().unwrap_or(f64::NAN) / samples.max(1) as f64,
+    );
+    let how = match reproduction {
+        Reproduction::Lqr => "LQR tracking the GMR reference",
+        Reproduction::Gmr => "the GMR mean",
+    };
+    println!("  reproduction: {how}, {} points per trajectory", gmm.steps());
+    println!("time per stage:");
+    println!("  {:<28} {:>8.3} s", "read", read_s);
+    println!("  {:<28} {:>8.3} s", "fit TP-GMM (EM)", fit_s);
+    println!("model: {}", args.output.display());
+    Ok(())
+}
+
+/// Run `tpgp train`.
+pub fn run(args: &TrainArgs, quiet: bool) -> anyhow::Result<()> {
+    if args.method == Method::Tpgmm {
+        return run_tpgmm(args, quiet);
+    }
+    let mut config = match &args.config {
+        Some(p) => load_config(p)?,
+        None => TrainConfig::default(),
+    };
+    if let Some(s) = args.seed {
+        config.seed = s;
+    }
+    check_inducing(&config, args.max_inducing)?;
+    check_output(&args.output)?;
+    let (frame_names, demos, read_s) = read_inputs(args, quiet)?;
 
     let bar = progress::bar(0, "training", quiet);
     let result = train_with_progress(&demos, &frame_names, &config, &mut |stage| {
