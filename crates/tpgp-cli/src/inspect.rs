@@ -1,16 +1,82 @@
-//! `tpgp inspect`: what a recording holds and what tpgp would read from it.
+//! `tpgp inspect`: what a recording holds and what tpgp would read from it, or what a model
+//! file (`.json`, either method) holds.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use clap::Args;
+use tpgp_core::baseline::{AnyModel, Reproduction};
 use tpgp_core::mcap::{expand_inputs, inspect_with, read_source};
 
 use crate::ReadArgs;
 
+/// A model file is given as `.json`; recordings are `.mcap` files or directories.
+fn is_model_file(path: &Path) -> bool {
+    path.is_file() && path.extension().is_some_and(|e| e.eq_ignore_ascii_case("json"))
+}
+
+/// Print what a model file holds. TPGP-only parts (local policies, relevance classifier,
+/// gains) have no TP-GMM counterpart and vice versa.
+fn inspect_model(path: &Path) -> anyhow::Result<()> {
+    let model = AnyModel::load(path)?;
+    println!("{}", path.display());
+    println!(
+        "  {} model, {}D, frames: {}",
+        match &model {
+            AnyModel::Tpgp(_) => "TPGP",
+            AnyModel::TpGmm(_) => "TP-GMM",
+        },
+        model.dim(),
+        model.frame_names().join(", ")
+    );
+    match &model {
+        AnyModel::Tpgp(m) => {
+            println!("  {} training points, default step cap {}", m.train_points(), m.max_steps);
+            for (name, lp) in m.frame_names.iter().zip(&m.local_policies) {
+                println!("  local policy {name}: {} inducing points", lp.gp.num_inducing());
+            }
+            println!("  relevance classifier: {} inducing points", m.classifier.inducing.len());
+            let g = &m.gains;
+            println!(
+                "  gains: p_v {}, p_phi {}, k_corr {}, c_phi {}",
+                g.p_v, g.p_phi, g.k_corr, g.c_phi
+            );
+            let mut aux = Vec::new();
+            if m.auxiliary.orientations.is_some() {
+                aux.push("orientations");
+            }
+            if m.auxiliary.gripper.is_some() {
+                aux.push("gripper");
+            }
+            if !aux.is_empty() {
+                println!("  auxiliary channels: {}", aux.join(", "));
+            }
+        }
+        AnyModel::TpGmm(m) => {
+            let g = &m.gmm;
+            let info = g.fit_info();
+            println!(
+                "  {} components{}, EM {} iterations ({})",
+                g.components(),
+                if g.has_start_frame() { " with the start frame" } else { "" },
+                info.iterations,
+                if info.converged { "converged" } else { "stopped at max_iter" }
+            );
+            let how = match m.reproduction {
+                Reproduction::Lqr => "LQR tracking the GMR reference",
+                Reproduction::Gmr => "the GMR mean",
+            };
+            println!("  reproduction: {how}, {} points per trajectory", g.steps());
+            println!("  no relevance weights, no per-step policy (plans the whole trajectory)");
+        }
+    }
+    Ok(())
+}
+
 /// Arguments of `tpgp inspect`.
 #[derive(Debug, Args)]
 pub struct InspectArgs {
-    /// .mcap files, rosbag2 directories or folders of them.
+    /// .mcap files, rosbag2 directories or folders of them; or model files (.json, either
+    /// --method of `tpgp train`).
     #[arg(required = true, value_name = "INPUT")]
     pub inputs: Vec<PathBuf>,
     #[command(flatten)]
@@ -23,8 +89,16 @@ pub struct InspectArgs {
 /// Run `tpgp inspect`.
 pub fn run(args: &InspectArgs) -> anyhow::Result<()> {
     let options = args.read.options((!args.frames.is_empty()).then(|| args.frames.clone()), None);
+    let (models, recordings): (Vec<PathBuf>, Vec<PathBuf>) =
+        args.inputs.iter().cloned().partition(|p| is_model_file(p));
+    for m in &models {
+        inspect_model(m)?;
+    }
+    if recordings.is_empty() {
+        return Ok(());
+    }
     let mut failures = 0;
-    for source in expand_inputs(&args.inputs)? {
+    for source in expand_inputs(&recordings)? {
         let inv = inspect_with(&source, &options.limits)?;
         println!("{}", source.path.display());
         if source.files.len() > 1 || source.files[0] != source.path {
