@@ -41,4 +41,5 @@ def test_every_public_name_has_a_docstring():
     missing = [name for name, obj in public_objects() if not (getattr(obj, "__doc__", None) or "").strip()]
     assert missing == []
     assert "Parameters" in tpgp.train.__doc__ and "seed" in tpgp.train.__doc__
-    assert tpgp.train.__text_signature__ == "(demos, config=None, seed=None)"
+    assert tpgp.train.__text_signature__.startswith("(demos, config=None, seed=None, method=")
+    assert "method" in tpgp.train.__doc__ and "tpgmm" in tpgp.load.__doc__

@@ -16,6 +16,7 @@ mod metrics;
 mod model;
 mod policy;
 mod synth;
+mod tpgmm;
 
 #[pymodule]
 fn _tpgp(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -25,11 +26,13 @@ fn _tpgp(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<model::PyTrainConfig>()?;
     m.add_class::<model::PyModel>()?;
     m.add_class::<model::PyRollout>()?;
+    m.add_class::<tpgmm::PyTpGmmModel>()?;
     m.add_class::<policy::PyPolicy>()?;
     m.add_class::<policy::PyStep>()?;
     m.add_function(wrap_pyfunction!(model::py_train, m)?)?;
     m.add_function(wrap_pyfunction!(model::py_load, m)?)?;
     m.add_function(wrap_pyfunction!(model::model_from_json, m)?)?;
+    m.add_function(wrap_pyfunction!(tpgmm::tpgmm_from_json, m)?)?;
     m.add_function(wrap_pyfunction!(io::py_read_demonstrations, m)?)?;
     m.add_function(wrap_pyfunction!(synth::synth, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::frechet, m)?)?;

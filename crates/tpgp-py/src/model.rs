@@ -7,6 +7,7 @@ use numpy::{PyArray1, PyArray2};
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
+use tpgp_core::baseline::AnyModel;
 use tpgp_core::demo::Demonstration;
 use tpgp_core::model::Model;
 use tpgp_core::rollout::{RolloutOptions, Settle, Trajectory, rollout};
@@ -142,7 +143,8 @@ fn reframed(
     Ok(demo)
 }
 
-/// Train a TPGP model from demonstrations (paper Fig. 2: alignment, local GPs, relevance).
+/// Train a TPGP model from demonstrations (paper Fig. 2: alignment, local GPs, relevance),
+/// or with ``method="tpgmm"`` the TP-GMM baseline.
 ///
 /// Parameters
 /// ----------
@@ -150,25 +152,55 @@ fn reframed(
 ///     All with the same dimension and frames. Frames are matched by name; the first
 ///     demonstration's frame order becomes the model's.
 /// config : TrainConfig or dict, optional
-///     Training settings; a dict holds the same fields as :class:`TrainConfig`.
+///     Training settings; a dict holds the same fields as :class:`TrainConfig`. With
+///     ``method="tpgmm"`` a dict of TP-GMM settings: ``components`` (12), ``reg``,
+///     ``max_iter``, ``tol``, ``init`` (``"time_bins"`` or ``"k_means"``), ``seed``,
+///     ``control_cost``, ``steps`` (points per trajectory; default the demonstrations' mean
+///     length), ``start_frame``, ``track_velocity`` and ``reproduction`` (``"lqr"`` or
+///     ``"gmr"``), as in ``tpgp train --method tpgmm --config``.
 /// seed : int, optional
 ///     Seed of every random choice (overrides ``config.seed``, which defaults to 0); the same
 ///     inputs and seed give the same model.
+/// method : {"tpgp", "tpgmm"}, default "tpgp"
+///     ``"tpgmm"`` fits the TP-GMM baseline (GMR tracked by an LQR) and returns a
+///     :class:`TpGmmModel`: it reached the goals of every held-out configuration of the
+///     synthetic two- and three-frame tasks, but plans the whole trajectory for fixed frames
+///     (no per-step policy, no relevance weights).
 ///
 /// Returns
 /// -------
-/// Model
+/// Model or TpGmmModel
 ///
 /// The GIL is released while training.
 #[pyfunction]
-#[pyo3(name = "train", signature = (demos, config=None, seed=None))]
-pub fn py_train(
+#[pyo3(name = "train", signature = (demos, config=None, seed=None, method="tpgp"))]
+pub fn py_train<'py>(
+    py: Python<'py>,
+    demos: &Bound<'py, PyAny>,
+    config: Option<&Bound<'py, PyAny>>,
+    seed: Option<u64>,
+    method: &str,
+) -> PyResult<Bound<'py, PyAny>> {
+    let (demos, names) = collect_demos(py, demos)?;
+    match method {
+        "tpgp" => Ok(Bound::new(py, train_tpgp(py, demos, names, config, seed)?)?.into_any()),
+        "tpgmm" => {
+            Ok(Bound::new(py, crate::tpgmm::train(py, demos, names, config, seed)?)?.into_any())
+        }
+        other => Err(PyValueError::new_err(format!(
+            "method: expected 'tpgp' or 'tpgmm', got {}",
+            convert::py_str(other)
+        ))),
+    }
+}
+
+fn train_tpgp(
     py: Python<'_>,
-    demos: &Bound<'_, PyAny>,
+    demos: Vec<Demonstration>,
+    names: Vec<String>,
     config: Option<&Bound<'_, PyAny>>,
     seed: Option<u64>,
 ) -> PyResult<PyModel> {
-    let (demos, names) = collect_demos(py, demos)?;
     let mut config = match config {
         None => TrainConfig::default(),
         Some(c) if c.is_none() => TrainConfig::default(),
@@ -191,16 +223,24 @@ pub fn py_train(
     Ok(PyModel { model: Arc::new(model), report: Some(report) })
 }
 
-/// Load a model file written by :meth:`Model.save` or by ``tpgp train``.
+/// Load a model file written by ``save`` or by ``tpgp train``: a :class:`Model`, or a
+/// :class:`TpGmmModel` for a file of ``method="tpgmm"`` (``tpgp train --method tpgmm``).
 ///
 /// Raises TpgpFileNotFoundError (a FileNotFoundError) when the file does not exist,
 /// TpgpIOError (an OSError) when it cannot be read, and TpgpError for a corrupt, truncated or
 /// newer-version file.
 #[pyfunction]
 #[pyo3(name = "load")]
-pub fn py_load(py: Python<'_>, path: PathBuf) -> PyResult<PyModel> {
-    let model = py.detach(|| Model::load(&path)).or_raise(py)?;
-    Ok(PyModel { model: Arc::new(model), report: None })
+pub fn py_load(py: Python<'_>, path: PathBuf) -> PyResult<Bound<'_, PyAny>> {
+    let model = py.detach(|| AnyModel::load(&path)).or_raise(py)?;
+    match model {
+        AnyModel::Tpgp(m) => {
+            Ok(Bound::new(py, PyModel { model: Arc::new(m), report: None })?.into_any())
+        }
+        AnyModel::TpGmm(m) => {
+            Ok(Bound::new(py, crate::tpgmm::PyTpGmmModel { model: Arc::new(m) })?.into_any())
+        }
+    }
 }
 
 /// Parse model file contents (the unpickler of :class:`Model`).
@@ -223,10 +263,17 @@ pub struct PyModel {
 
 #[pymethods]
 impl PyModel {
-    /// Load a model file (same as :func:`tpgp.load`).
+    /// Load a TPGP model file (:func:`tpgp.load` reads TP-GMM files too).
     #[staticmethod]
     fn load(py: Python<'_>, path: PathBuf) -> PyResult<PyModel> {
-        py_load(py, path)
+        let model = py.detach(|| Model::load(&path)).or_raise(py)?;
+        Ok(PyModel { model: Arc::new(model), report: None })
+    }
+
+    /// ``"tpgp"`` (``"tpgmm"`` for a :class:`TpGmmModel`).
+    #[getter]
+    fn method(&self) -> &'static str {
+        "tpgp"
     }
 
     /// The model file's contents as a JSON string (what :meth:`save` writes).
@@ -360,7 +407,9 @@ impl PyModel {
 }
 
 /// A generated trajectory: row ``i`` is the state before step ``i`` (row 0 the start, the last
-/// row where the rollout stopped); ``alpha`` and ``variance`` are evaluated at each row.
+/// row where the rollout stopped); ``alpha`` and ``variance`` are evaluated at each row. A
+/// :class:`TpGmmModel`'s rollout has no relevance weights or variances: ``alpha`` and
+/// ``variance`` then have no columns.
 #[pyclass(module = "tpgp", name = "Rollout", frozen)]
 pub struct PyRollout {
     positions: Py<PyArray2<f64>>,
@@ -374,13 +423,27 @@ pub struct PyRollout {
 }
 
 impl PyRollout {
-    fn new(py: Python<'_>, dim: usize, frame_names: &[String], t: &Trajectory) -> PyResult<Self> {
+    /// A rollout of `t`; one without relevance weights (a TP-GMM's) gets `(S, 0)` arrays.
+    pub fn new(
+        py: Python<'_>,
+        dim: usize,
+        frame_names: &[String],
+        t: &Trajectory,
+    ) -> PyResult<Self> {
         let m = frame_names.len();
+        let rows = t.positions.len();
+        let per_frame = |v: &[Vec<f64>]| -> PyResult<Py<PyArray2<f64>>> {
+            if v.is_empty() {
+                Ok(PyArray2::zeros(py, [rows, 0], false).unbind())
+            } else {
+                Ok(convert::rows_out(py, m, v)?.unbind())
+            }
+        };
         Ok(Self {
             positions: convert::points_out(py, dim, &t.positions)?.unbind(),
             phi: PyArray1::from_slice(py, &t.phi).unbind(),
-            alpha: convert::rows_out(py, m, &t.alpha)?.unbind(),
-            variance: convert::rows_out(py, m, &t.variance)?.unbind(),
+            alpha: per_frame(&t.alpha)?,
+            variance: per_frame(&t.variance)?,
             gripper: t.gripper.as_ref().map(|g| PyArray1::from_slice(py, g).unbind()),
             orientations: t
                 .orientations
@@ -405,12 +468,13 @@ impl PyRollout {
     fn phi(&self, py: Python<'_>) -> Py<PyArray1<f64>> {
         self.phi.clone_ref(py)
     }
-    /// Relevance of each frame per step, shape (S, m).
+    /// Relevance of each frame per step, shape (S, m); (S, 0) for a TP-GMM.
     #[getter]
     fn alpha(&self, py: Python<'_>) -> Py<PyArray2<f64>> {
         self.alpha.clone_ref(py)
     }
-    /// Predictive variance of each frame's local policy per step, shape (S, m).
+    /// Predictive variance of each frame's local policy per step, shape (S, m); (S, 0) for a
+    /// TP-GMM.
     #[getter]
     fn variance(&self, py: Python<'_>) -> Py<PyArray2<f64>> {
         self.variance.clone_ref(py)

@@ -19,13 +19,17 @@ Example
 >>> r = model.rollout(test.positions[0], test.frames)              # doctest: +SKIP
 >>> tpgp.metrics.success(r.positions, tasks.world_goals(test.frames), tasks.tolerance)  # doctest: +SKIP
 True
+
+Where the TP-GMM baseline reaches goals more reliably, ``tpgp.train(tasks.train,
+method="tpgmm")`` returns a :class:`TpGmmModel` with the same ``rollout``, ``save`` and
+``tpgp.load``; it plans whole trajectories, so it has no per-step policy or relevance weights.
 """
 
 from __future__ import annotations
 
 from . import metrics
 from ._errors import TpgpError, TpgpFileNotFoundError, TpgpIOError
-from ._tpgp import Demonstration, Model, Policy, Rollout, Step, TaskSet, TrainConfig, __version__, load, read_demonstrations, synth, train
+from ._tpgp import Demonstration, Model, Policy, Rollout, Step, TaskSet, TpGmmModel, TrainConfig, __version__, load, read_demonstrations, synth, train
 
 __all__ = [
     "Demonstration",
@@ -34,6 +38,7 @@ __all__ = [
     "Rollout",
     "Step",
     "TaskSet",
+    "TpGmmModel",
     "TpgpError",
     "TpgpFileNotFoundError",
     "TpgpIOError",
