@@ -69,11 +69,7 @@ pub fn load_any(path: &Path) -> anyhow::Result<AnyModel> {
 }
 
 /// Read a recording with the model's frames and dimension.
-pub fn read_for_model(
-    path: &Path,
-    model: &AnyModel,
-    read: &ReadArgs,
-) -> anyhow::Result<Recording> {
+pub fn read_for_model(path: &Path, model: &AnyModel, read: &ReadArgs) -> anyhow::Result<Recording> {
     let options = read.options(Some(model.frame_names().to_vec()), Some(model.dim()));
     Ok(read_demonstration(path, &options)?)
 }

@@ -104,9 +104,8 @@ pub fn load_tpgmm_config(path: &Path) -> anyhow::Result<(TpGmmConfig, Reproducti
     };
     let reproduction = match map.remove("reproduction") {
         None => Reproduction::default(),
-        Some(v) => serde_json::from_value(v).with_context(|| {
-            format!("{}: reproduction must be \"lqr\" or \"gmr\"", bad())
-        })?,
+        Some(v) => serde_json::from_value(v)
+            .with_context(|| format!("{}: reproduction must be \"lqr\" or \"gmr\"", bad()))?,
     };
     let known = serde_json::to_value(TpGmmConfig::default())?;
     let known: Vec<&String> = known.as_object().map(|m| m.keys().collect()).unwrap_or_default();
