@@ -5,7 +5,7 @@
 //!
 //! SEEDS like `1-6` or `1,2,3` (never 0 or 7: the shipped data and the tests' seed), TASKS
 //! like `two_frame,three_frame` or `all`. Each VARIANT is `name:key=value,key=value` with keys
-//! mean (0/1), knots, ridge, smooth, p_v, p_phi, k_corr, normalise, lambda_g; `tpgmm` is the
+//! mean (0/1), knots, ridge, smooth, p_v, p_phi, k_corr, normalise, lambda_g, confidence; `tpgmm` is the
 //! baseline. Without variants: `default` and `tpgmm`.
 
 use tpgp_core::baseline::{Reproduction, TpGmm, TpGmmConfig};
@@ -40,6 +40,7 @@ fn parse_variant(spec: &str) -> (String, Method) {
             "k_corr" => c.gains.k_corr = f as usize,
             "normalise" => c.normalise = f != 0.0,
             "lambda_g" => c.classifier.lambda_g = f,
+            "confidence" => c.gains.confidence = f,
             _ => panic!("unknown key {k}"),
         }
     }

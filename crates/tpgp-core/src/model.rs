@@ -41,6 +41,17 @@ pub struct Gains {
     pub k_corr: usize,
     /// Constant progress increment c_phi (one phi-grid step).
     pub c_phi: f64,
+    /// Confidence-weighted blending exponent beta: each frame's relevance weight is
+    /// multiplied by its local GP's relative precision (prior variance over predictive
+    /// variance) to this power and the weights renormalised, so that a frame whose GP is
+    /// certain at the current state counts for more, as a product of Gaussians weighs frames
+    /// in TP-GMM. 0 is the paper's blending (eq. 17). Absent in files written before it.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub confidence: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 /// Auxiliary channels per training sample (row n as in [`LocalPolicy::inputs`]).
@@ -241,6 +252,9 @@ impl Model {
         let g = &self.gains;
         if !(g.p_v.is_finite() && g.p_phi.is_finite() && g.c_phi.is_finite() && g.c_phi > 0.0) {
             return Err("gains must be finite with c_phi > 0".into());
+        }
+        if !(g.confidence.is_finite() && g.confidence >= 0.0) {
+            return Err(format!("gains.confidence must be finite and >= 0, got {}", g.confidence));
         }
         if g.k_corr == 0 {
             return Err("gains.k_corr must be at least 1".into());

@@ -47,11 +47,13 @@ pub struct GainsConfig {
     pub p_phi: f64,
     /// Number of most correlated training points for phi_corr.
     pub k_corr: usize,
+    /// Confidence-weighted blending exponent ([`Gains::confidence`]); 0 is the paper's.
+    pub confidence: f64,
 }
 
 impl Default for GainsConfig {
     fn default() -> Self {
-        Self { p_v: 2.0, p_phi: 10.0, k_corr: 10 }
+        Self { p_v: 2.0, p_phi: 10.0, k_corr: 10, confidence: 0.0 }
     }
 }
 
@@ -383,7 +385,9 @@ fn check_config(c: &TrainConfig) -> Result<(), TrainError> {
         )));
     }
     let g = &c.gains;
-    for (name, v) in [("gains.p_v", g.p_v), ("gains.p_phi", g.p_phi)] {
+    for (name, v) in
+        [("gains.p_v", g.p_v), ("gains.p_phi", g.p_phi), ("gains.confidence", g.confidence)]
+    {
         if !(v.is_finite() && v >= 0.0) {
             return Err(TrainError::Config(format!("{name} must be finite and >= 0, got {v}")));
         }
@@ -588,6 +592,7 @@ pub fn train_with_progress(
             p_v: config.gains.p_v,
             p_phi: config.gains.p_phi,
             k_corr: config.gains.k_corr,
+            confidence: config.gains.confidence,
             c_phi,
         },
         max_steps: (config.max_steps_factor * config.phi_grid as f64).ceil() as usize,

@@ -74,8 +74,9 @@ fn states(
         .collect()
 }
 
-fn check(dim: usize, frames: usize, inducing: usize, n: usize) {
-    let model = random_model(dim, frames, inducing, n, 3);
+fn check(dim: usize, frames: usize, inducing: usize, n: usize, confidence: f64) {
+    let mut model = random_model(dim, frames, inducing, n, 3);
+    model.gains.confidence = confidence;
     let policy = Policy::new(&model).unwrap();
     let mut ws = policy.workspace();
     let mut out = policy.output();
@@ -112,6 +113,9 @@ fn ten_thousand_steps_allocate_nothing() {
     let before = allocs();
     let v = std::hint::black_box(vec![1u8; 64]);
     assert!(allocs() > before && v.len() == 64);
-    check(2, 2, 100, 2000);
-    check(3, 3, 200, 10_000);
+    check(2, 2, 100, 2000, 0.0);
+    check(3, 3, 200, 10_000, 0.0);
+    // Confidence-weighted blending on: the same guarantee.
+    check(2, 2, 100, 2000, 1.0);
+    check(3, 3, 200, 10_000, 1.0);
 }

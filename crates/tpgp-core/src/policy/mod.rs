@@ -21,7 +21,9 @@
 //! 3. variance correction v_m = -p_v sqrt(Sigma_m) g_m / |g_m|, zero when |g_m| is negligible
 //!    (g is divided by its largest component first, so far from data it does not underflow);
 //! 4. displacement d = sum_m alpha_m R_m (mu_m + v_m) (eq. 17 with the rotation back to the
-//!    world that the paper omits);
+//!    world that the paper omits); with confidence-weighted blending (`gains.confidence` =
+//!    beta > 0, off in the paper) alpha_m is first replaced by alpha_m (S_m / Sigma_m)^beta,
+//!    renormalised, where S_m is the GP's prior variance, and that alpha is used from here on;
 //! 5. phi_corr_m = mean phi of the `k_corr` training inputs most correlated with x, i.e. nearest
 //!    in lengthscale-scaled distance (exact, ties to the lower training index);
 //! 6. new phi = phi + c_phi + sum_m alpha_m p_phi c_phi (phi_corr_m - phi) (eq. 18);
@@ -315,6 +317,8 @@ pub struct Workspace {
     nearest: Vec<usize>,
     /// The classifier's kernel at phi, one value per classifier inducing point.
     relevance_kernel: Vec<f64>,
+    /// Each frame's displacement rotated to the world, before blending.
+    frame_displacement: Vec<Vector3<f64>>,
 }
 
 /// Input of one step.
@@ -618,6 +622,7 @@ impl Policy {
             heap: vec![Neighbour::EMPTY; self.k_corr],
             nearest: vec![0; self.frames.len()],
             relevance_kernel: vec![0.0; self.classifier.inducing.len()],
+            frame_displacement: vec![Vector3::zeros(); self.frames.len()],
         }
     }
 
@@ -643,7 +648,10 @@ impl Policy {
     fn check_scratch(&self, ws: &Workspace, out: &StepOutput) -> Result<(), StepError> {
         let expected = self.sizes();
         let got = (ws.nearest.len(), ws.kernel.len().min(ws.qk.len()), ws.heap.len());
-        if got != expected || ws.relevance_kernel.len() != self.classifier.inducing.len() {
+        if got != expected
+            || ws.relevance_kernel.len() != self.classifier.inducing.len()
+            || ws.frame_displacement.len() != self.frames.len()
+        {
             return Err(StepError::Mismatch { what: "workspace", got, expected });
         }
         let got = (out.alpha.len(), out.variance.len(), out.phi_corr.len());
@@ -740,8 +748,6 @@ impl Policy {
         let g = &self.gains;
         self.relevance(phi, &mut ws.relevance_kernel, &mut out.alpha);
 
-        let mut displacement = Vector3::zeros();
-        let mut dphi_sum = 0.0;
         for (m, (fp, pose)) in self.frames.iter().zip(input.frames).enumerate() {
             let local = pose.point_to_local(&input.position);
             let mut x = [0.0; MAX_INPUT];
@@ -769,7 +775,7 @@ impl Policy {
             for i in 0..dim {
                 local_d[i] = pred.mean[i] + v[i];
             }
-            displacement += out.alpha[m] * pose.vector_to_world(&local_d);
+            ws.frame_displacement[m] = pose.vector_to_world(&local_d);
             out.variance[m] = pred.variance;
 
             let mut sum = 0.0;
@@ -779,7 +785,19 @@ impl Policy {
             let phi_corr = sum / found.max(1) as f64;
             out.phi_corr[m] = phi_corr;
             ws.nearest[m] = ws.heap.first().map_or(0, |nb| nb.index);
-            dphi_sum += out.alpha[m] * g.p_phi * g.c_phi * (phi_corr - phi);
+        }
+        if g.confidence > 0.0 {
+            let prior = |fp: &FramePolicy| fp.output_scale * fp.output_scale * fp.signal_var;
+            for ((a, fp), v) in out.alpha.iter_mut().zip(&self.frames).zip(&out.variance) {
+                *a = confidence_log_weight(*a, prior(fp), *v, g.confidence);
+            }
+            normalise_log_weights(&mut out.alpha);
+        }
+        let mut displacement = Vector3::zeros();
+        let mut dphi_sum = 0.0;
+        for m in 0..self.frames.len() {
+            displacement += out.alpha[m] * ws.frame_displacement[m];
+            dphi_sum += out.alpha[m] * g.p_phi * g.c_phi * (out.phi_corr[m] - phi);
         }
         if dim == 2 {
             displacement.z = 0.0;
@@ -1052,6 +1070,27 @@ fn exp_nonpositive(x: f64) -> f64 {
     // t's low mantissa bits hold n in two's complement; n + 1023 is the biased exponent.
     let scale = f64::from_bits(t.to_bits().wrapping_add(1023) << 52);
     p * scale
+}
+
+/// `ln(alpha) + beta ln(prior / variance)`: a relevance weight times its frame's relative
+/// precision to the power beta, in logs. The variance is floored at 1e-12 of the prior so a
+/// GP that interpolates exactly cannot claim infinite certainty.
+pub(crate) fn confidence_log_weight(alpha: f64, prior: f64, variance: f64, beta: f64) -> f64 {
+    alpha.ln() + beta * (prior / variance.max(prior * 1e-12)).ln()
+}
+
+/// Turn log weights into weights summing to 1 (max-shifted, so nothing overflows; the largest
+/// weight comes from a positive alpha, so it is finite).
+pub(crate) fn normalise_log_weights(w: &mut [f64]) {
+    let max = w.iter().fold(f64::NEG_INFINITY, |m, v| m.max(*v));
+    let mut total = 0.0;
+    for v in w.iter_mut() {
+        *v = (*v - max).exp();
+        total += *v;
+    }
+    for v in w.iter_mut() {
+        *v /= total;
+    }
 }
 
 /// v = -p_v sqrt(var) g / |g| (eq. 10 with the true gradient), zero when |g| is negligible.

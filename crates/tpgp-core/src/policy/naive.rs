@@ -73,6 +73,7 @@ pub fn step_naive(model: &Model, input: &StepInput<'_>) -> Result<NaiveStep, Ste
         gripper: None,
     };
     let mut dphi_sum = 0.0;
+    let mut world_d = Vec::with_capacity(frames);
     for m in 0..frames {
         let lp = &model.local_policies[m];
         let gp = &lp.gp;
@@ -154,7 +155,7 @@ pub fn step_naive(model: &Model, input: &StepInput<'_>) -> Result<NaiveStep, Ste
             }
         }
         let local_d = Vector3::new(mean[0] + v[0], mean[1] + v[1], mean[2] + v[2]);
-        out.displacement += alpha[m] * pose.vector_to_world(&local_d);
+        world_d.push(pose.vector_to_world(&local_d));
 
         // Full scan in lengthscale-scaled space, sorted by (distance, index).
         let xs: Vec<f64> = (0..d).map(|c| x[c] / gp.lengthscales[c]).collect();
@@ -177,13 +178,32 @@ pub fn step_naive(model: &Model, input: &StepInput<'_>) -> Result<NaiveStep, Ste
             sum += lp.inputs[row * d + dim];
         }
         let phi_corr = sum / kk as f64;
-        dphi_sum += alpha[m] * g.p_phi * g.c_phi * (phi_corr - phi);
 
         out.variance.push(var);
         out.grad.push(grad);
         out.mean.push(mean);
         out.phi_corr.push(phi_corr);
         out.neighbours.push(chosen);
+    }
+    if g.confidence > 0.0 {
+        // alpha_m (S_m / Sigma_m)^beta, renormalised (the variance floored at 1e-12 S_m).
+        let mut w: Vec<f64> = (0..frames)
+            .map(|m| {
+                let gp = &model.local_policies[m].gp;
+                let prior = gp.output_scale * gp.output_scale * gp.signal_var;
+                alpha[m] * (prior / out.variance[m].max(prior * 1e-12)).powf(g.confidence)
+            })
+            .collect();
+        let total: f64 = w.iter().sum();
+        for v in &mut w {
+            *v /= total;
+        }
+        alpha = w;
+        out.alpha = alpha.clone();
+    }
+    for m in 0..frames {
+        out.displacement += alpha[m] * world_d[m];
+        dphi_sum += alpha[m] * g.p_phi * g.c_phi * (out.phi_corr[m] - phi);
     }
     if dim == 2 {
         out.displacement.z = 0.0;
