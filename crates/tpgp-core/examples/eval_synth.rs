@@ -3,7 +3,7 @@
 //! `cargo run --release -p tpgp-core --example eval_synth -- TASK [SEED] [key=value ...]`
 //!
 //! Keys: p_v, p_phi, k_corr, inducing, gp_iter, lambda_g, cls_ls, prior, grid, folds,
-//! disjoint (classifier share), threshold, normalise (0/1), settle (tolerance). Used to choose defaults on a
+//! disjoint (classifier share), threshold, normalise (0/1), speed (speed_weighting), tune (0/1), settle (tolerance). Used to choose defaults on a
 //! validation seed, never on the seed of the shipped test sets.
 
 use tpgp_core::metrics::{frechet, goal_distances, ordered_success};
@@ -11,7 +11,13 @@ use tpgp_core::rollout::{RolloutOptions, Settle, rollout};
 use tpgp_core::synth::{Task, TaskSet, generate};
 use tpgp_core::train::{Split, TrainConfig, train};
 
-fn evaluate(model: &tpgp_core::model::Model, set: &TaskSet, test: bool, opts: &RolloutOptions) {
+/// Share of configurations reached in order.
+fn evaluate(
+    model: &tpgp_core::model::Model,
+    set: &TaskSet,
+    test: bool,
+    opts: &RolloutOptions,
+) -> f64 {
     let demos = if test { &set.test } else { &set.train };
     let mut ok = 0;
     let mut dist = vec![0.0; set.goals.len()];
@@ -41,6 +47,7 @@ fn evaluate(model: &tpgp_core::model::Model, set: &TaskSet, test: bool, opts: &R
         dist.iter().map(|v| (v * 1000.0).round() / 1000.0).collect::<Vec<_>>(),
         fails.join(" ")
     );
+    ok as f64 / demos.len() as f64
 }
 
 fn main() {
@@ -66,6 +73,10 @@ fn main() {
             "disjoint" => c.split = Split::Disjoint { classifier_share: f },
             "threshold" => c.align.threshold = f,
             "normalise" => c.normalise = f != 0.0,
+            "speed" => c.speed_weighting = f,
+            "tune" => {
+                c.tune = (f != 0.0).then(tpgp_core::tuning::TuneConfig::default);
+            }
             "settle" => opts.settle = Some(Settle { tolerance: f, max_steps: 200 }),
             _ => panic!("unknown key {k}"),
         }
@@ -78,6 +89,17 @@ fn main() {
         t.elapsed().as_secs_f64(),
         report.unvisited_frames
     );
+    if let Some(r) = &report.tuning {
+        println!(
+            "tuned in {:.2}s: {:?} loss {:.3} -> {:.3} success {:.2} -> {:.2}",
+            r.seconds,
+            r.gains,
+            r.configured_loss,
+            r.chosen_loss,
+            r.configured_success,
+            r.chosen_success
+        );
+    }
     let mut a = vec![0.0; model.frames()];
     let mut line = String::new();
     for k in 0..=10 {
@@ -89,6 +111,21 @@ fn main() {
         );
     }
     println!("alpha{line}");
-    evaluate(&model, &set, false, &opts);
-    evaluate(&model, &set, true, &opts);
+    // Weight of the first visited frame at phi = 0 (every demonstration heads there first) and
+    // the largest weight of the irrelevant frame (frame 3 of two_frame_irrelevant) on phi.
+    model.classifier.weights(0.0, &mut a);
+    let first0 = a[0];
+    let mut irrelevant = 0.0_f64;
+    if task == Task::TwoFrameIrrelevant {
+        for k in 0..=200 {
+            model.classifier.weights(k as f64 / 200.0, &mut a);
+            irrelevant = irrelevant.max(a[2]);
+        }
+    }
+    let train_ok = evaluate(&model, &set, false, &opts);
+    let test_ok = evaluate(&model, &set, true, &opts);
+    println!(
+        "summary {} {seed} train={train_ok:.2} test={test_ok:.2} first0={first0:.3} irrelevant={irrelevant:.3}",
+        task.name()
+    );
 }

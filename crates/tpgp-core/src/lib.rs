@@ -25,6 +25,7 @@ pub mod policy;
 pub mod rollout;
 pub mod synth;
 pub mod train;
+pub mod tuning;
 
 #[cfg(feature = "mcap")]
 pub mod mcap;

@@ -15,6 +15,7 @@ use crate::classifier::{Classifier, ClassifierConfig, ClassifierError, Relevance
 use crate::demo::{DemoError, Demonstration, validate_set};
 use crate::gp::{GpError, SparseGp, SparseGpConfig};
 use crate::model::{Auxiliary, Gains, LocalPolicy, Model};
+use crate::tuning::{TuneConfig, TuneReport, tune_gains};
 
 /// How the demonstrations are shared between the local policies and the classifier.
 ///
@@ -79,6 +80,12 @@ pub struct TrainConfig {
     /// than half of a demonstration its median speed is (nearly) zero, so the reference speed is
     /// never taken below a tenth of the mean speed (path length per step).
     pub dwell_speed_share: f64,
+    /// Weight each moving sample's classifier cost by `min(1, speed / median speed)` to this
+    /// power, and let the samples of the slow start keep their own costs instead of taking
+    /// those of the first moving sample; 0 (the default) weighs every sample 1. A slow label's
+    /// direction, and the local predictions where every demonstration still rests, say little
+    /// about which frame matters.
+    pub speed_weighting: f64,
     /// Train in normalised units: positions and frame origins moved so that the first
     /// demonstrated position is the origin and divided by their RMS spread, with the lengths
     /// folded back into the model. The policy is then equivariant under translations and
@@ -89,6 +96,9 @@ pub struct TrainConfig {
     /// scale about 6.5 in 2D, 0.3 in 3D); in unit RMS the held-out results move within their
     /// seed-to-seed spread, but the irrelevant-frame check of the end-to-end tests fails.
     pub normalise: bool,
+    /// Choose the rollout gains by K-fold leave-demonstrations-out validation on the
+    /// training demonstrations ([`crate::tuning`]); `None` keeps [`TrainConfig::gains`].
+    pub tune: Option<TuneConfig>,
 }
 
 impl Default for TrainConfig {
@@ -103,7 +113,9 @@ impl Default for TrainConfig {
             gains: GainsConfig::default(),
             max_steps_factor: 3.0,
             dwell_speed_share: 0.2,
+            speed_weighting: 0.0,
             normalise: false,
+            tune: None,
         }
     }
 }
@@ -150,6 +162,8 @@ pub struct TrainReport {
     /// were divided by this (the RMS distance of the demonstrated positions from their
     /// centroid) before training and the model's lengths multiplied back; 1 without.
     pub data_scale: f64,
+    /// The validation search and the gains it chose, when [`TrainConfig::tune`] is set.
+    pub tuning: Option<TuneReport>,
 }
 
 /// One demonstration resampled on the uniform phi grid.
@@ -224,6 +238,7 @@ fn relevance_data(
     grid: &[&GridDemo],
     demos: &[&Demonstration],
     dwell_share: f64,
+    speed_power: f64,
     out: &mut RelevanceData,
 ) {
     let frames = gps.len();
@@ -266,10 +281,23 @@ fn relevance_data(
             }
             (0..i).rev().find(|&j| moving[j]).or_else(|| (i + 1..moving.len()).find(|&j| moving[j]))
         };
+        let first_moving = moving.iter().position(|&m| m);
         for i in 0..labels.len() {
             out.phi.push(i as f64 / (n - 1) as f64);
-            let src = source(i);
-            out.weight.push(if src.is_some() { 1.0 } else { 0.0 });
+            let mut src = source(i);
+            let mut w = if src.is_some() { 1.0 } else { 0.0 };
+            if speed_power > 0.0 {
+                let informative = (labels[i].norm() / median).min(1.0).powf(speed_power);
+                if first_moving.is_some_and(|f| i <= f) {
+                    // Starting from rest there is no earlier movement to inherit: the sample
+                    // keeps its own (noisy) costs at the weight its speed earns.
+                    src = Some(i);
+                    w = informative;
+                } else if moving[i] {
+                    w = informative;
+                }
+            }
+            out.weight.push(w);
             let j = src.unwrap_or(i);
             for m in 0..frames {
                 out.similarity.push(cosine(&predictions[m][j], &labels[j]));
@@ -330,7 +358,9 @@ fn check_config(c: &TrainConfig) -> Result<(), TrainError> {
         )));
     }
     let g = &c.gains;
-    for (name, v) in [("gains.p_v", g.p_v), ("gains.p_phi", g.p_phi)] {
+    for (name, v) in
+        [("gains.p_v", g.p_v), ("gains.p_phi", g.p_phi), ("speed_weighting", c.speed_weighting)]
+    {
         if !(v.is_finite() && v >= 0.0) {
             return Err(TrainError::Config(format!("{name} must be finite and >= 0, got {v}")));
         }
@@ -364,7 +394,8 @@ fn check_config(c: &TrainConfig) -> Result<(), TrainError> {
 pub struct Stage<'a> {
     /// Zero-based index of the stage.
     pub index: usize,
-    /// Number of stages (alignment, one local policy per frame, classifier).
+    /// Number of stages (alignment, one local policy per frame, classifier, and tuning when
+    /// [`TrainConfig::tune`] is set).
     pub total: usize,
     /// Its name, as in [`TrainReport::stages`].
     pub name: &'a str,
@@ -415,7 +446,7 @@ pub fn train_with_progress(
         demos
     };
     let mut report = TrainReport { demos: demos.len(), data_scale, ..Default::default() };
-    let total = frames + 2;
+    let total = frames + 2 + usize::from(config.tune.is_some());
     progress(Stage { index: 0, total, name: "alignment" });
     let mut clock = Instant::now();
     let mut lap = |report: &mut TrainReport, name: String| {
@@ -475,7 +506,7 @@ pub fn train_with_progress(
     }
     report.samples = local_policies.first().map_or(0, |l| l.inputs.len() / (dim + 1));
 
-    progress(Stage { index: total - 1, total, name: "classifier" });
+    progress(Stage { index: frames + 1, total, name: "classifier" });
     let mut relevance = RelevanceData::default();
     for fold in &folds {
         let (fg, fd) = pick(fold);
@@ -498,7 +529,15 @@ pub fn train_with_progress(
             }
             Split::Disjoint { .. } => local_policies.iter().map(|lp| lp.gp.clone()).collect(),
         };
-        relevance_data(dim, &gps, &fg, &fd, config.dwell_speed_share, &mut relevance);
+        relevance_data(
+            dim,
+            &gps,
+            &fg,
+            &fd,
+            config.dwell_speed_share,
+            config.speed_weighting,
+            &mut relevance,
+        );
     }
     let classifier = Classifier::fit(&relevance, frames, &config.classifier)?;
     lap(&mut report, "classifier".into());
@@ -517,18 +556,23 @@ pub fn train_with_progress(
             denormalise(lp, dim, data_scale);
         }
     }
+    let mut gains = config.gains;
+    if let Some(t) = &config.tune {
+        progress(Stage { index: frames + 2, total, name: "tuning" });
+        // In the units training works in (normalised ones with `normalise`).
+        let (_, scale) = data_frame(demos);
+        let found = tune_gains(demos, frame_names, config, t, &alignment, scale)?;
+        gains = found.gains;
+        report.tuning = Some(found);
+        lap(&mut report, "tuning".into());
+    }
     let c_phi = 1.0 / (config.phi_grid - 1) as f64;
     let model = Model {
         dim,
         frame_names: frame_names.to_vec(),
         local_policies,
         classifier,
-        gains: Gains {
-            p_v: config.gains.p_v,
-            p_phi: config.gains.p_phi,
-            k_corr: config.gains.k_corr,
-            c_phi,
-        },
+        gains: Gains { p_v: gains.p_v, p_phi: gains.p_phi, k_corr: gains.k_corr, c_phi },
         max_steps: (config.max_steps_factor * config.phi_grid as f64).ceil() as usize,
         auxiliary,
     };

@@ -1,0 +1,91 @@
+//! Gains chosen by leave-demonstrations-out validation (`TrainConfig::tune`).
+
+use tpgp_core::synth::{Task, TaskSet, generate};
+use tpgp_core::train::{GainsConfig, TrainConfig, train};
+use tpgp_core::tuning::TuneConfig;
+
+fn quick() -> TrainConfig {
+    let mut c = TrainConfig::default();
+    c.gp.max_iter = 40;
+    c.gp.inducing = 60;
+    c
+}
+
+fn set() -> TaskSet {
+    generate(Task::TwoFrame, 6, 0, 21).unwrap()
+}
+
+#[test]
+fn off_by_default_and_absent_from_old_config_files() {
+    assert!(TrainConfig::default().tune.is_none());
+    let old: TrainConfig = serde_json::from_str(r#"{"seed": 3}"#).unwrap();
+    assert!(old.tune.is_none());
+    let on = TrainConfig { tune: Some(TuneConfig::default()), ..TrainConfig::default() };
+    let back: TrainConfig = serde_json::from_str(&serde_json::to_string(&on).unwrap()).unwrap();
+    assert_eq!(back, on);
+}
+
+/// A grid of the configured gains alone changes nothing but the report.
+#[test]
+fn a_grid_of_the_configured_gains_gives_the_untuned_model() {
+    let s = set();
+    let plain = train(&s.train, &s.frame_names, &quick()).unwrap().0;
+    let g = GainsConfig::default();
+    let t = TuneConfig {
+        p_v: vec![g.p_v],
+        p_phi: vec![g.p_phi],
+        k_corr: vec![g.k_corr],
+        ..Default::default()
+    };
+    let (model, report) =
+        train(&s.train, &s.frame_names, &TrainConfig { tune: Some(t), ..quick() }).unwrap();
+    assert_eq!(model, plain);
+    let r = report.tuning.unwrap();
+    assert_eq!((r.candidates, r.gains), (1, g));
+    assert_eq!(r.chosen_loss, r.configured_loss);
+    assert_eq!(report.stages.last().unwrap().0, "tuning");
+}
+
+/// Configured gains that wreck the rollout (variance minimisation at 50x, no progress
+/// correction) lose to the shipped defaults on the held-out demonstrations, and the reverse
+/// choice keeps the defaults; the search is deterministic. On this set the wrecking gains still
+/// pass every key point in order (measured: held-out success 1.0 for both, loss 0.72 against
+/// 0.22), so they lose on the shape terms and success is only required not to drop.
+#[test]
+fn validation_rejects_wrecking_gains() {
+    let s = set();
+    let wreck = GainsConfig { p_v: 50.0, p_phi: 0.0, k_corr: 1 };
+    let good = GainsConfig::default();
+    let t = TuneConfig {
+        p_v: vec![good.p_v, wreck.p_v],
+        p_phi: vec![good.p_phi, wreck.p_phi],
+        k_corr: vec![good.k_corr, wreck.k_corr],
+        ..Default::default()
+    };
+    let from_wreck = TrainConfig { gains: wreck, tune: Some(t.clone()), ..quick() };
+    let (model, report) = train(&s.train, &s.frame_names, &from_wreck).unwrap();
+    let r = report.tuning.unwrap();
+    assert_eq!(r.candidates, 8);
+    assert_ne!(r.gains, wreck);
+    assert!(r.chosen_loss < r.configured_loss, "{r:?}");
+    assert!(r.chosen_success >= r.configured_success, "{r:?}");
+    assert_eq!(
+        (model.gains.p_v, model.gains.p_phi, model.gains.k_corr),
+        (r.gains.p_v, r.gains.p_phi, r.gains.k_corr)
+    );
+    let again = train(&s.train, &s.frame_names, &from_wreck).unwrap().1.tuning.unwrap();
+    assert_eq!((again.gains, again.chosen_loss), (r.gains, r.chosen_loss));
+
+    let from_good = TrainConfig { tune: Some(t), ..quick() };
+    let r = train(&s.train, &s.frame_names, &from_good).unwrap().1.tuning.unwrap();
+    assert_ne!(r.gains.p_v, wreck.p_v, "{r:?}");
+    assert!(r.chosen_loss <= r.configured_loss);
+}
+
+#[test]
+fn too_few_demonstrations_is_an_error_naming_the_count() {
+    let s = generate(Task::TwoFrame, 2, 0, 4).unwrap();
+    let c = TrainConfig { tune: Some(TuneConfig::default()), ..quick() };
+    let err = train(&s.train, &s.frame_names, &c).unwrap_err();
+    assert!(err.to_string().contains("at least 3 demonstrations, got 2"), "{err}");
+}
