@@ -8,6 +8,7 @@
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use serde::{Deserialize, Serialize};
 
@@ -23,6 +24,10 @@ pub struct LocalPolicy {
     /// N x (dim + 1) row-major training inputs (frame-local position, phi). Row n is the same
     /// training sample in every frame.
     pub inputs: Vec<f64>,
+    /// Explicit mean function added to the GP's prediction (the GP models the residual).
+    /// Absent in files written before it existed, and when training had it switched off.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mean: Option<crate::mean::LinearMean>,
 }
 
 /// Gains of the rollout (eqs. 10, 11, 18).
@@ -81,6 +86,8 @@ impl Model {
 pub const FORMAT_NAME: &str = "tpgp-model";
 /// Version of the model file format this build writes and reads.
 pub const FORMAT_VERSION: u32 = 1;
+/// Largest [`Model::max_steps`] a model file may hold (training writes a few hundred).
+pub const MAX_STEPS: usize = 1_000_000;
 
 /// Errors reading or writing a model file.
 #[derive(Debug, thiserror::Error)]
@@ -205,6 +212,12 @@ impl Model {
             ] {
                 expect_finite(&format!("{name}.{what}"), v)?;
             }
+            if let Some(mean) = &lp.mean {
+                if mean.dim != d {
+                    return Err(format!("{name}.mean is {}D, the model {d}D", mean.dim));
+                }
+                mean.validate().map_err(|e| format!("{name}.mean: {e}"))?;
+            }
             if gp.lengthscales.iter().any(|l| *l <= 0.0) {
                 return Err(format!("{name}.lengthscales must be positive"));
             }
@@ -231,6 +244,13 @@ impl Model {
         }
         if g.k_corr == 0 {
             return Err("gains.k_corr must be at least 1".into());
+        }
+        // A rollout keeps one row per step: a hostile step cap must not exhaust memory.
+        if self.max_steps > MAX_STEPS {
+            return Err(format!(
+                "max_steps is {}, at most {MAX_STEPS} is accepted",
+                self.max_steps
+            ));
         }
         if let Some(o) = &self.auxiliary.orientations {
             expect_len("auxiliary.orientations", o.len(), n)?;
@@ -313,12 +333,21 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
         _ => PathBuf::from("."),
     };
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
+    // Unique per process and call, and never opened if it exists: two threads saving the same
+    // path must not write into one temporary file.
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+    let tmp = dir.join(format!(".{name}.tmp-{}-{n}", std::process::id()));
     let result = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
+        let mut f = std::fs::File::options().write(true).create_new(true).open(&tmp)?;
         f.write_all(bytes)?;
         f.sync_all()?;
-        std::fs::rename(&tmp, path)
+        std::fs::rename(&tmp, path)?;
+        // Persist the rename itself; a directory that cannot be opened is not an error.
+        if let Ok(d) = std::fs::File::open(&dir) {
+            let _ = d.sync_all();
+        }
+        Ok(())
     })();
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
