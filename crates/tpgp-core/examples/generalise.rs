@@ -5,8 +5,10 @@
 //!
 //! SEEDS like `1-6` or `1,2,3` (never 0 or 7: the shipped data and the tests' seed), TASKS
 //! like `two_frame,three_frame` or `all`. Each VARIANT is `name:key=value,key=value` with keys
-//! mean (0/1), knots, ridge, smooth, p_v, p_phi, k_corr, normalise, lambda_g; `tpgmm` is the
-//! baseline. Without variants: `default` and `tpgmm`.
+//! mean (0/1), knots, ridge, smooth, p_v, p_phi, k_corr, normalise, lambda_g, speed
+//! (`speed_weighting`), tune (0/1: gains by validation, `TuneConfig::default()`); `tpgmm` is the
+//! baseline. Without variants: `default` and `tpgmm`. The gains a tuned variant chose are
+//! written to stderr.
 
 use tpgp_core::baseline::{Reproduction, TpGmm, TpGmmConfig};
 use tpgp_core::demo::Demonstration;
@@ -40,6 +42,8 @@ fn parse_variant(spec: &str) -> (String, Method) {
             "k_corr" => c.gains.k_corr = f as usize,
             "normalise" => c.normalise = f != 0.0,
             "lambda_g" => c.classifier.lambda_g = f,
+            "speed" => c.speed_weighting = f,
+            "tune" => c.tune = (f != 0.0).then(tpgp_core::tuning::TuneConfig::default),
             _ => panic!("unknown key {k}"),
         }
     }
@@ -53,7 +57,18 @@ fn run(method: &Method, set: &TaskSet, configs: &[&[Demonstration]]) -> Vec<Vec<
     }
     let fitted = match method {
         Method::Tpgp(c) => {
-            Fitted::Tpgp(Box::new(train(&set.train, &set.frame_names, c).expect("train").0))
+            let (model, report) = train(&set.train, &set.frame_names, c).expect("train");
+            if let Some(t) = &report.tuning {
+                eprintln!(
+                    "{}: tuned {:?} loss {:.3} -> {:.3} in {:.1}s",
+                    set.task.name(),
+                    t.gains,
+                    t.configured_loss,
+                    t.chosen_loss,
+                    t.seconds
+                );
+            }
+            Fitted::Tpgp(Box::new(model))
         }
         Method::TpGmm => {
             Fitted::TpGmm(TpGmm::fit(&set.train, &TpGmmConfig::default()).expect("fit"))
