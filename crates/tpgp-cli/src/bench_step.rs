@@ -32,6 +32,10 @@ pub struct BenchStepArgs {
     /// Seed of the random models and states.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Confidence-weighted blending exponent of the benchmarked models (`gains.confidence`;
+    /// 0, the paper's blending, by default).
+    #[arg(long, default_value_t = 0.0)]
+    pub confidence: f64,
 }
 
 /// One benchmarked model size.
@@ -120,8 +124,9 @@ fn summary(times: &mut [u64], allocs: u64) -> String {
 
 fn bench_config(args: &BenchStepArgs, c: Config) -> anyhow::Result<()> {
     let seed = args.seed;
-    let model = random_model(c.dim, c.frames, c.inducing, c.train_points, seed);
-    let policy = Policy::new(&model).context("building the policy of the random model")?;
+    let mut model = random_model(c.dim, c.frames, c.inducing, c.train_points, seed);
+    model.gains.confidence = args.confidence;
+    let policy = Policy::new(&model).context("--confidence: building the policy")?;
     let pool = states(&model, c, seed);
     let label = format!(
         "dim={} frames={} inducing={} train_points={}",
@@ -173,9 +178,11 @@ fn bench_config(args: &BenchStepArgs, c: Config) -> anyhow::Result<()> {
 /// runs exactly [`ROLLOUT_STEPS`] steps. Repeated [`ROLLOUT_REPEATS`] times; `total_us` is the
 /// fastest run (a run of milliseconds on a shared machine is nearly always preempted at least
 /// once, which per-call percentiles filter out but one total cannot), `median_us` the median.
-fn bench_rollout(c: Config, seed: u64) -> anyhow::Result<()> {
+fn bench_rollout(args: &BenchStepArgs, c: Config) -> anyhow::Result<()> {
+    let seed = args.seed;
     let mut model = random_model(c.dim, c.frames, c.inducing, c.train_points, seed);
     model.gains.c_phi = 0.5 / ROLLOUT_STEPS as f64;
+    model.gains.confidence = args.confidence;
     let policy = Policy::new(&model).context("building the policy of the random model")?;
     let frames = random_frames(c.dim, c.frames, seed);
     let start = random_training_positions(c.dim, c.train_points, seed)
@@ -227,5 +234,5 @@ pub fn run(args: &BenchStepArgs) -> anyhow::Result<()> {
     for c in CONFIGS {
         bench_config(args, c)?;
     }
-    bench_rollout(CONFIGS[0], args.seed)
+    bench_rollout(args, CONFIGS[0])
 }

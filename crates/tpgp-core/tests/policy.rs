@@ -347,6 +347,11 @@ fn invalid_models_are_rejected() {
     let mut m = good.clone();
     m.gains.k_corr = 0;
     assert!(matches!(Policy::new(&m), Err(PolicyError::ZeroKCorr)));
+    for bad in [-0.5, f64::NAN, f64::INFINITY] {
+        let mut m = good.clone();
+        m.gains.confidence = bad;
+        assert!(matches!(Policy::new(&m), Err(PolicyError::BadConfidence { .. })), "{bad}");
+    }
     let mut m = good.clone();
     m.local_policies[1].inputs.truncate(30);
     assert!(matches!(Policy::new(&m), Err(PolicyError::TrainPoints { frame: 1, .. })));

@@ -153,6 +153,12 @@ pub enum PolicyError {
         /// Frame index.
         frame: usize,
     },
+    /// The confidence-weighting exponent is negative or not finite.
+    #[error("gains.confidence is {value}; expected a finite value >= 0")]
+    BadConfidence {
+        /// The exponent.
+        value: f64,
+    },
     /// A local GP has no inducing points.
     #[error("local GP of frame {frame} has no inducing points")]
     NoInducing {
@@ -553,6 +559,9 @@ impl Policy {
         validate_classifier(&model.classifier, frames)?;
         let g = &model.gains;
         check_finite(0, "gains (p_v, p_phi, c_phi)", &[g.p_v, g.p_phi, g.c_phi])?;
+        if !(g.confidence.is_finite() && g.confidence >= 0.0) {
+            return Err(PolicyError::BadConfidence { value: g.confidence });
+        }
         if g.k_corr == 0 {
             return Err(PolicyError::ZeroKCorr);
         }
