@@ -37,7 +37,8 @@ def test_train_returns_a_tpgmm_model(gmm, task):
     # The default number of points is the demonstrations' mean length.
     assert gmm.points == round(np.mean([len(d) for d in task.train]))
     info = gmm.fit_info
-    assert info["iterations"] == len(info["log_likelihood"]) >= 1
+    # One value at the initial M-step, then one per EM iteration.
+    assert len(info["log_likelihood"]) == info["iterations"] + 1 >= 2
     assert "TpGmmModel(dim=2" in repr(gmm)
 
 

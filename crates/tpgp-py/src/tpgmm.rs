@@ -165,7 +165,8 @@ impl PyTpGmmModel {
     }
 
     /// How EM went: a dict with ``iterations``, ``converged`` and ``log_likelihood`` (the data
-    /// log-likelihood after each iteration).
+    /// log-likelihood at the initial M-step and after each iteration: ``iterations + 1``
+    /// values).
     #[getter]
     fn fit_info<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let info = self.model.gmm.fit_info();
