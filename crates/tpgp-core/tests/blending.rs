@@ -71,8 +71,8 @@ fn blended_step_agrees_with_the_reference_and_the_closed_form() {
             };
             let raw: Vec<f64> = (0..model.frames()).map(|m| classifier[m] * precision(m)).collect();
             let total: f64 = raw.iter().sum();
-            for m in 0..model.frames() {
-                let expected = raw[m] / total;
+            for (m, r) in raw.iter().enumerate() {
+                let expected = r / total;
                 let a = out.alpha()[m];
                 assert!((a - expected).abs() <= 1e-12, "{task} frame {m}: {a} vs {expected}");
                 // Against the reference's own variance: see above.
