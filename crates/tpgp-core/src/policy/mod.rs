@@ -719,7 +719,6 @@ impl Policy {
             let d = phi - z;
             *e = (-d * d * inv).exp();
         }
-        let mut max = f64::NEG_INFINITY;
         for (f, a) in alpha.iter_mut().enumerate() {
             let coefficients = c.coefficients.get(f * m..(f + 1) * m).unwrap_or(&[]);
             let mut s = 0.0;
@@ -727,16 +726,8 @@ impl Policy {
                 s += c.signal_var * e * b;
             }
             *a = s;
-            max = max.max(s);
         }
-        let mut total = 0.0;
-        for a in alpha.iter_mut() {
-            *a = (*a - max).exp();
-            total += *a;
-        }
-        for a in alpha.iter_mut() {
-            *a /= total;
-        }
+        normalise_log_weights(alpha);
     }
 
     /// One control tick: see the [module documentation](self) for the seven parts.
@@ -1088,8 +1079,9 @@ pub(crate) fn confidence_log_weight(alpha: f64, prior: f64, variance: f64, beta:
     alpha.ln() + beta * (prior / variance.max(prior * 1e-12)).ln()
 }
 
-/// Turn log weights into weights summing to 1 (max-shifted, so nothing overflows; the largest
-/// weight comes from a positive alpha, so it is finite).
+/// Softmax in place: log weights (or the classifier's scores) into weights summing to 1,
+/// shifted by the largest so nothing overflows. The largest is finite: classifier scores are,
+/// and a confidence log weight is finite for the positive alpha that the largest score gets.
 pub(crate) fn normalise_log_weights(w: &mut [f64]) {
     let max = w.iter().fold(f64::NEG_INFINITY, |m, v| m.max(*v));
     let mut total = 0.0;
