@@ -794,7 +794,7 @@ pub fn run(args: &BenchPaperArgs) -> anyhow::Result<()> {
     // Paper-faithful TPGP, the default and TPGMM-LQR side by side on every task.
     let t = Instant::now();
     md += "## Generalisation: paper-faithful TPGP, default TPGP and TPGMM-LQR\n\n";
-    md += "`TPGP (paper)` is `TrainConfig::paper()` (zero-mean local GPs, disjoint split); `TPGP` the default configuration. Success on training, held-out and each out-of-distribution set; Fréchet distance and final error on the held-out configurations; final error pooled over the out-of-distribution sets. The switches tried to improve the default (explicit mean function, confidence-weighted blending, speed-weighted classifier, validation-tuned gains) are measured over six other seeds in `docs/generalisation.md`; none is on by default.\n\n";
+    md += "`TPGP (paper)` is `TrainConfig::paper()` (zero-mean local GPs, disjoint split, no attractor); `TPGP` the default configuration (cross-fitted classifier and the phase attractor, `crate::attractor`). Success on training, held-out and each out-of-distribution set; Fréchet distance and final error on the held-out configurations; final error pooled over the out-of-distribution sets. The switches tried to improve the default (explicit mean function, confidence-weighted blending, speed-weighted classifier, validation-tuned gains, the phase attractor) are measured over six other seeds in `docs/generalisation.md`; of those only the attractor is on by default.\n\n";
     md += "| task | method | success train | test |";
     for shift in Shift::ALL {
         let _ = write!(md, " {shift} |");

@@ -7,9 +7,10 @@
 //! like `two_frame,three_frame` or `all`. Each VARIANT is `name:key=value,key=value` with keys
 //! mean (0/1), knots, ridge, smooth, p_v, p_phi, k_corr, normalise, lambda_g, confidence
 //! (`gains.confidence`), speed (`speed_weighting`), tune (0/1: gains by validation,
-//! `TuneConfig::default()`); `tpgmm` is the baseline. Without variants: `default` and `tpgmm`.
+//! `TuneConfig::default()`), attractor (its gain; 0 switches it off), knots_a (its knots); `tpgmm` is the baseline. Without variants: `default` and `tpgmm`.
 //! The gains a tuned variant chose are written to stderr.
 
+use tpgp_core::attractor::AttractorConfig;
 use tpgp_core::baseline::{Reproduction, TpGmm, TpGmmConfig};
 use tpgp_core::demo::Demonstration;
 use tpgp_core::evaluation::{Outcome, score, summarise};
@@ -45,6 +46,12 @@ fn parse_variant(spec: &str) -> (String, Method) {
             "confidence" => c.gains.confidence = f,
             "speed" => c.speed_weighting = f,
             "tune" => c.tune = (f != 0.0).then(tpgp_core::tuning::TuneConfig::default),
+            "attractor" => {
+                c.attractor = (f != 0.0).then(|| AttractorConfig { gain: f, ..Default::default() })
+            }
+            "knots_a" => {
+                c.attractor.get_or_insert_with(AttractorConfig::default).knots = f as usize
+            }
             _ => panic!("unknown key {k}"),
         }
     }

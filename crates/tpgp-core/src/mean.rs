@@ -63,7 +63,7 @@ pub struct LinearMean {
 
 /// The two non-zero hat functions at `phi` (clamped to [0, 1]): `(b, 1 - t, t)` means
 /// `h_b = 1 - t`, `h_{b+1} = t`.
-fn hats(knots: usize, phi: f64) -> (usize, f64, f64) {
+pub(crate) fn hats(knots: usize, phi: f64) -> (usize, f64, f64) {
     let s = phi.clamp(0.0, 1.0) * (knots - 1) as f64;
     let b = (s.floor() as usize).min(knots - 2);
     let t = s - b as f64;

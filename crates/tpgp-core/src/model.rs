@@ -80,6 +80,10 @@ pub struct Model {
     pub max_steps: usize,
     /// Auxiliary channels of the training samples.
     pub auxiliary: Auxiliary,
+    /// Pull towards where the demonstrations were at each phi ([`crate::attractor`]); absent
+    /// in files written before it existed and in paper-faithful models.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub attractor: Option<crate::attractor::Attractor>,
 }
 
 impl Model {
@@ -273,6 +277,13 @@ impl Model {
         if let Some(gr) = &self.auxiliary.gripper {
             expect_len("auxiliary.gripper", gr.len(), n)?;
             expect_finite("auxiliary.gripper", gr)?;
+        }
+        if let Some(a) = &self.attractor {
+            if a.dim != d {
+                return Err(format!("attractor is {}D, the model {d}D", a.dim));
+            }
+            crate::attractor::CompiledAttractor::new(a, self.frames())
+                .map_err(|e| e.to_string())?;
         }
         Ok(())
     }

@@ -11,6 +11,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::align::{self, AlignConfig, AlignError, Alignment};
+use crate::attractor::{Attractor, AttractorConfig, AttractorError};
 use crate::classifier::{Classifier, ClassifierConfig, ClassifierError, RelevanceData};
 use crate::demo::{DemoError, Demonstration, validate_set};
 use crate::gp::{GpError, SparseGp, SparseGpConfig};
@@ -106,6 +107,10 @@ pub struct TrainConfig {
     /// Choose the rollout gains by K-fold leave-demonstrations-out validation on the
     /// training demonstrations ([`crate::tuning`]); `None` keeps [`TrainConfig::gains`].
     pub tune: Option<TuneConfig>,
+    /// Pull each step towards the product of the frames' Gaussians of the demonstrated
+    /// positions at this phi ([`crate::attractor`]): reaches via-points the blended local
+    /// policies cut. `None`: the paper's rollout.
+    pub attractor: Option<AttractorConfig>,
 }
 
 impl Default for TrainConfig {
@@ -124,6 +129,7 @@ impl Default for TrainConfig {
             normalise: false,
             mean: None,
             tune: None,
+            attractor: Some(AttractorConfig::default()),
         }
     }
 }
@@ -133,7 +139,7 @@ impl TrainConfig {
     /// classifier trained on disjoint halves of the demonstrations (the paper does not say how
     /// it splits; half each is the plain reading). Alignment, the variance-gradient sign and
     /// the rotation in eq. 17 stay corrected, since the paper's versions are bugs, not choices.
-    /// No speed weighting of the classifier's costs and no tuning of the gains: the paper's
+    /// No speed weighting of the classifier's costs, no tuning of the gains and no attractor: the paper's
     /// gains are fixed. Keeps the paper's tables reproducible while the default moves on.
     pub fn paper() -> Self {
         Self {
@@ -142,6 +148,7 @@ impl TrainConfig {
             normalise: false,
             speed_weighting: 0.0,
             tune: None,
+            attractor: None,
             ..Self::default()
         }
     }
@@ -164,6 +171,9 @@ pub enum TrainError {
         /// Cause.
         source: GpError,
     },
+    /// The attractor could not be fitted.
+    #[error(transparent)]
+    Attractor(#[from] AttractorError),
     /// A local policy's mean function could not be fitted.
     #[error("mean function of frame '{frame}': {source}")]
     Mean {
@@ -635,6 +645,15 @@ pub fn train_with_progress(
         report.tuning = Some(found);
         lap(&mut report, "tuning".into());
     }
+    // From the local policies' inputs in the original units (after `denormalise`).
+    let attractor = match &config.attractor {
+        Some(a) => {
+            let inputs: Vec<&[f64]> =
+                local_policies.iter().map(|lp| lp.inputs.as_slice()).collect();
+            Some(Attractor::fit(&inputs, dim, a)?)
+        }
+        None => None,
+    };
     let c_phi = 1.0 / (config.phi_grid - 1) as f64;
     let model = Model {
         dim,
@@ -650,6 +669,7 @@ pub fn train_with_progress(
         },
         max_steps: (config.max_steps_factor * config.phi_grid as f64).ceil() as usize,
         auxiliary,
+        attractor,
     };
     Ok((model, report))
 }

@@ -13,7 +13,12 @@ use tpgp_core::train::{TrainConfig, train};
 
 fn trained(task: Task) -> Model {
     let set = generate(task, 4, 0, 13).unwrap();
-    let mut config = TrainConfig { mean: Some(MeanConfig::default()), ..TrainConfig::default() };
+    // Without the attractor: these tests are about the mean function alone.
+    let mut config = TrainConfig {
+        mean: Some(MeanConfig::default()),
+        attractor: None,
+        ..TrainConfig::default()
+    };
     config.gp.max_iter = 40;
     config.gp.inducing = 40;
     train(&set.train, &set.frame_names, &config).unwrap().0

@@ -59,6 +59,8 @@ pub use nalgebra::Vector3;
 
 use faer::traits::pulp::{Arch, Simd, WithSimd};
 
+use crate::attractor::{AttractorError, CompiledAttractor};
+
 use crate::classifier::Classifier;
 use crate::geometry::Pose;
 use crate::mean::LinearMean;
@@ -153,6 +155,9 @@ pub enum PolicyError {
         /// Frame index.
         frame: usize,
     },
+    /// The model's attractor is malformed.
+    #[error("model attractor: {0}")]
+    BadAttractor(#[from] crate::attractor::AttractorError),
     /// The confidence-weighting exponent is negative or not finite.
     #[error("gains.confidence is {value}; expected a finite value >= 0")]
     BadConfidence {
@@ -308,6 +313,8 @@ pub struct Policy {
     gripper: Option<Vec<f64>>,
     /// SIMD level of this CPU, detected once at construction.
     arch: Arch,
+    /// The pull towards the demonstrated positions, when the model has one.
+    attractor: Option<CompiledAttractor>,
 }
 
 /// Scratch of one thread stepping a [`Policy`]; create it with [`Policy::workspace`].
@@ -599,6 +606,16 @@ impl Policy {
             orientations: model.auxiliary.orientations.clone(),
             gripper: model.auxiliary.gripper.clone(),
             arch: Arch::new(),
+            attractor: match &model.attractor {
+                Some(a) if a.dim == dim => Some(CompiledAttractor::new(a, model.frames())?),
+                Some(a) => {
+                    return Err(PolicyError::BadAttractor(AttractorError::Shape(format!(
+                        "attractor is {}D, the model {dim}D",
+                        a.dim
+                    ))));
+                }
+                None => None,
+            },
         })
     }
 
@@ -798,6 +815,9 @@ impl Policy {
         for m in 0..self.frames.len() {
             displacement += out.alpha[m] * ws.frame_displacement[m];
             dphi_sum += out.alpha[m] * g.p_phi * g.c_phi * (out.phi_corr[m] - phi);
+        }
+        if let Some(a) = &self.attractor {
+            displacement += a.pull(input.frames, phi, &out.alpha, &input.position);
         }
         if dim == 2 {
             displacement.z = 0.0;

@@ -5,7 +5,7 @@
 // Index loops on purpose: this reads like the formulas it checks.
 #![allow(clippy::needless_range_loop)]
 
-use nalgebra::Vector3;
+use nalgebra::{DMatrix, DVector, Vector3};
 
 use super::{StepError, StepInput};
 use crate::model::Model;
@@ -205,6 +205,9 @@ pub fn step_naive(model: &Model, input: &StepInput<'_>) -> Result<NaiveStep, Ste
         out.displacement += alpha[m] * world_d[m];
         dphi_sum += alpha[m] * g.p_phi * g.c_phi * (out.phi_corr[m] - phi);
     }
+    if let Some(a) = &model.attractor {
+        out.displacement += attractor_pull(a, input.frames, phi, &alpha, &input.position);
+    }
     if dim == 2 {
         out.displacement.z = 0.0;
     }
@@ -219,4 +222,47 @@ pub fn step_naive(model: &Model, input: &StepInput<'_>) -> Result<NaiveStep, Ste
     out.orientation = model.auxiliary.orientations.as_ref().map(|o| o[out.nearest]);
     out.gripper = model.auxiliary.gripper.as_ref().map(|gr| gr[out.nearest]);
     Ok(out)
+}
+
+/// The attractor's pull (precisions scaled by the relevance weights) computed the plain way, every step from the stored means and
+/// covariances: each knot's covariance inverted and the product of Gaussians solved with
+/// dynamically sized Cholesky factors (the real-time step inverts once at load, in fixed-size
+/// 3 x 3 arithmetic, and interpolates the inverses).
+fn attractor_pull(
+    a: &crate::attractor::Attractor,
+    frames: &[crate::Pose],
+    phi: f64,
+    alpha: &[f64],
+    position: &Vector3<f64>,
+) -> Vector3<f64> {
+    let dim = a.dim;
+    let s = phi.clamp(0.0, 1.0) * (a.knots - 1) as f64;
+    let b = (s.floor() as usize).min(a.knots - 2);
+    let t = s - b as f64;
+    let mut lam = DMatrix::<f64>::zeros(dim, dim);
+    let mut eta = DVector::<f64>::zeros(dim);
+    for ((g, pose), rel) in a.frames.iter().zip(frames).zip(alpha) {
+        for (k, w) in [(b, 1.0 - t), (b + 1, t)] {
+            let w = w * rel;
+            if !g.informative[k] {
+                continue;
+            }
+            let cov = DMatrix::from_row_slice(dim, dim, &g.cov[k * dim * dim..(k + 1) * dim * dim]);
+            let mean = DVector::from_row_slice(&g.mean[k * dim..(k + 1) * dim]);
+            let Some(p) = cov.cholesky().map(|c| c.inverse()) else { continue };
+            let r = pose.rotation.to_rotation_matrix().into_inner();
+            let r = r.view((0, 0), (dim, dim)).clone_owned();
+            let origin = DVector::from_row_slice(&pose.translation.as_slice()[..dim]);
+            let pw = &r * &p * r.transpose();
+            eta += w * (&r * (&p * mean) + &pw * origin);
+            lam += w * pw;
+        }
+    }
+    let Some(chol) = lam.cholesky() else { return Vector3::zeros() };
+    let x = chol.solve(&eta);
+    let mut d = Vector3::zeros();
+    for i in 0..dim {
+        d[i] = a.gain * (x[i] - position[i]);
+    }
+    if d.iter().all(|v| v.is_finite()) { d } else { Vector3::zeros() }
 }

@@ -5,6 +5,7 @@ use nalgebra::{DMatrix, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use crate::attractor::{Attractor, AttractorConfig};
 use crate::classifier::Classifier;
 use crate::geometry::Pose;
 use crate::gp::SparseGp;
@@ -163,6 +164,9 @@ pub fn random_model(
         })
         .collect();
     let gripper = samples.iter().map(|(_, phi)| if *phi < 0.5 { 0.0 } else { 1.0 }).collect();
+    // The default training adds an attractor, so the benchmarked step carries one too.
+    let inputs: Vec<&[f64]> = local_policies.iter().map(|lp| lp.inputs.as_slice()).collect();
+    let attractor = Attractor::fit(&inputs, dim, &AttractorConfig::default()).ok();
     Model {
         dim,
         frame_names: (0..frames).map(|m| format!("frame{m}")).collect(),
@@ -177,5 +181,6 @@ pub fn random_model(
         },
         max_steps: 2 * DEMO_LEN,
         auxiliary: Auxiliary { orientations: Some(orientations), gripper: Some(gripper) },
+        attractor,
     }
 }

@@ -1,0 +1,237 @@
+//! The attractor (crate::attractor): its fit against directly computed moments, its target
+//! against the baseline's independent product of Gaussians, rigid-motion equivariance, bad
+//! model files, and that it brings rollouts closer to via-points on held-out configurations.
+
+use nalgebra::{DMatrix, DVector, UnitQuaternion, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use tpgp_core::Pose;
+use tpgp_core::attractor::{Attractor, AttractorConfig, AttractorError, KnotGaussians};
+use tpgp_core::baseline::gaussian::{Gaussian, product};
+use tpgp_core::evaluation::score;
+use tpgp_core::model::Model;
+use tpgp_core::policy::{Policy, random_frames, random_model};
+use tpgp_core::rollout::{RolloutOptions, rollout};
+use tpgp_core::synth::{Task, generate};
+use tpgp_core::train::{TrainConfig, train};
+
+/// A random attractor with SPD covariances at every knot but the last of frame 0.
+fn random_attractor(dim: usize, frames: usize, knots: usize, seed: u64) -> Attractor {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let frames = (0..frames)
+        .map(|f| {
+            let mut g = KnotGaussians { mean: vec![], cov: vec![], informative: vec![] };
+            for k in 0..knots {
+                let a = DMatrix::from_fn(dim, dim, |_, _| rng.random_range(-1.0..1.0));
+                let cov = &a * a.transpose() + DMatrix::identity(dim, dim) * 0.1;
+                g.mean.extend((0..dim).map(|_| rng.random_range(-3.0..3.0)));
+                g.cov.extend(cov.transpose().iter().copied());
+                g.informative.push(!(f == 0 && k == knots - 1));
+            }
+            g
+        })
+        .collect();
+    Attractor { dim, knots, gain: 0.1, frames }
+}
+
+/// The frame's Gaussian in the world at `phi` computed independently: interpolated natural
+/// parameters inverted by LU, moved by the pose.
+fn world_gaussian(a: &Attractor, f: usize, pose: &Pose, phi: f64, rel: f64) -> Option<Gaussian> {
+    let d = a.dim;
+    let s = phi * (a.knots - 1) as f64;
+    let b = (s.floor() as usize).min(a.knots - 2);
+    let t = s - b as f64;
+    let g = &a.frames[f];
+    let mut p = DMatrix::zeros(d, d);
+    let mut h = DVector::zeros(d);
+    for (k, w) in [(b, 1.0 - t), (b + 1, t)] {
+        if g.informative[k] {
+            let cov = DMatrix::from_row_slice(d, d, &g.cov[k * d * d..(k + 1) * d * d]);
+            let inv = cov.try_inverse().unwrap();
+            h += w * &inv * DVector::from_row_slice(&g.mean[k * d..(k + 1) * d]);
+            p += w * inv;
+        }
+    }
+    let cov_local = p.clone().try_inverse()?;
+    let mean_local = &cov_local * h;
+    let r = pose.rotation.to_rotation_matrix().into_inner().view((0, 0), (d, d)).clone_owned();
+    let t = DVector::from_row_slice(&pose.translation.as_slice()[..d]);
+    // A relevance weight scales the precision.
+    Some(Gaussian { mean: &r * mean_local + t, cov: &r * cov_local * r.transpose() / rel })
+}
+
+#[test]
+fn target_is_the_relevance_weighted_product_of_the_frames_world_gaussians() {
+    for (dim, frames) in [(2, 2), (2, 3), (3, 2), (3, 3)] {
+        let a = random_attractor(dim, frames, 5, 40 + dim as u64);
+        let poses = random_frames(dim, frames, 3);
+        let rel: Vec<f64> = (0..frames).map(|f| 0.2 + 0.5 * f as f64).collect();
+        for phi in [0.0, 0.1, 0.25, 0.6, 0.97, 1.0] {
+            let got = a.target(&poses, phi, &rel).unwrap().expect("target");
+            let factors: Vec<Gaussian> =
+                (0..frames).filter_map(|f| world_gaussian(&a, f, &poses[f], phi, rel[f])).collect();
+            let want = product(&factors).unwrap().mean;
+            for i in 0..dim {
+                assert!(
+                    (got[i] - want[i]).abs() < 1e-9 * (1.0 + want[i].abs()),
+                    "dim {dim} frames {frames} phi {phi}: {got} vs {want}"
+                );
+            }
+            if dim == 2 {
+                assert_eq!(got.z, 0.0);
+            }
+        }
+    }
+}
+
+#[test]
+fn fit_gives_each_knots_sample_moments() {
+    // Samples exactly on knots: hat weight 1 there, so each knot's Gaussian is the sample mean
+    // and (population) covariance of its samples, plus the ridge floor on the diagonal.
+    let (dim, knots) = (3, 4);
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let mut x = Vec::new();
+    for k in 0..knots {
+        for _ in 0..7 {
+            for c in 0..dim {
+                x.push(rng.random_range(-1.0..1.0) * (c + 1) as f64 + k as f64);
+            }
+            x.push(k as f64 / (knots - 1) as f64);
+        }
+    }
+    let ridge = 1e-3;
+    let a = Attractor::fit(&[&x], dim, &AttractorConfig { knots, gain: 0.1, ridge }).unwrap();
+    let rows: Vec<&[f64]> = x.chunks_exact(dim + 1).collect();
+    let all = DMatrix::from_fn(rows.len(), dim, |r, c| rows[r][c]);
+    let centred = &all - DMatrix::from_fn(rows.len(), dim, |_, c| all.column(c).mean());
+    let spread = centred.norm_squared() / (rows.len() * dim) as f64;
+    for k in 0..knots {
+        let mine: Vec<&[f64]> = rows.iter().copied().filter(|r| r[dim] == k as f64 / 3.0).collect();
+        let n = mine.len() as f64;
+        for i in 0..dim {
+            let mi = mine.iter().map(|r| r[i]).sum::<f64>() / n;
+            assert!((a.frames[0].mean[k * dim + i] - mi).abs() < 1e-12);
+            for j in 0..dim {
+                let mj = mine.iter().map(|r| r[j]).sum::<f64>() / n;
+                let mut c = mine.iter().map(|r| (r[i] - mi) * (r[j] - mj)).sum::<f64>() / n;
+                if i == j {
+                    c += ridge * spread;
+                }
+                let got = a.frames[0].cov[(k * dim + i) * dim + j];
+                assert!(
+                    (got - c).abs() < 1e-12 * (1.0 + c.abs()),
+                    "knot {k} ({i},{j}): {got} vs {c}"
+                );
+            }
+        }
+        assert!(a.frames[0].informative[k]);
+    }
+}
+
+#[test]
+fn target_moves_with_the_frames() {
+    // Moving every frame by one rigid motion moves the target by it: a moving object carries
+    // the target along.
+    let a = random_attractor(3, 3, 6, 5);
+    let poses = random_frames(3, 3, 8);
+    let motion = Pose {
+        translation: Vector3::new(0.4, -1.2, 2.0),
+        rotation: UnitQuaternion::from_euler_angles(0.3, -0.7, 1.9),
+    };
+    let moved: Vec<Pose> = poses
+        .iter()
+        .map(|p| Pose {
+            translation: motion.point_to_world(&p.translation),
+            rotation: motion.rotation * p.rotation,
+        })
+        .collect();
+    let rel = [0.5, 0.3, 0.2];
+    for phi in [0.0, 0.33, 0.8] {
+        let before = a.target(&poses, phi, &rel).unwrap().unwrap();
+        let after = a.target(&moved, phi, &rel).unwrap().unwrap();
+        assert!((motion.point_to_world(&before) - after).norm() < 1e-9, "phi {phi}");
+    }
+}
+
+#[test]
+fn malformed_attractors_are_refused_with_the_reason() {
+    let model = random_model(2, 2, 20, 400, 3);
+    assert!(model.attractor.is_some(), "random models carry an attractor");
+    let with = |f: &dyn Fn(&mut Attractor)| {
+        let mut m = model.clone();
+        f(m.attractor.as_mut().unwrap());
+        m
+    };
+    let nan = with(&|a| a.frames[1].mean[3] = f64::NAN);
+    assert!(nan.validate().unwrap_err().contains("not finite"));
+    assert!(Policy::new(&nan).unwrap_err().to_string().contains("attractor"));
+    let singular = with(&|a| {
+        let k = a.frames[0].informative.iter().position(|i| *i).unwrap();
+        a.frames[0].cov[k * 4..k * 4 + 4].copy_from_slice(&[1.0, 2.0, 2.0, 1.0]);
+    });
+    assert!(singular.validate().unwrap_err().contains("positive definite"));
+    let short = with(&|a| {
+        a.frames[0].cov.pop();
+    });
+    assert!(short.validate().unwrap_err().contains("covariance entries"));
+    let gain = with(&|a| a.gain = -1.0);
+    assert!(Policy::new(&gain).unwrap_err().to_string().contains("gain"));
+    let frames = with(&|a| {
+        a.frames.pop();
+    });
+    assert!(frames.validate().unwrap_err().contains("1 frames"));
+    let a = model.attractor.as_ref().unwrap();
+    let poses = random_frames(2, 2, 3);
+    assert!(a.target(&poses, 0.5, &[1.0]).unwrap_err().to_string().contains("relevance"));
+    assert!(a.target(&poses, f64::NAN, &[0.5, 0.5]).is_err());
+    // A frame with no relevance says nothing: the target is the other frame's knot mean.
+    let alone = a.target(&poses, 0.0, &[0.0, 1.0]).unwrap().unwrap();
+    let k = &a.frames[1];
+    let local = Vector3::new(k.mean[0], k.mean[1], 0.0);
+    assert!((alone - poses[1].point_to_world(&local)).norm() < 1e-9);
+    let bad_fit = Attractor::fit(&[&[0.0, 1.0, f64::INFINITY]], 2, &AttractorConfig::default());
+    assert_eq!(bad_fit.unwrap_err(), AttractorError::NonFinite("a training input"));
+    // It survives a model file.
+    let back = Model::from_json(&model.to_json(), std::path::Path::new("m.json")).unwrap();
+    assert_eq!(back, model);
+}
+
+#[test]
+fn a_zero_gain_attractor_changes_nothing() {
+    let model = random_model(3, 2, 30, 600, 12);
+    let mut off = model.clone();
+    off.attractor = None;
+    let mut zero = model.clone();
+    zero.attractor.as_mut().unwrap().gain = 0.0;
+    let frames = random_frames(3, 2, 12);
+    let start = Vector3::new(0.1, 0.2, 0.3);
+    let a = rollout(&off, &start, &frames, &RolloutOptions::default()).unwrap();
+    let b = rollout(&zero, &start, &frames, &RolloutOptions::default()).unwrap();
+    assert_eq!(a.positions, b.positions);
+    let c = rollout(&model, &start, &frames, &RolloutOptions::default()).unwrap();
+    assert_ne!(a.positions, c.positions, "a non-zero gain pulls");
+}
+
+#[test]
+fn the_attractor_brings_rollouts_to_the_via_points() {
+    // Three-frame task (seed 7, the tests' seed): the first two goals are via-points that the
+    // blended local policies tend to pass at a distance. Mean distance to them over the
+    // held-out configurations, with and without the attractor.
+    let set = generate(Task::ThreeFrame, 10, 20, 7).unwrap();
+    let via = |config: &TrainConfig| {
+        let (model, _) = train(&set.train, &set.frame_names, config).unwrap();
+        let mut total = 0.0;
+        for d in &set.test {
+            let path = rollout(&model, &d.positions()[0], d.frames(), &RolloutOptions::default())
+                .unwrap()
+                .positions;
+            let o = score(&set, d, &path);
+            total += o.goal_distances[0] + o.goal_distances[1];
+        }
+        total / set.test.len() as f64
+    };
+    let with = via(&TrainConfig::default());
+    let without = via(&TrainConfig { attractor: None, ..TrainConfig::default() });
+    eprintln!("via-point distance with {with:.3}, without {without:.3}");
+    assert!(with < 0.7 * without, "via-point distance with {with:.3}, without {without:.3}");
+}
