@@ -139,8 +139,9 @@ impl TrainConfig {
     /// classifier trained on disjoint halves of the demonstrations (the paper does not say how
     /// it splits; half each is the plain reading). Alignment, the variance-gradient sign and
     /// the rotation in eq. 17 stay corrected, since the paper's versions are bugs, not choices.
-    /// No speed weighting of the classifier's costs, no tuning of the gains and no attractor: the paper's
-    /// gains are fixed. Keeps the paper's tables reproducible while the default moves on.
+    /// No speed weighting of the classifier's costs, no tuning of the gains (the paper's gains
+    /// are fixed) and no attractor. Keeps the paper's tables reproducible while the default
+    /// moves on.
     pub fn paper() -> Self {
         Self {
             split: Split::Disjoint { classifier_share: 0.5 },

@@ -24,6 +24,9 @@
 //!    world that the paper omits); with confidence-weighted blending (`gains.confidence` =
 //!    beta > 0, off in the paper) alpha_m is first replaced by alpha_m (S_m / Sigma_m)^beta,
 //!    renormalised, where S_m is the GP's prior variance, and that alpha is used from here on;
+//!    when the model has an attractor (the default training adds one, the paper has none), d
+//!    also gets gain (x* - p), x* the alpha-weighted product of the frames' Gaussians of the
+//!    demonstrated positions at phi ([`crate::attractor`]);
 //! 5. phi_corr_m = mean phi of the `k_corr` training inputs most correlated with x, i.e. nearest
 //!    in lengthscale-scaled distance (exact, ties to the lower training index);
 //! 6. new phi = phi + c_phi + sum_m alpha_m p_phi c_phi (phi_corr_m - phi) (eq. 18);
@@ -60,7 +63,6 @@ pub use nalgebra::Vector3;
 use faer::traits::pulp::{Arch, Simd, WithSimd};
 
 use crate::attractor::{AttractorError, CompiledAttractor};
-
 use crate::classifier::Classifier;
 use crate::geometry::Pose;
 use crate::mean::LinearMean;
