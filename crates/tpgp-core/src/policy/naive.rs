@@ -236,13 +236,11 @@ fn attractor_pull(
     position: &Vector3<f64>,
 ) -> Vector3<f64> {
     let dim = a.dim;
-    let s = phi.clamp(0.0, 1.0) * (a.knots - 1) as f64;
-    let b = (s.floor() as usize).min(a.knots - 2);
-    let t = s - b as f64;
+    let (b, w0, w1) = crate::mean::hats(a.knots, phi);
     let mut lam = DMatrix::<f64>::zeros(dim, dim);
     let mut eta = DVector::<f64>::zeros(dim);
     for ((g, pose), rel) in a.frames.iter().zip(frames).zip(alpha) {
-        for (k, w) in [(b, 1.0 - t), (b + 1, t)] {
+        for (k, w) in [(b, w0), (b + 1, w1)] {
             let w = w * rel;
             if !g.informative[k] {
                 continue;
