@@ -4,9 +4,10 @@
 mod cli_support;
 
 use cli_support::ok;
+use tpgp_core::evaluation::{score_moving, tpgp_moving};
 use tpgp_core::metrics::ordered_success;
 use tpgp_core::rollout::{RolloutOptions, rollout};
-use tpgp_core::synth::{Task, generate};
+use tpgp_core::synth::{Shift, Task, generate, generate_moving};
 use tpgp_core::train::{TrainConfig, train};
 
 fn result<'a>(json: &'a serde_json::Value, task: &str, method: &str) -> &'a serde_json::Value {
@@ -61,6 +62,27 @@ fn quick_suite_writes_every_table_and_figure_and_reports_what_it_measured() {
         })
         .count();
     assert_eq!(reported, reached as f64 / 5.0);
+    // Every out-of-distribution set, the moving one included, is reported for the three
+    // methods of the generalisation table (the paper-faithful TPGP is trained once, under the
+    // name of the identical disjoint-split variant).
+    for method in ["TPGP", "TPGMM-LQR", "TPGP, disjoint split"] {
+        let ood = &result(&json, "two_frame", method)["ood"];
+        for shift in Shift::ALL.iter().filter(|s| s.applies_to(Task::TwoFrame)) {
+            assert_eq!(ood[shift.name()]["configurations"], 5, "{method} {shift}: {ood}");
+        }
+    }
+    assert!(md.contains("| rotated | moving |"), "the tables have a moving column");
+    // The two-frame moving-set success of TPGP, recomputed: each tick's poses fed to the policy.
+    let reported = result(&json, "two_frame", "TPGP")["ood"]["moving"]["success_rate"].as_f64();
+    let moving = generate_moving(Task::TwoFrame, 5, 0).unwrap();
+    let reached = moving
+        .iter()
+        .filter(|c| {
+            let (traj, times) = tpgp_moving(&model, c).unwrap();
+            score_moving(&set, c, &traj.positions, &times).success
+        })
+        .count();
+    assert_eq!(reported, Some(reached as f64 / 5.0));
     // Ablations are reported beside the default, not instead of it.
     let no_var = result(&json, "two_frame", "TPGP w/o var. min.");
     assert_eq!(no_var["test"]["configurations"], 5);

@@ -19,10 +19,15 @@ use plotters::style::RGBColor;
 use tpgp_core::Pose;
 use tpgp_core::baseline::{Reproduction, TpGmm, TpGmmConfig};
 use tpgp_core::demo::Demonstration;
-use tpgp_core::evaluation::{Metric, Outcome, Summary, score, significantly_lower, summarise};
+use tpgp_core::evaluation::{
+    Metric, Outcome, Summary, TPGMM_REPLANS, score, score_moving, significantly_lower, summarise,
+    tpgmm_moving, tpgp_moving,
+};
 use tpgp_core::model::{Model, write_atomic};
 use tpgp_core::rollout::{RolloutOptions, rollout};
-use tpgp_core::synth::{Shift, Task, TaskSet, generate, generate_shifted};
+use tpgp_core::synth::{
+    self, MovingConfiguration, Shift, Task, TaskSet, generate, generate_moving, generate_shifted,
+};
 use tpgp_core::train::{Split, TrainConfig, train};
 
 use crate::plot::{OtherPath, paths_scene, plane_points, relevance_scene, write_panels};
@@ -145,6 +150,22 @@ impl Trained {
         })
     }
 
+    /// Reproduce a configuration of the moving set, feeding each tick the frame poses of that
+    /// tick only (`evaluation::tpgp_moving`, `evaluation::tpgmm_moving`). Returns the
+    /// reproduction and the normalised time of each of its points.
+    fn reproduce_moving(&self, config: &MovingConfiguration) -> anyhow::Result<(Repro, Vec<f64>)> {
+        Ok(match self {
+            Trained::Tpgp(model) => {
+                let (traj, times) = tpgp_moving(model, config)?;
+                (Repro { positions: traj.positions, alpha: Some(traj.alpha) }, times)
+            }
+            Trained::TpGmm(gmm, _) => {
+                let (positions, times) = tpgmm_moving(gmm, config, TPGMM_REPLANS)?;
+                (Repro { positions, alpha: None }, times)
+            }
+        })
+    }
+
     fn model(&self) -> Option<&Model> {
         match self {
             Trained::Tpgp(m) => Some(m),
@@ -189,6 +210,25 @@ fn score_all(
         let start = d.positions().first().copied().unwrap_or_else(Vector3::zeros);
         let r = method.reproduce(&start, d.frames())?;
         outcomes.push(score(set, d, &r.positions));
+        if keep {
+            kept.push(r);
+        }
+    }
+    Ok((outcomes, kept))
+}
+
+/// [`score_all`] for the moving set.
+fn score_moving_all(
+    method: &Trained,
+    set: &TaskSet,
+    configs: &[MovingConfiguration],
+    keep: bool,
+) -> anyhow::Result<(Vec<Outcome>, Vec<Repro>)> {
+    let mut outcomes = Vec::with_capacity(configs.len());
+    let mut kept = Vec::new();
+    for c in configs {
+        let (r, times) = method.reproduce_moving(c)?;
+        outcomes.push(score_moving(set, c, &r.positions, &times));
         if keep {
             kept.push(r);
         }
@@ -284,12 +324,18 @@ impl Suite {
             let mut first = Vec::new();
             for (i, seed) in self.seeds.clone().into_iter().enumerate() {
                 let set = self.set(task, seed)?.clone();
-                let configs = generate_shifted(task, shift, self.n_test, seed)?;
                 let ev = self.done.get(&(task, variant)).context("evaluated above")?;
                 let method = ev.models.get(i).context("one model per seed")?;
-                let (o, r) = score_all(method, &set, &configs, i == 0).with_context(|| {
+                let what = || {
                     format!("{} on {} shifted {shift} (seed {seed})", variant.label(), task.name())
-                })?;
+                };
+                let (o, r) = if shift.is_moving() {
+                    let configs = generate_moving(task, self.n_test, seed)?;
+                    score_moving_all(method, &set, &configs, i == 0).with_context(what)?
+                } else {
+                    let configs = generate_shifted(task, shift, self.n_test, seed)?;
+                    score_all(method, &set, &configs, i == 0).with_context(what)?
+                };
                 outcomes.extend(o);
                 first.extend(r);
             }
@@ -480,6 +526,15 @@ fn summary_json(s: &Summary) -> serde_json::Value {
     })
 }
 
+/// The out-of-distribution sets a method was scored on, by shift name.
+fn ood_json(ev: &Evaluated) -> serde_json::Value {
+    let sets: serde_json::Map<String, serde_json::Value> = Shift::ALL
+        .iter()
+        .filter_map(|s| ev.ood.get(s).map(|o| (s.name().to_string(), summary_json(&summarise(o)))))
+        .collect();
+    serde_json::Value::Object(sets)
+}
+
 /// Every evaluated (task, method) as JSON, for scripts and tests.
 fn results_json(suite: &Suite, args: &BenchPaperArgs, n_test: usize, total_s: f64) -> String {
     let mut rows: Vec<_> = suite.done.iter().collect();
@@ -492,6 +547,7 @@ fn results_json(suite: &Suite, args: &BenchPaperArgs, n_test: usize, total_s: f6
                 "method": v.label(),
                 "train": summary_json(&summarise(&ev.train)),
                 "test": summary_json(&summarise(&ev.test)),
+                "ood": ood_json(ev),
                 "train_seconds": ev.train_s,
             })
         })
@@ -733,7 +789,24 @@ pub fn run(args: &BenchPaperArgs) -> anyhow::Result<()> {
     // Out-of-distribution configurations.
     let t = Instant::now();
     md += "## Out-of-distribution configurations\n\n";
-    md += "Same models, new configurations outside the training range (`synth::Shift`): **far** (frames beyond the training area), **close** (frames closer together than any training pair), **start** (start moved off the fixed training start), **rotated** (pick-and-place frames tilted; planar training frames already take every yaw). Each cell: success / mean final error (distance between where the reproduction and the configuration's demonstration end). Bold: significantly lower final error than the other method (one-sided Mann-Whitney U, p < 0.05).\n\n";
+    let [(plo, phv), (mlo, mhi), (ylo, yhi)] =
+        [synth::PLANAR_MOTION, synth::PICK_PLACE_MOTION, synth::YAW_DRIFT_DEGREES]
+            .map(|[a, b]| (a, b));
+    let _ = writeln!(
+        md,
+        "Same models, new configurations outside the training range (`synth::Shift`): **far** (frames beyond the training area), **close** (frames closer together than any training pair), **start** (start moved off the fixed training start), **rotated** (pick-and-place frames tilted; planar training frames already take every yaw), **moving** (the frame of the last goal moves during the rollout: from a training-like pose it slides {}-{} units, pick-and-place {}-{} m, in a straight line while turning {}-{}° about the vertical, over the first {:.0} % of the skill's nominal duration, then rests; `synth::generate_moving`). Each cell: success / mean final error (distance between where the reproduction and the configuration's demonstration end; on the moving set the demonstration is for the frame's final pose). Bold: significantly lower final error than the other method (one-sided Mann-Whitney U, p < 0.05).\n",
+        plo,
+        phv,
+        mlo,
+        mhi,
+        ylo,
+        yhi,
+        100.0 * synth::MOTION_END
+    );
+    let _ = writeln!(
+        md,
+        "On the moving set every method sees, at each of its ticks, only the frame poses of that tick: TPGP passes them to its step (tick k at time k c_phi, running at least the nominal 1 / c_phi ticks, phi held at 1 once it gets there); TPGMM-LQR recomputes the product of its frame Gaussians and the GMR reference with them and re-solves its LQR over the remaining horizon, {TPGMM_REPLANS} times per skill (receding horizon, `TpGmm::reproduce_moving`). A goal on the moving frame counts as reached when the reproduction comes within the tolerance of where the frame is at that instant (`evaluation::score_moving`).\n"
+    );
     md += "| task | method |";
     for shift in Shift::ALL {
         let _ = write!(md, " {shift} |");
@@ -771,11 +844,17 @@ pub fn run(args: &BenchPaperArgs) -> anyhow::Result<()> {
     let task = Task::TwoFrame;
     let far = generate_shifted(task, Shift::Far, n_test, seed0)?;
     let start = generate_shifted(task, Shift::Start, n_test, seed0)?;
+    let moving = generate_moving(task, n_test, seed0)?;
     let names = suite.set(task, seed0)?.frame_names.clone();
-    if let (Some(f), Some(s0)) = (far.first(), start.first()) {
+    if let (Some(f), Some(s0), Some(m)) = (far.first(), start.first(), moving.first()) {
         let panels = vec![
             ("frames far".to_string(), f, Pick::Ood(Shift::Far, 0)),
             ("start moved".to_string(), s0, Pick::Ood(Shift::Start, 0)),
+            (
+                "frame 2 moving (drawn where it comes to rest)".to_string(),
+                &m.demonstration,
+                Pick::Ood(Shift::Moving, 0),
+            ),
         ];
         let (tp, gm) = (&suite.done[&(task, Variant::Tpgp)], &suite.done[&(task, tpgmm)]);
         let others = [(tpgmm.label(), BASELINE_ORANGE, gm)];
@@ -794,7 +873,7 @@ pub fn run(args: &BenchPaperArgs) -> anyhow::Result<()> {
     // Paper-faithful TPGP, the default and TPGMM-LQR side by side on every task.
     let t = Instant::now();
     md += "## Generalisation: paper-faithful TPGP, default TPGP and TPGMM-LQR\n\n";
-    md += "`TPGP (paper)` is `TrainConfig::paper()` (zero-mean local GPs, disjoint split, no attractor); `TPGP` the default configuration (cross-fitted classifier and the phase attractor, `crate::attractor`). Success on training, held-out and each out-of-distribution set; Fréchet distance and final error on the held-out configurations; final error pooled over the out-of-distribution sets. The switches tried to improve the default (explicit mean function, confidence-weighted blending, speed-weighted classifier, validation-tuned gains, the phase attractor) are measured over six other seeds in `docs/generalisation.md`; of those only the attractor is on by default.\n\n";
+    md += "`TPGP (paper)` is `TrainConfig::paper()` (zero-mean local GPs, disjoint split, no attractor); `TPGP` the default configuration (cross-fitted classifier and the phase attractor, `crate::attractor`). Success on training, held-out and each out-of-distribution set (**moving**: a frame that moves during the rollout, see above); Fréchet distance and final error on the held-out configurations; final error pooled over the out-of-distribution sets. The switches tried to improve the default (explicit mean function, confidence-weighted blending, speed-weighted classifier, validation-tuned gains, the phase attractor) are measured over six other seeds in `docs/generalisation.md`; of those only the attractor is on by default.\n\n";
     md += "| task | method | success train | test |";
     for shift in Shift::ALL {
         let _ = write!(md, " {shift} |");

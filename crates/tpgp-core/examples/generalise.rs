@@ -13,10 +13,14 @@
 use tpgp_core::attractor::AttractorConfig;
 use tpgp_core::baseline::{Reproduction, TpGmm, TpGmmConfig};
 use tpgp_core::demo::Demonstration;
-use tpgp_core::evaluation::{Outcome, score, summarise};
+use tpgp_core::evaluation::{
+    Outcome, TPGMM_REPLANS, score, score_moving, summarise, tpgmm_moving, tpgp_moving,
+};
 use tpgp_core::mean::MeanConfig;
 use tpgp_core::rollout::{RolloutOptions, rollout};
-use tpgp_core::synth::{Shift, Task, TaskSet, generate, generate_shifted};
+use tpgp_core::synth::{
+    MovingConfiguration, Shift, Task, TaskSet, generate, generate_moving, generate_shifted,
+};
 use tpgp_core::train::{TrainConfig, train};
 
 enum Method {
@@ -58,7 +62,13 @@ fn parse_variant(spec: &str) -> (String, Method) {
     (name.into(), Method::Tpgp(Box::new(c)))
 }
 
-fn run(method: &Method, set: &TaskSet, configs: &[&[Demonstration]]) -> Vec<Vec<Outcome>> {
+/// Outcomes per static set of `configs`, then one entry for the moving set `moving`.
+fn run(
+    method: &Method,
+    set: &TaskSet,
+    configs: &[&[Demonstration]],
+    moving: &[MovingConfiguration],
+) -> Vec<Vec<Outcome>> {
     enum Fitted {
         Tpgp(Box<tpgp_core::model::Model>),
         TpGmm(TpGmm),
@@ -82,7 +92,20 @@ fn run(method: &Method, set: &TaskSet, configs: &[&[Demonstration]]) -> Vec<Vec<
             Fitted::TpGmm(TpGmm::fit(&set.train, &TpGmmConfig::default()).expect("fit"))
         }
     };
-    configs
+    let on_moving: Vec<Outcome> = moving
+        .iter()
+        .map(|c| {
+            let (path, times) = match &fitted {
+                Fitted::Tpgp(m) => {
+                    let (traj, times) = tpgp_moving(m, c).expect("rollout");
+                    (traj.positions, times)
+                }
+                Fitted::TpGmm(g) => tpgmm_moving(g, c, TPGMM_REPLANS).expect("reproduce"),
+            };
+            score_moving(set, c, &path, &times)
+        })
+        .collect();
+    let mut out: Vec<Vec<Outcome>> = configs
         .iter()
         .map(|cs| {
             cs.iter()
@@ -102,7 +125,9 @@ fn run(method: &Method, set: &TaskSet, configs: &[&[Demonstration]]) -> Vec<Vec<
                 })
                 .collect()
         })
-        .collect()
+        .collect();
+    out.push(on_moving);
+    out
 }
 
 fn main() {
@@ -120,8 +145,18 @@ fn main() {
         if args.len() > 2 { args[2..].to_vec() } else { vec!["default".into(), "tpgmm".into()] };
     let variants: Vec<(String, Method)> = specs.iter().map(|s| parse_variant(s)).collect();
     println!(
-        "{:<22} {:<14} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6}  {:>7} {:>7}",
-        "task", "method", "train", "test", "far", "close", "start", "rot", "fr_test", "fe_ood"
+        "{:<22} {:<14} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6}  {:>7} {:>7}",
+        "task",
+        "method",
+        "train",
+        "test",
+        "far",
+        "close",
+        "start",
+        "rot",
+        "move",
+        "fr_test",
+        "fe_ood"
     );
     for task in &tasks {
         for (name, method) in &variants {
@@ -130,6 +165,7 @@ fn main() {
                 let set = generate(*task, 10, 20, seed).unwrap();
                 let shifted: Vec<Vec<Demonstration>> = Shift::ALL
                     .iter()
+                    .filter(|s| !s.is_moving())
                     .map(|s| {
                         if s.applies_to(*task) {
                             generate_shifted(*task, *s, 20, seed).unwrap()
@@ -140,7 +176,8 @@ fn main() {
                     .collect();
                 let mut configs: Vec<&[Demonstration]> = vec![&set.train, &set.test];
                 configs.extend(shifted.iter().map(Vec::as_slice));
-                for (p, o) in pooled.iter_mut().zip(run(method, &set, &configs)) {
+                let moving = generate_moving(*task, 20, seed).unwrap();
+                for (p, o) in pooled.iter_mut().zip(run(method, &set, &configs, &moving)) {
                     p.extend(o);
                 }
             }
@@ -153,7 +190,7 @@ fn main() {
             };
             let ood: Vec<Outcome> = pooled[2..].iter().flatten().cloned().collect();
             println!(
-                "{:<22} {:<14} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6}  {:>7.3} {:>7.3}",
+                "{:<22} {:<14} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6}  {:>7.3} {:>7.3}",
                 task.name(),
                 name,
                 rate(&pooled[0]),
@@ -162,6 +199,7 @@ fn main() {
                 rate(&pooled[3]),
                 rate(&pooled[4]),
                 rate(&pooled[5]),
+                rate(&pooled[6]),
                 summarise(&pooled[1]).frechet,
                 summarise(&ood).final_error,
             );

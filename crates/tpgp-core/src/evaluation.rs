@@ -8,12 +8,72 @@
 
 use nalgebra::Vector3;
 
+use crate::baseline::{BaselineError, TpGmm};
 use crate::demo::Demonstration;
-use crate::metrics::{MannWhitney, final_error, frechet, goal_distances, mann_whitney_u};
-use crate::synth::TaskSet;
+use crate::geometry::Pose;
+use crate::metrics::{
+    MannWhitney, final_error, frechet, goal_distances, mann_whitney_u, moving_goal_distances,
+    ordered_success_moving,
+};
+use crate::model::Model;
+use crate::rollout::{RolloutError, RolloutOptions, Trajectory, rollout_moving};
+use crate::synth::{MovingConfiguration, TaskSet};
 
 /// Significance level of the paper's tables.
 pub const SIGNIFICANCE: f64 = 0.05;
+
+/// How often TPGMM-LQR re-plans over one skill on the moving set ([`tpgmm_moving`]): every 2 %
+/// of the skill (TPGP, with its default phi grid of 100, reads the poses every 1 %). Each
+/// re-plan redoes the GMR and the Riccati pass over the rest of the horizon, so the cost grows
+/// with the rate. The frame comes to rest at [`crate::synth::MOTION_END`] and later re-plans see
+/// its final pose exactly: on seed 7 (8 moving configurations each of two_frame, three_frame,
+/// letter and pick_place) 10, 25, 50, 100 re-plans and re-planning every tick gave the same
+/// mean success, final error and last-goal distance to four decimals.
+pub const TPGMM_REPLANS: usize = 50;
+
+/// Roll a TPGP model out on a configuration of the moving set. Returns the trajectory and the
+/// normalised time of each of its rows.
+///
+/// The clock: tick `k` (row `k`) is at time `k c_phi`, phi's nominal advance per step, so the
+/// nominal skill takes `1 / c_phi` ticks. Each step gets the frame poses of its own tick only
+/// ([`rollout_moving`]), and the rollout runs at least the nominal number of ticks, phi held
+/// at 1 once it gets there, so it is still running when the frame comes to rest (at
+/// [`crate::synth::MOTION_END`] < 1). Default [`RolloutOptions`], as on the static sets.
+pub fn tpgp_moving(
+    model: &Model,
+    config: &MovingConfiguration,
+) -> Result<(Trajectory, Vec<f64>), RolloutError> {
+    let c_phi = model.gains.c_phi;
+    let frames_at =
+        |tick: usize, poses: &mut [Pose]| config.write_frames_at(tick as f64 * c_phi, poses);
+    // A non-finite or non-positive c_phi is refused by the policy's validation; 0 ticks then.
+    let nominal = if c_phi > 0.0 { (1.0 / c_phi).round() as usize } else { 0 };
+    let traj =
+        rollout_moving(model, &config.start(), frames_at, nominal, &RolloutOptions::default())?;
+    let times = (0..traj.positions.len()).map(|k| k as f64 * c_phi).collect();
+    Ok((traj, times))
+}
+
+/// Reproduce a configuration of the moving set with TPGMM-LQR by receding horizon
+/// ([`TpGmm::reproduce_moving`]), re-planning `replans` times over the skill (at least every
+/// tick). Returns the positions and the normalised time of each.
+///
+/// The clock: tick `i` of the model's `steps` is at time `i / (steps - 1)`, the progress the
+/// GMR is conditioned on, so the reproduction ends at the skill's nominal end, after the frame
+/// has come to rest.
+pub fn tpgmm_moving(
+    gmm: &TpGmm,
+    config: &MovingConfiguration,
+    replans: usize,
+) -> Result<(Vec<Vector3<f64>>, Vec<f64>), BaselineError> {
+    let last = gmm.steps().saturating_sub(1).max(1);
+    let frames_at =
+        |i: usize, poses: &mut [Pose]| config.write_frames_at(i as f64 / last as f64, poses);
+    let every = last.div_ceil(replans.max(1)).max(1);
+    let positions = gmm.reproduce_moving(&config.start(), frames_at, every)?;
+    let times = (0..positions.len()).map(|i| i as f64 / last as f64).collect();
+    Ok((positions, times))
+}
 
 /// Metrics of one reproduction on one frame configuration.
 #[derive(Debug, Clone, PartialEq)]
@@ -39,6 +99,52 @@ pub fn score(set: &TaskSet, demo: &Demonstration, path: &[Vector3<f64>]) -> Outc
         goal_distances: goal_distances(path, &goals),
         frechet: frechet(path, demo.positions()),
         success: crate::metrics::ordered_success(path, &goals, set.tolerance),
+        final_error: demo.positions().last().map_or(f64::INFINITY, |g| final_error(path, g)),
+    }
+}
+
+/// Score `path` on a configuration of the moving set; `times[i]` is the normalised time
+/// ([`crate::synth::FrameMotion`]) of `path[i]`, by the reproducing method's own clock.
+///
+/// A goal attached to the moving frame is judged where the frame is at the time:
+/// - goal distance: `min_i |path[i] - goal(times[i])|`, the distance at the instant the
+///   reproduction came closest to the goal as it then was;
+/// - success: every goal reached within the tolerance in order, goal `j` counting as reached
+///   at sample `i` when `|path[i] - goal_j(times[i])| <= tolerance`
+///   ([`crate::metrics::ordered_success_moving`]);
+/// - final error: distance from the path's last point to where the configuration's
+///   demonstration ends, which was recorded with the frame at its final pose (where it rests
+///   once the motion is over; both methods run past the end of the motion);
+/// - Frechet: against that demonstration (a reference for the shape only).
+///
+/// Goals on frames that do not move score as in [`score`]. A path whose `times` do not match
+/// it in length, or an empty one, scores infinitely far from everything.
+pub fn score_moving(
+    set: &TaskSet,
+    config: &MovingConfiguration,
+    path: &[Vector3<f64>],
+    times: &[f64],
+) -> Outcome {
+    let demo = &config.demonstration;
+    if times.len() != path.len() {
+        return score(set, demo, &[]);
+    }
+    let mut poses = config.final_frames().to_vec();
+    let mut tracks = vec![Vec::with_capacity(path.len()); set.goals.len()];
+    for t in times {
+        config.write_frames_at(*t, &mut poses);
+        for (track, goal) in tracks.iter_mut().zip(&set.goals) {
+            track.push(
+                poses
+                    .get(goal.frame)
+                    .map_or(Vector3::repeat(f64::INFINITY), |f| f.point_to_world(&goal.local)),
+            );
+        }
+    }
+    Outcome {
+        goal_distances: moving_goal_distances(path, &tracks),
+        frechet: frechet(path, demo.positions()),
+        success: ordered_success_moving(path, &tracks, set.tolerance),
         final_error: demo.positions().last().map_or(f64::INFINITY, |g| final_error(path, g)),
     }
 }
@@ -144,6 +250,50 @@ mod tests {
             assert!(gap > 0.0);
             assert_eq!(score(&set, d, short).final_error, gap);
         }
+    }
+
+    #[test]
+    fn moving_frame_is_scored_where_it_is_at_the_time() {
+        use crate::synth::{FrameMotion, MovingConfiguration};
+        let p = |x: f64, y: f64| Vector3::new(x, y, 0.0);
+        // Goals: the origins of frame 1 (at rest at (0, 5)) and frame 2, which slides from
+        // (10, 0) to (10, 8) over times 0 to 0.8 (so it is at (10, 4) at time 0.4).
+        let set = generate(Task::TwoFrame, 1, 0, 3).unwrap();
+        let first = Pose::planar(0.0, 5.0, 0.0).unwrap();
+        let initial = Pose::planar(10.0, 0.0, 0.0).unwrap();
+        let motion =
+            FrameMotion { frame: 1, initial, translation: p(0.0, 8.0), yaw: 0.5, end: 0.8 };
+        let demonstration = Demonstration::uniform(
+            2,
+            0.1,
+            vec![p(0.0, 0.0), p(0.0, 2.5), p(0.0, 5.0), p(5.0, 6.5), p(10.0, 8.0)],
+            vec![first, motion.final_pose()],
+        )
+        .unwrap();
+        let config = MovingConfiguration { demonstration, motion };
+        let times = [0.0, 0.2, 0.4, 1.0];
+        // Meets the moving frame at time 0.4, where it then is, and ends elsewhere.
+        let path = [p(0.0, 0.0), p(0.0, 5.0), p(10.0, 4.0), p(5.0, 5.0)];
+        let o = score_moving(&set, &config, &path, &times);
+        assert!(o.success);
+        assert!(o.goal_distances[0] == 0.0 && o.goal_distances[1] < 1e-12, "{o:?}");
+        assert!((o.final_error - 34f64.sqrt()).abs() < 1e-12, "to (10, 8), where it rests");
+        // Scored as if the frames had been at rest where they end, the same path misses frame 2
+        // by 4 (and as if at rest where they started, by 4 too).
+        let at_end = score(&set, &config.demonstration, &path);
+        assert!(!at_end.success && (at_end.goal_distances[1] - 4.0).abs() < 1e-12);
+        // Being where the frame will rest, too early (time 0.4, the frame is at (10, 4)), and
+        // leaving before it arrives, is no success: the closest it came was 4.
+        let early = [p(0.0, 0.0), p(0.0, 5.0), p(10.0, 8.0), p(5.0, 5.0)];
+        let o = score_moving(&set, &config, &early, &times);
+        assert!(!o.success && (o.goal_distances[1] - 4.0).abs() < 1e-12, "{o:?}");
+        // Waiting there until it arrives is: at time 1.0 the frame rests at (10, 8).
+        let wait = [p(0.0, 0.0), p(0.0, 5.0), p(10.0, 8.0), p(10.0, 8.0)];
+        let o = score_moving(&set, &config, &wait, &times);
+        assert!(o.success && o.final_error == 0.0, "{o:?}");
+        // Times that do not match the path: nothing to judge it by.
+        let o = score_moving(&set, &config, &path, &times[..3]);
+        assert!(!o.success && o.final_error.is_infinite());
     }
 
     #[test]

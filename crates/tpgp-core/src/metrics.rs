@@ -68,6 +68,44 @@ pub fn ordered_success(path: &[Vector3<f64>], goals: &[Vector3<f64>], tol: f64) 
     true
 }
 
+/// [`goal_distances`] for goals that move: `tracks[j][i]` is where goal `j` is at the instant
+/// of `path[i]`, and the distance to goal `j` is `min_i |path[i] - tracks[j][i]|`, how close
+/// the reproduction came to the goal where the goal was at that time (not to where it ever
+/// was). Samples without a track entry (a track shorter than the path) do not count; an empty
+/// path or track is infinitely far.
+pub fn moving_goal_distances(path: &[Vector3<f64>], tracks: &[Vec<Vector3<f64>>]) -> Vec<f64> {
+    tracks
+        .iter()
+        .map(|track| {
+            path.iter().zip(track).map(|(p, g)| (p - g).norm()).fold(f64::INFINITY, f64::min)
+        })
+        .collect()
+}
+
+/// [`ordered_success`] for goals that move (`tracks` as in [`moving_goal_distances`]): goal `j`
+/// is reached at sample `i` when `|path[i] - tracks[j][i]| <= tol`, and the goals must be
+/// reached in order (greedy, as [`ordered_success`]: the first sample reaching goal 0, then
+/// the first at or after it reaching goal 1, ...). With constant tracks this is
+/// [`ordered_success`].
+pub fn ordered_success_moving(
+    path: &[Vector3<f64>],
+    tracks: &[Vec<Vector3<f64>>],
+    tol: f64,
+) -> bool {
+    if path.is_empty() || tracks.is_empty() || tol.is_nan() || tol < 0.0 {
+        return false;
+    }
+    let mut start = 0;
+    for track in tracks {
+        let reached = path.iter().zip(track).skip(start).position(|(p, g)| (p - g).norm() <= tol);
+        match reached {
+            Some(k) => start += k,
+            None => return false,
+        }
+    }
+    true
+}
+
 /// Distance from the last sample of `path` to `goal`; infinity for an empty path.
 pub fn final_error(path: &[Vector3<f64>], goal: &Vector3<f64>) -> f64 {
     path.last().map_or(f64::INFINITY, |p| (p - goal).norm())

@@ -1,7 +1,8 @@
 //! Executing a learned skill (paper section IV-E, eqs. 16-19): offline rollouts.
 //!
 //! [`rollout`] runs the real-time [`Policy`] itself, so an offline rollout and a controller
-//! calling [`Policy::step`] every tick produce the same numbers; the straightforward reference
+//! calling [`Policy::step`] every tick produce the same numbers ([`rollout_moving`] does the
+//! same while the frames move, with each tick's poses); the straightforward reference
 //! the policy is tested against is [`crate::policy::step_naive`]. One step, for the current
 //! world position `p`, frame poses `T_m = (t_m, R_m)` and progress `phi`:
 //!
@@ -157,7 +158,37 @@ pub fn rollout(
     frames: &[Pose],
     options: &RolloutOptions,
 ) -> Result<Trajectory, RolloutError> {
+    // Checked here so that the copy below never sees a wrong count.
     check_inputs(model, start, frames, 0.0)?;
+    let same = |_: usize, poses: &mut [Pose]| {
+        for (p, f) in poses.iter_mut().zip(frames) {
+            *p = *f;
+        }
+    };
+    rollout_moving(model, start, same, 0, options)
+}
+
+/// [`rollout`] while the frames move: before step `i`, and for the final row, the poses are
+/// what `frames_at(i, poses)` writes for tick `i` (the row index), so each step sees the poses
+/// of its own tick only, as a controller reading its sensors would, and nothing of where the
+/// frames go next. `poses` holds the model's number of frames and the previous tick's poses
+/// (identity poses before tick 0).
+///
+/// When phi reaches 1 before `min_steps` steps have run, the rollout keeps stepping with phi
+/// held at 1 until it has (never beyond the step cap): a controller keeps following a frame
+/// that is still moving instead of stopping where the frame was when the progress ran out.
+/// The settle phase, if any, comes after. With poses that do not change and `min_steps` 0 this
+/// is exactly [`rollout`].
+pub fn rollout_moving(
+    model: &Model,
+    start: &Vector3<f64>,
+    mut frames_at: impl FnMut(usize, &mut [Pose]),
+    min_steps: usize,
+    options: &RolloutOptions,
+) -> Result<Trajectory, RolloutError> {
+    let mut poses = vec![Pose::identity(); model.frames()];
+    frames_at(0, &mut poses);
+    check_inputs(model, start, &poses, 0.0)?;
     let policy = Policy::new(model)?;
     let mut ws = policy.workspace();
     let mut out = policy.output();
@@ -166,17 +197,35 @@ pub fn rollout(
     let mut p = *start;
     let mut phi = 0.0;
     let mut steps = 0;
+    // Poses for the tick of the next row; tick 0's are already in place.
+    let mut at_tick = |tick: usize, poses: &mut [Pose]| -> Result<(), RolloutError> {
+        if tick > 0 {
+            frames_at(tick, poses);
+            check_poses(model, poses)?;
+        }
+        Ok(())
+    };
     while phi < 1.0 && steps < cap {
-        policy.step(&mut ws, &StepInput { position: p, frames, phi }, &mut out)?;
+        at_tick(traj.positions.len(), &mut poses)?;
+        policy.step(&mut ws, &StepInput { position: p, frames: &poses, phi }, &mut out)?;
         traj.push(p, phi, &out);
         p += out.displacement();
         phi = out.phi();
         steps += 1;
     }
+    while steps < min_steps.min(cap) {
+        phi = 1.0;
+        at_tick(traj.positions.len(), &mut poses)?;
+        policy.step(&mut ws, &StepInput { position: p, frames: &poses, phi }, &mut out)?;
+        traj.push(p, phi, &out);
+        p += out.displacement();
+        steps += 1;
+    }
     if let Some(settle) = options.settle {
         phi = 1.0;
         for _ in 0..settle.max_steps {
-            policy.step(&mut ws, &StepInput { position: p, frames, phi }, &mut out)?;
+            at_tick(traj.positions.len(), &mut poses)?;
+            policy.step(&mut ws, &StepInput { position: p, frames: &poses, phi }, &mut out)?;
             traj.push(p, phi, &out);
             p += out.displacement();
             if out.displacement().norm() < settle.tolerance {
@@ -185,7 +234,14 @@ pub fn rollout(
         }
     }
     // The final state: evaluate once more so every row has weights and variances.
-    policy.step(&mut ws, &StepInput { position: p, frames, phi }, &mut out)?;
+    at_tick(traj.positions.len(), &mut poses)?;
+    policy.step(&mut ws, &StepInput { position: p, frames: &poses, phi }, &mut out)?;
     traj.push(p, phi, &out);
     Ok(traj)
+}
+
+/// The frame checks of [`check_inputs`] alone (for poses that change between ticks).
+fn check_poses(model: &Model, frames: &[Pose]) -> Result<(), RolloutError> {
+    let origin = Vector3::zeros();
+    check_inputs(model, &origin, frames, 0.0)
 }

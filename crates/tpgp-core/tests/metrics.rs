@@ -5,7 +5,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use tpgp_core::metrics::{
     MannWhitneyMethod, final_error, frechet, goal_distances, mann_whitney_u, mann_whitney_u_with,
-    ordered_success,
+    moving_goal_distances, ordered_success, ordered_success_moving,
 };
 
 fn p2(x: f64, y: f64) -> Vector3<f64> {
@@ -247,4 +247,57 @@ fn mann_whitney_exact_and_normal_agree_for_large_samples() {
     // Above the exact limit the approximation is used.
     let big: Vec<f64> = (0..21).map(|i| i as f64).collect();
     assert!(!mann_whitney_u(&big, &b).exact);
+}
+
+#[test]
+fn moving_goals_are_judged_where_they_are_at_the_time() {
+    // A goal sliding along x from (0, 0) to (4, 0), one unit per sample; the path crosses the
+    // x axis at (2, 0) at sample 2, exactly when the goal is there.
+    let track: Vec<_> = (0..5).map(|i| p2(f64::from(i), 0.0)).collect();
+    let path = [p2(0.0, 3.0), p2(1.0, 1.5), p2(2.0, 0.0), p2(3.0, -1.5), p2(4.0, -3.0)];
+    assert_eq!(moving_goal_distances(&path, std::slice::from_ref(&track)), vec![0.0]);
+    assert!(ordered_success_moving(&path, std::slice::from_ref(&track), 0.1));
+    // Judged against where the goal ends (4, 0) the same path misses by 1.8 (at (3, -1.5)),
+    // against where it starts (0, 0) by 1.8 too (at (1, 1.5)).
+    let static_end = goal_distances(&path, &[p2(4.0, 0.0)])[0];
+    assert!((static_end - 3.25f64.sqrt()).abs() < 1e-12);
+    assert!(!ordered_success(&path, &[p2(4.0, 0.0)], 0.1));
+    assert!(!ordered_success(&path, &[p2(0.0, 0.0)], 0.1));
+    // Being where the goal will be, too early, does not count: the path sits at (4, 0) from
+    // sample 0, while the goal only gets there at sample 4.
+    let early = [p2(4.0, 0.0), p2(4.0, 0.0), p2(4.0, 0.0)];
+    assert_eq!(moving_goal_distances(&early, std::slice::from_ref(&track)), vec![2.0]);
+    // Order: a static goal at (0, 3) reached at sample 0 and the moving one at sample 2 pass
+    // in that order, not the other way round.
+    let first = vec![p2(0.0, 3.0); 5];
+    assert!(ordered_success_moving(&path, &[first.clone(), track.clone()], 0.1));
+    assert!(!ordered_success_moving(&path, &[track.clone(), first], 0.1));
+    // A track shorter than the path stops the comparison: the crossing at sample 2 is unseen.
+    assert_eq!(
+        moving_goal_distances(&path, &[track[..2].to_vec()]),
+        vec![(p2(1.0, 1.5) - p2(1.0, 0.0)).norm()]
+    );
+    assert!(!ordered_success_moving(&[], std::slice::from_ref(&track), 0.1));
+    assert!(!ordered_success_moving(&path, &[], 0.1));
+    assert!(!ordered_success_moving(&path, &[track], f64::NAN));
+}
+
+#[test]
+fn moving_metrics_with_goals_at_rest_are_the_static_ones() {
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    for _ in 0..50 {
+        let n = rng.random_range(1..30);
+        let path: Vec<_> =
+            (0..n).map(|_| p2(rng.random_range(-3.0..3.0), rng.random_range(-3.0..3.0))).collect();
+        let goals: Vec<_> =
+            (0..3).map(|_| p2(rng.random_range(-3.0..3.0), rng.random_range(-3.0..3.0))).collect();
+        let tracks: Vec<Vec<_>> = goals.iter().map(|g| vec![*g; n]).collect();
+        assert_eq!(moving_goal_distances(&path, &tracks), goal_distances(&path, &goals));
+        for tol in [0.5, 1.5, 3.0] {
+            assert_eq!(
+                ordered_success_moving(&path, &tracks, tol),
+                ordered_success(&path, &goals, tol)
+            );
+        }
+    }
 }

@@ -317,6 +317,12 @@ mod shifted {
         for task in Task::ALL {
             let train = generate(task, 30, 0, 5).unwrap().train;
             for shift in Shift::ALL {
+                if shift.is_moving() {
+                    // Its configurations carry a motion: generate_moving, tested below.
+                    let e = generate_shifted(task, shift, 3, 5).unwrap_err();
+                    assert_eq!(e, SynthError::MovingShift { task });
+                    continue;
+                }
                 if !shift.applies_to(task) {
                     let e = generate_shifted(task, shift, 3, 5).unwrap_err();
                     assert!(matches!(e, SynthError::ShiftNotApplicable { .. }), "{e}");
@@ -378,5 +384,131 @@ mod shifted {
                 }
             }
         }
+    }
+}
+
+mod moving {
+    use tpgp_core::Pose;
+    use tpgp_core::metrics::ordered_success;
+    use tpgp_core::synth::{
+        FRAME_BOUND, FrameMotion, MIN_FRAME_SPACING, MIN_TABLE_SPACING, MOTION_END,
+        PICK_PLACE_MOTION, PLANAR_MOTION, TABLE_CENTRE, TABLE_SIDE, Task, YAW_DRIFT_DEGREES,
+        generate, generate_moving,
+    };
+
+    fn wrapped(a: f64) -> f64 {
+        let w = (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU);
+        w - std::f64::consts::PI
+    }
+
+    #[test]
+    fn deterministic_by_seed_and_stable_under_more_configurations() {
+        for task in Task::ALL {
+            let a = generate_moving(task, 6, 9).unwrap();
+            assert_eq!(a, generate_moving(task, 6, 9).unwrap(), "{task}");
+            assert_eq!(a[..3], generate_moving(task, 3, 9).unwrap()[..], "{task}");
+            let b = generate_moving(task, 6, 10).unwrap();
+            assert!(a.iter().zip(&b).all(|(x, y)| x.motion != y.motion), "{task}: seeds differ");
+            assert!(generate_moving(task, 0, 9).unwrap().is_empty());
+        }
+    }
+
+    /// Does the moving frame's origin `p` keep the training rules of `random_frames`?
+    fn in_training_range(task: Task, p: &nalgebra::Vector3<f64>, others: &[Pose]) -> bool {
+        if task == Task::PickPlace {
+            let rel = p.xy() - nalgebra::Vector2::from(TABLE_CENTRE);
+            rel.amax() <= TABLE_SIDE / 2.0
+                && others.iter().all(|f| (p - f.translation).xy().norm() >= MIN_TABLE_SPACING)
+        } else {
+            p.x.abs() <= FRAME_BOUND
+                && p.y.abs() <= FRAME_BOUND
+                && p.norm() >= MIN_FRAME_SPACING
+                && others.iter().all(|f| (p - f.translation).norm() >= MIN_FRAME_SPACING)
+        }
+    }
+
+    #[test]
+    fn the_last_goals_frame_moves_as_documented_and_ignoring_it_misses_the_goal() {
+        for task in Task::ALL {
+            let probe = generate(task, 1, 0, 0).unwrap();
+            let last = probe.goals.last().unwrap().frame;
+            let planar = task != Task::PickPlace;
+            for c in generate_moving(task, 15, 3).unwrap() {
+                let m = c.motion;
+                assert_eq!((m.frame, m.end), (last, MOTION_END), "{task}");
+                let [lo, hi] = if planar { PLANAR_MOTION } else { PICK_PLACE_MOTION };
+                let d = m.translation.norm();
+                assert!((lo..=hi).contains(&d) && m.translation.z == 0.0, "{task}: {d}");
+                let yaw = m.yaw.abs().to_degrees();
+                let [ylo, yhi] = YAW_DRIFT_DEGREES;
+                assert!((ylo - 1e-9..=yhi + 1e-9).contains(&yaw), "{task}: {yaw}");
+                // Time 0: the initial pose; from the end of the motion on: the final pose, the
+                // demonstration's; halfway: half the translation and half the turn.
+                assert_eq!(c.frames_at(0.0)[last], m.initial);
+                assert_eq!(c.frames_at(1.0), c.final_frames());
+                assert_eq!(c.frames_at(MOTION_END), c.final_frames());
+                assert_eq!(c.final_frames()[last], m.final_pose());
+                let half = c.frames_at(MOTION_END / 2.0)[last];
+                let expect = m.initial.translation + m.translation / 2.0;
+                assert!((half.translation - expect).norm() < 1e-12);
+                if planar {
+                    assert!(half.is_planar(1e-12) && c.final_frames()[last].is_planar(1e-12));
+                    let turned = wrapped(half.yaw() - m.initial.yaw());
+                    assert!((turned - m.yaw / 2.0).abs() < 1e-9, "{turned} vs {}", m.yaw);
+                }
+                // The other frames rest.
+                for (i, f) in c.frames_at(0.3).iter().enumerate() {
+                    if i != last {
+                        assert_eq!(*f, c.final_frames()[i]);
+                    }
+                }
+                // Both ends (and the middle) of the motion are training-like configurations.
+                let others: Vec<Pose> = c
+                    .final_frames()
+                    .iter()
+                    .enumerate()
+                    .filter(|(i, _)| *i != last)
+                    .map(|(_, f)| *f)
+                    .collect();
+                for t in [0.0, 0.4, 0.8] {
+                    let p = c.frames_at(t)[last].translation;
+                    assert!(in_training_range(task, &p, &others), "{task} at {t}: {p:?}");
+                }
+                // The demonstration solves the final configuration, from the task's start...
+                assert_eq!(c.start(), task.start());
+                let goals_end = probe.world_goals(c.final_frames());
+                let demo = c.demonstration.positions();
+                assert!(ordered_success(demo, &goals_end, probe.tolerance), "{task}");
+                // ...and the goal where the frame started is at least 6 tolerances from the
+                // one where it rests: a method that ignores the motion misses it.
+                let goals_start = probe.world_goals(&c.frames_at(0.0));
+                let moved =
+                    (goals_end[goals_end.len() - 1] - goals_start[goals_end.len() - 1]).norm();
+                assert!(moved >= 6.0 * probe.tolerance, "{task}: {moved}");
+            }
+        }
+    }
+
+    #[test]
+    fn frame_motion_is_constant_velocity_then_rest() {
+        let initial = Pose::planar(1.0, 2.0, 0.3).unwrap();
+        let translation = nalgebra::Vector3::new(2.0, 0.0, 0.0);
+        let m = FrameMotion { frame: 0, initial, translation, yaw: 1.0, end: 0.5 };
+        assert_eq!(m.pose_at(-1.0), initial);
+        assert_eq!(m.pose_at(0.5), m.final_pose());
+        assert_eq!(m.pose_at(0.7), m.final_pose());
+        assert!(
+            (m.final_pose().translation - nalgebra::Vector3::new(3.0, 2.0, 0.0)).norm() < 1e-15
+        );
+        assert!((m.final_pose().yaw() - 1.3).abs() < 1e-12);
+        let quarter = m.pose_at(0.125);
+        assert!((quarter.translation - nalgebra::Vector3::new(1.5, 2.0, 0.0)).norm() < 1e-15);
+        assert!((quarter.yaw() - 0.55).abs() < 1e-12);
+        // A NaN time is not guessed: it gives a non-finite pose, which rollouts refuse.
+        assert!(m.pose_at(f64::NAN).translation.x.is_nan());
+        // An instantaneous motion: at the final pose from time 0 on.
+        let jump = FrameMotion { end: 0.0, ..m };
+        assert_eq!(jump.pose_at(0.0), m.final_pose());
+        assert_eq!(jump.pose_at(-0.1), initial);
     }
 }

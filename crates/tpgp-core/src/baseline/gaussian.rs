@@ -162,6 +162,104 @@ pub fn gmr(
     Ok((Gaussian { mean, cov: (&cov + cov.transpose()) * 0.5 }, h))
 }
 
+/// [`gmr`] on one scalar input coordinate, prepared once for many input values (a progress
+/// grid). For a scalar input each component's regression gain `S_oi / S_ii`, conditional
+/// covariance `S_oo - S_oi S_io / S_ii` and input marginal do not depend on the input value,
+/// so they are computed here once instead of at every value; [`ScalarGmr::at`] then only
+/// weighs them. Same result as [`gmr`] up to rounding.
+#[derive(Debug, Clone)]
+pub struct ScalarGmr {
+    components: Vec<ScalarComponent>,
+}
+
+#[derive(Debug, Clone)]
+struct ScalarComponent {
+    /// `ln prior` (`-inf` for a zero prior).
+    log_prior: f64,
+    mean_in: f64,
+    var_in: f64,
+    /// `ln var_in + ln 2 pi`.
+    log_norm: f64,
+    mean_out: DVector<f64>,
+    gain: DVector<f64>,
+    cov: DMatrix<f64>,
+}
+
+impl ScalarGmr {
+    /// Prepare the mixture `sum_k priors[k] N(components[k])` for conditioning on its first
+    /// coordinate.
+    pub fn new(priors: &[f64], components: &[Gaussian]) -> Result<Self, BaselineError> {
+        if priors.len() != components.len() || components.is_empty() {
+            return Err(BaselineError::Internal(format!(
+                "GMR with {} priors and {} components",
+                priors.len(),
+                components.len()
+            )));
+        }
+        let d = components[0].dim();
+        if d < 2 {
+            return Err(BaselineError::Internal(format!(
+                "conditioning a {d}-dimensional Gaussian on 1 coordinate; expected 1..{d}"
+            )));
+        }
+        let mut out = Vec::with_capacity(components.len());
+        for (p, c) in priors.iter().zip(components) {
+            if c.dim() != d {
+                return Err(BaselineError::Internal(format!(
+                    "GMR components of dimensions {d} and {}",
+                    c.dim()
+                )));
+            }
+            let var_in = c.cov[(0, 0)];
+            if !(var_in.is_finite() && var_in > 0.0) {
+                return Err(BaselineError::NotPositiveDefinite {
+                    what: "input block of a component's covariance".to_string(),
+                });
+            }
+            let s_oi = c.cov.view((1, 0), (d - 1, 1)).column(0).into_owned();
+            let gain = &s_oi / var_in;
+            let cov = c.cov.view((1, 1), (d - 1, d - 1)) - &gain * s_oi.transpose();
+            out.push(ScalarComponent {
+                log_prior: if *p > 0.0 { p.ln() } else { f64::NEG_INFINITY },
+                mean_in: c.mean[0],
+                var_in,
+                log_norm: var_in.ln() + LN_2PI,
+                mean_out: c.mean.rows(1, d - 1).into_owned(),
+                gain,
+                cov: (&cov + cov.transpose()) * 0.5,
+            });
+        }
+        Ok(Self { components: out })
+    }
+
+    /// The conditional mean and covariance of the other coordinates given the first is `t`.
+    pub fn at(&self, t: f64) -> Result<Gaussian, BaselineError> {
+        let logw: Vec<f64> = self
+            .components
+            .iter()
+            .map(|c| {
+                let z = t - c.mean_in;
+                c.log_prior - 0.5 * (c.log_norm + z * z / c.var_in)
+            })
+            .collect();
+        let h = normalise_log_weights(&logw)
+            .ok_or_else(|| BaselineError::Internal("GMR activations are all zero".to_string()))?;
+        let no = self.components[0].mean_out.len();
+        let mut mean = DVector::zeros(no);
+        let mut second = DMatrix::zeros(no, no);
+        let mut m = DVector::zeros(no);
+        for (hk, c) in h.iter().zip(&self.components) {
+            m.copy_from(&c.mean_out);
+            m.axpy(t - c.mean_in, &c.gain, 1.0);
+            mean.axpy(*hk, &m, 1.0);
+            second += &c.cov * *hk;
+            second.ger(*hk, &m, &m, 1.0);
+        }
+        let cov = second - &mean * mean.transpose();
+        Ok(Gaussian { mean, cov: (&cov + cov.transpose()) * 0.5 })
+    }
+}
+
 /// `exp(l_k - logsumexp(l))`; `None` when every entry is `-inf` or any is NaN.
 pub(crate) fn normalise_log_weights(logw: &[f64]) -> Option<Vec<f64>> {
     let max = logw.iter().copied().fold(f64::NEG_INFINITY, f64::max);

@@ -39,16 +39,41 @@ pub fn double_integrator(dim: usize, dt: f64) -> (DMatrix<f64>, DMatrix<f64>) {
     (a, b)
 }
 
-/// Solve the tracking problem of the module notes for references `reference[i]` with
-/// state weights `q[i]` (both `N` long, `N >= 2`), control weight `r` and start `x0`.
-pub fn track(
+/// The feedback law of a solved tracking problem: `u_i = k_i - K_i x_i` for `i < N - 1`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LqrPlan {
+    /// `(K_i, k_i)` per step.
+    gains: Vec<(DMatrix<f64>, DVector<f64>)>,
+}
+
+impl LqrPlan {
+    /// Number of controls (`N - 1`).
+    pub fn len(&self) -> usize {
+        self.gains.len()
+    }
+
+    /// True for a plan without controls (never returned by [`plan`]).
+    pub fn is_empty(&self) -> bool {
+        self.gains.is_empty()
+    }
+
+    /// The control at step `i` for state `x`; `None` past the horizon or for a state of the
+    /// wrong size.
+    pub fn control(&self, i: usize, x: &DVector<f64>) -> Option<DVector<f64>> {
+        let (k, kff) = self.gains.get(i)?;
+        (k.ncols() == x.len()).then(|| kff - k * x)
+    }
+}
+
+/// The backward pass of [`track`]: the optimal feedback law for references `reference[i]` with
+/// state weights `q[i]` (both `N` long, `N >= 2`) and control weight `r`, for any start.
+pub fn plan(
     a: &DMatrix<f64>,
     b: &DMatrix<f64>,
     q: &[DMatrix<f64>],
     reference: &[DVector<f64>],
     r: &DMatrix<f64>,
-    x0: &DVector<f64>,
-) -> Result<LqrSolution, BaselineError> {
+) -> Result<LqrPlan, BaselineError> {
     let n = reference.len();
     let ns = a.nrows();
     let nu = b.ncols();
@@ -56,7 +81,6 @@ pub fn track(
         && b.nrows() == ns
         && r.nrows() == nu
         && r.ncols() == nu
-        && x0.len() == ns
         && q.len() == n
         && q.iter().all(|m| m.nrows() == ns && m.ncols() == ns)
         && reference.iter().all(|v| v.len() == ns);
@@ -81,10 +105,32 @@ pub fn track(
         gains.push((k, kff));
     }
     gains.reverse();
+    Ok(LqrPlan { gains })
+}
+
+/// Solve the tracking problem of the module notes for references `reference[i]` with
+/// state weights `q[i]` (both `N` long, `N >= 2`), control weight `r` and start `x0`.
+pub fn track(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    q: &[DMatrix<f64>],
+    reference: &[DVector<f64>],
+    r: &DMatrix<f64>,
+    x0: &DVector<f64>,
+) -> Result<LqrSolution, BaselineError> {
+    if x0.len() != a.nrows() {
+        return Err(BaselineError::Internal(format!(
+            "LQR start of {} values for a state of {}",
+            x0.len(),
+            a.nrows()
+        )));
+    }
+    let law = plan(a, b, q, reference, r)?;
+    let n = reference.len();
     let mut states = Vec::with_capacity(n);
     let mut controls = Vec::with_capacity(n - 1);
     let mut x = x0.clone();
-    for (k, kff) in &gains {
+    for (k, kff) in &law.gains {
         let u = kff - k * &x;
         let next = a * &x + b * &u;
         states.push(x);

@@ -28,6 +28,11 @@
 //! `control_cost / s_x^2` (`s_x^2` the pooled position variance, again so the setting is
 //! unit-free), starting at the given start with zero velocity ([`lqr`]).
 //!
+//! **Moving frames** ([`TpGmm::reproduce_moving`]): by receding horizon. Every few ticks the
+//! frame Gaussians are moved with the poses of that tick, the reference for the rest of the
+//! grid is recomputed and the LQR re-solved from the current state over the remaining horizon;
+//! in between, the last plan's feedback law runs. The method never sees a future pose.
+//!
 //! The paper's implementation decodes the component sequence with an HMM (Viterbi on a
 //! training demonstration) before the LQR; this one uses time-driven GMR, the standard
 //! TP-GMM retrieval of Calinon's tutorial, which needs no demonstration at run time.
@@ -701,7 +706,100 @@ impl TpGmm {
         }
         let dt = 1.0 / (steps - 1) as f64;
         let (a, b) = lqr::double_integrator(dim, dt);
-        let q = reference
+        let q = self.state_weights(reference)?;
+        let r = self.control_weight();
+        let sol = lqr::track(&a, &b, &q, &reference.mean, &r, &self.rest_state(start))?;
+        Ok(sol.states.iter().map(|s| to_point(s, dim)).collect())
+    }
+
+    /// TPGMM-LQR for frames that move during the reproduction, by receding horizon.
+    ///
+    /// The reproduction has the model's `steps` ticks, tick `i` at progress `i / (steps - 1)`
+    /// (the time base of [`TpGmm::reproduce`]). At tick 0 and every `replan_every` ticks after,
+    /// `frames_at(i, poses)` gives the frame poses of tick `i` (only those: nothing of where the
+    /// frames will go), the GMR reference for the remaining ticks is recomputed from the world
+    /// GMM of those poses (with the start frame where the reproduction started), and the LQR
+    /// is re-solved over the remaining horizon; until the next re-plan the state follows that
+    /// plan's feedback law `u = k_i - K_i x`. The plan assumes the frames stay where they were
+    /// last seen. `poses` holds the model's number of task frames and the last poses written
+    /// (identity poses before tick 0).
+    ///
+    /// With poses that never change this is [`TpGmm::reproduce`] with [`Reproduction::Lqr`]
+    /// (up to rounding: the GMR of each re-plan is [`gaussian::ScalarGmr`]), whatever
+    /// `replan_every`: the tail of the backward Riccati pass does not depend on the steps
+    /// before it, so re-planning from a state on the optimal trajectory continues it.
+    pub fn reproduce_moving(
+        &self,
+        start: &Vector3<f64>,
+        mut frames_at: impl FnMut(usize, &mut [Pose]),
+        replan_every: usize,
+    ) -> Result<Vec<Vector3<f64>>, BaselineError> {
+        if replan_every == 0 {
+            return Err(BaselineError::Config {
+                field: "replan_every",
+                value: "0".into(),
+                expected: "at least 1 tick",
+            });
+        }
+        let (dim, n) = (self.dim, self.steps);
+        if n < 2 {
+            return Err(BaselineError::InvalidModel(format!("steps = {n} (expected >= 2)")));
+        }
+        let (a, b) = lqr::double_integrator(dim, 1.0 / (n - 1) as f64);
+        let r = self.control_weight();
+        let mut poses = vec![Pose::identity(); self.frames];
+        let mut x = self.rest_state(start);
+        let mut states = Vec::with_capacity(n);
+        let mut law: Option<(usize, lqr::LqrPlan)> = None;
+        for i in 0..n - 1 {
+            if i % replan_every == 0 || law.is_none() {
+                frames_at(i, &mut poses);
+                let reference = self.reference_tail(start, &poses, i)?;
+                let q = self.state_weights(&reference)?;
+                law = Some((i, lqr::plan(&a, &b, &q, &reference.mean, &r)?));
+            }
+            let u = law
+                .as_ref()
+                .and_then(|(from, plan)| plan.control(i - from, &x))
+                .ok_or_else(|| BaselineError::Internal(format!("no LQR control at tick {i}")))?;
+            let next = &a * &x + &b * &u;
+            states.push(to_point(&x, dim));
+            x = next;
+        }
+        states.push(to_point(&x, dim));
+        Ok(states)
+    }
+
+    /// The reference of [`TpGmm::reference`] over the model's `steps`, from step `from` on,
+    /// with the GMR prepared once for the whole tail ([`gaussian::ScalarGmr`]).
+    fn reference_tail(
+        &self,
+        start: &Vector3<f64>,
+        frames: &[Pose],
+        from: usize,
+    ) -> Result<Reference, BaselineError> {
+        let (priors, world) = self.world_gmm(start, frames)?;
+        let gmr = gaussian::ScalarGmr::new(&priors, &world)?;
+        let n = self.steps;
+        let mut out = Reference {
+            progress: Vec::with_capacity(n - from),
+            mean: Vec::with_capacity(n - from),
+            cov: Vec::with_capacity(n - from),
+        };
+        for j in from..n {
+            let t = j as f64 / (n - 1) as f64;
+            let g = gmr.at(t)?;
+            out.progress.push(t);
+            out.mean.push(g.mean);
+            out.cov.push(g.cov);
+        }
+        Ok(out)
+    }
+
+    /// LQR state weights: the precision of the GMR position (or of `[x, v]`) per step.
+    fn state_weights(&self, reference: &Reference) -> Result<Vec<DMatrix<f64>>, BaselineError> {
+        let dim = self.dim;
+        reference
             .cov
             .iter()
             .enumerate()
@@ -716,14 +814,21 @@ impl TpGmm {
                     gaussian::spd_inverse(c, &format!("GMR covariance at step {i}"))
                 }
             })
-            .collect::<Result<Vec<_>, _>>()?;
-        let r = DMatrix::identity(dim, dim) * (self.control_cost / self.position_scale);
-        let mut x0 = DVector::zeros(2 * dim);
-        for c in 0..dim {
+            .collect()
+    }
+
+    /// LQR control weight (see the module notes).
+    fn control_weight(&self) -> DMatrix<f64> {
+        DMatrix::identity(self.dim, self.dim) * (self.control_cost / self.position_scale)
+    }
+
+    /// The state `[start, 0]`.
+    fn rest_state(&self, start: &Vector3<f64>) -> DVector<f64> {
+        let mut x0 = DVector::zeros(2 * self.dim);
+        for c in 0..self.dim {
             x0[c] = start[c];
         }
-        let sol = lqr::track(&a, &b, &q, &reference.mean, &r, &x0)?;
-        Ok(sol.states.iter().map(|s| to_point(s, dim)).collect())
+        x0
     }
 }
 
@@ -749,4 +854,94 @@ fn kmeans_features(data: &[DMatrix<f64>], dim: usize) -> DMatrix<f64> {
         }
     }
     f
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synth::{Task, generate};
+
+    fn fitted(task: Task) -> (TpGmm, crate::synth::TaskSet) {
+        let set = generate(task, 10, 2, 7).unwrap();
+        (TpGmm::fit(&set.train, &TpGmmConfig::default()).unwrap(), set)
+    }
+
+    #[test]
+    fn receding_horizon_with_frames_at_rest_is_the_one_shot_reproduction() {
+        let (gmm, set) = fitted(Task::TwoFrame);
+        let d = &set.test[0];
+        let start = d.positions()[0];
+        let once = gmm.reproduce(&start, d.frames(), Reproduction::Lqr).unwrap();
+        let scale = once.iter().map(|p| p.norm()).fold(0.0, f64::max);
+        for every in [1, 7, gmm.steps() + 3] {
+            let mut ticks = Vec::new();
+            let at_rest = |i: usize, poses: &mut [Pose]| {
+                ticks.push(i);
+                poses.copy_from_slice(d.frames());
+            };
+            let moving = gmm.reproduce_moving(&start, at_rest, every).unwrap();
+            assert_eq!(moving.len(), once.len());
+            let worst = moving.iter().zip(&once).map(|(a, b)| (a - b).norm()).fold(0.0, f64::max);
+            assert!(worst <= 1e-9 * scale, "every {every}: {worst:e}");
+            // The poses are asked for at the re-planning ticks only, in order.
+            let expect: Vec<usize> = (0..gmm.steps() - 1).step_by(every).collect();
+            assert_eq!(ticks, expect);
+        }
+        assert!(matches!(
+            gmm.reproduce_moving(&start, |_, _| {}, 0),
+            Err(BaselineError::Config { field: "replan_every", .. })
+        ));
+    }
+
+    #[test]
+    fn receding_horizon_follows_a_moving_frame_that_the_one_shot_plan_misses() {
+        let (gmm, set) = fitted(Task::TwoFrame);
+        let last = (gmm.steps() - 1) as f64;
+        for (d, shift) in
+            set.test.iter().zip([Vector3::new(3.0, -2.0, 0.0), Vector3::new(-4.0, 0.0, 0.0)])
+        {
+            let start = d.positions()[0];
+            // Frame 2 slides by `shift` and turns by 0.5 rad over the first 80 % of the
+            // progress, then rests.
+            let moved = |t: f64| {
+                let s = (t / 0.8).min(1.0);
+                let mut f = d.frames().to_vec();
+                f[1].translation += shift * s;
+                f[1].rotation =
+                    nalgebra::UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.5 * s)
+                        * f[1].rotation;
+                f
+            };
+            let rest = moved(1.0);
+            let goal = rest[1].translation;
+            // Planned once with the poses of tick 0: ends where the frame was, not where it is.
+            let frozen = gmm.reproduce(&start, d.frames(), Reproduction::Lqr).unwrap();
+            let missed = (frozen[frozen.len() - 1] - goal).norm();
+            assert!(missed > 2.0, "{missed}");
+            let follow =
+                |i: usize, poses: &mut [Pose]| poses.copy_from_slice(&moved(i as f64 / last));
+            let path = gmm.reproduce_moving(&start, follow, 5).unwrap();
+            let reached = (path[path.len() - 1] - goal).norm();
+            // Planned once with the final poses known from the start (not allowed, but the
+            // yardstick of how well this model can do on that configuration).
+            let oracle = gmm.reproduce(&start, &rest, Reproduction::Lqr).unwrap();
+            let oracle = (oracle[oracle.len() - 1] - goal).norm();
+            assert!(reached < 0.2 * set.tolerance, "{reached} (frozen {missed})");
+            assert!((reached - oracle).abs() < 0.1 * set.tolerance, "{reached} vs {oracle}");
+        }
+    }
+
+    #[test]
+    fn bad_poses_mid_reproduction_are_refused() {
+        let (gmm, set) = fitted(Task::TwoFrame);
+        let d = &set.test[0];
+        let bad = |i: usize, poses: &mut [Pose]| {
+            poses.copy_from_slice(d.frames());
+            if i >= 10 {
+                poses[1].translation.x = f64::NAN;
+            }
+        };
+        let e = gmm.reproduce_moving(&d.positions()[0], bad, 5).unwrap_err();
+        assert!(matches!(e, BaselineError::NonFinite { .. }), "{e}");
+    }
 }
