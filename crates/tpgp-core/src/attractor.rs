@@ -156,7 +156,7 @@ impl Attractor {
         if !phi.is_finite() || relevance.iter().any(|a| !a.is_finite()) {
             return Err(AttractorError::NonFinite("phi or a relevance weight"));
         }
-        Ok(CompiledAttractor::new(self, n)?.target(frames, phi, relevance))
+        Ok(CompiledAttractor::new(self, n, self.dim)?.target(frames, phi, relevance))
     }
 
     /// Check sizes and values (a model file may hold anything).
@@ -273,8 +273,15 @@ pub(crate) struct CompiledAttractor {
 }
 
 impl CompiledAttractor {
-    /// Validate and invert every knot's covariance.
-    pub(crate) fn new(a: &Attractor, frames: usize) -> Result<Self, AttractorError> {
+    /// Validate against a model of `frames` frames in `dim` dimensions and invert every knot's
+    /// covariance. The one check both the model file (`Model::validate`) and `Policy::new` run.
+    pub(crate) fn new(a: &Attractor, frames: usize, dim: usize) -> Result<Self, AttractorError> {
+        if a.dim != dim {
+            return Err(AttractorError::Shape(format!(
+                "attractor is {}D, the model {dim}D",
+                a.dim
+            )));
+        }
         a.validate(frames)?;
         let (dim, knots) = (a.dim, a.knots);
         let mut precision = Vec::with_capacity(frames * knots);

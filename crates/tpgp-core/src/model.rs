@@ -279,10 +279,7 @@ impl Model {
             expect_finite("auxiliary.gripper", gr)?;
         }
         if let Some(a) = &self.attractor {
-            if a.dim != d {
-                return Err(format!("attractor is {}D, the model {d}D", a.dim));
-            }
-            crate::attractor::CompiledAttractor::new(a, self.frames())
+            crate::attractor::CompiledAttractor::new(a, self.frames(), d)
                 .map_err(|e| e.to_string())?;
         }
         Ok(())

@@ -180,6 +180,12 @@ fn malformed_attractors_are_refused_with_the_reason() {
         a.frames.pop();
     });
     assert!(frames.validate().unwrap_err().contains("1 frames"));
+    // A 3D attractor in a 2D model: refused by the file check and the policy alike.
+    let dim3 = random_model(3, 2, 20, 400, 3).attractor.unwrap();
+    let mut mixed = model.clone();
+    mixed.attractor = Some(dim3);
+    assert!(mixed.validate().unwrap_err().contains("attractor is 3D, the model 2D"));
+    assert!(Policy::new(&mixed).unwrap_err().to_string().contains("attractor is 3D"));
     let a = model.attractor.as_ref().unwrap();
     let poses = random_frames(2, 2, 3);
     assert!(a.target(&poses, 0.5, &[1.0]).unwrap_err().to_string().contains("relevance"));

@@ -62,7 +62,7 @@ pub use nalgebra::Vector3;
 
 use faer::traits::pulp::{Arch, Simd, WithSimd};
 
-use crate::attractor::{AttractorError, CompiledAttractor};
+use crate::attractor::CompiledAttractor;
 use crate::classifier::Classifier;
 use crate::geometry::Pose;
 use crate::mean::LinearMean;
@@ -609,13 +609,7 @@ impl Policy {
             gripper: model.auxiliary.gripper.clone(),
             arch: Arch::new(),
             attractor: match &model.attractor {
-                Some(a) if a.dim == dim => Some(CompiledAttractor::new(a, model.frames())?),
-                Some(a) => {
-                    return Err(PolicyError::BadAttractor(AttractorError::Shape(format!(
-                        "attractor is {}D, the model {dim}D",
-                        a.dim
-                    ))));
-                }
+                Some(a) => Some(CompiledAttractor::new(a, model.frames(), dim)?),
                 None => None,
             },
         })

@@ -164,7 +164,9 @@ pub fn random_model(
         })
         .collect();
     let gripper = samples.iter().map(|(_, phi)| if *phi < 0.5 { 0.0 } else { 1.0 }).collect();
-    // The default training adds an attractor, so the benchmarked step carries one too.
+    // The default training adds an attractor, so the benchmarked step carries one too. The fit
+    // fails only for a dimension other than 2 or 3, a model no policy accepts anyway; that 2D
+    // and 3D models carry one is tested (tests/attractor.rs), so none is benchmarked without.
     let inputs: Vec<&[f64]> = local_policies.iter().map(|lp| lp.inputs.as_slice()).collect();
     let attractor = Attractor::fit(&inputs, dim, &AttractorConfig::default()).ok();
     Model {
