@@ -6,7 +6,7 @@
 //! SEEDS like `1-6` or `1,2,3` (never 0 or 7: the shipped data and the tests' seed), TASKS
 //! like `two_frame,three_frame` or `all`. Each VARIANT is `name:key=value,key=value` with keys
 //! mean (0/1), knots, ridge, smooth, p_v, p_phi, k_corr, normalise, lambda_g, confidence
-//! (`gains.confidence`), speed (`speed_weighting`), tune (0/1: gains by validation,
+//! (`gains.confidence`), monotone (0/1, `gains.monotone_phi`), speed (`speed_weighting`), tune (0/1: gains by validation,
 //! `TuneConfig::default()`), attractor (its gain; 0 switches it off), knots_a (its knots); `tpgmm` is the baseline. Without variants: `default` and `tpgmm`.
 //! The gains a tuned variant chose are written to stderr.
 
@@ -48,6 +48,7 @@ fn parse_variant(spec: &str) -> (String, Method) {
             "normalise" => c.normalise = f != 0.0,
             "lambda_g" => c.classifier.lambda_g = f,
             "confidence" => c.gains.confidence = f,
+            "monotone" => c.gains.monotone_phi = f != 0.0,
             "speed" => c.speed_weighting = f,
             "tune" => c.tune = (f != 0.0).then(tpgp_core::tuning::TuneConfig::default),
             "attractor" => {

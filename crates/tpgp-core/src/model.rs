@@ -48,10 +48,25 @@ pub struct Gains {
     /// in TP-GMM. 0 is the paper's blending (eq. 17). Absent in files written before it.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub confidence: f64,
+    /// Bound each frame's progress correction (eq. 18) from below: its vote
+    /// `p_phi (phi_corr_m - phi)` is raised to at least -1 before the relevance weighting, so
+    /// one frame can stop the progress but not reverse it, and phi never decreases. Why: where
+    /// a frame's training data are all far from the state (frames farther apart than in any
+    /// demonstration), its phi_corr comes from whichever training points are least far, often
+    /// the start of the skill, and its unbounded vote held the progress back for good against
+    /// the other frames' (the rollout stopped between two goals). A frame that sees the robot
+    /// lagging still stops the progress until it catches up. false is the paper's eq. 18;
+    /// absent (false) in files written before it.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub monotone_phi: bool,
 }
 
 fn is_zero(v: &f64) -> bool {
     *v == 0.0
+}
+
+fn is_false(v: &bool) -> bool {
+    !*v
 }
 
 /// Auxiliary channels per training sample (row n as in [`LocalPolicy::inputs`]).

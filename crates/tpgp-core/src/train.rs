@@ -51,11 +51,14 @@ pub struct GainsConfig {
     pub k_corr: usize,
     /// Confidence-weighted blending exponent ([`Gains::confidence`]); 0 is the paper's.
     pub confidence: f64,
+    /// Each frame's progress correction bounded below so phi never decreases
+    /// ([`Gains::monotone_phi`]); false is the paper's.
+    pub monotone_phi: bool,
 }
 
 impl Default for GainsConfig {
     fn default() -> Self {
-        Self { p_v: 2.0, p_phi: 10.0, k_corr: 10, confidence: 0.0 }
+        Self { p_v: 2.0, p_phi: 10.0, k_corr: 10, confidence: 0.0, monotone_phi: true }
     }
 }
 
@@ -150,6 +153,7 @@ impl TrainConfig {
             speed_weighting: 0.0,
             tune: None,
             attractor: None,
+            gains: GainsConfig { monotone_phi: false, ..GainsConfig::default() },
             ..Self::default()
         }
     }
@@ -666,6 +670,7 @@ pub fn train_with_progress(
             p_phi: gains.p_phi,
             k_corr: gains.k_corr,
             confidence: gains.confidence,
+            monotone_phi: gains.monotone_phi,
             c_phi,
         },
         max_steps: (config.max_steps_factor * config.phi_grid as f64).ceil() as usize,

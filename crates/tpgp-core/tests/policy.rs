@@ -405,3 +405,48 @@ fn policy_is_send_and_sync() {
     fn check<T: Send + Sync>() {}
     check::<Policy>();
 }
+
+#[test]
+fn monotone_progress_bounds_each_frames_vote_and_the_paper_does_not() {
+    // p_phi 10 (the trained default) so that a lag of more than 0.1 makes a vote below -1:
+    // random states put phi up to 2 away from phi_corr, so the bound is often active.
+    let mut model = random_model(2, 2, 40, 1500, 31);
+    model.gains.p_phi = 10.0;
+    let base = random_frames(2, 2, 31);
+    let train = random_training_positions(2, 1500, 31);
+    let mut raised = 0;
+    let mut backwards = 0;
+    for monotone in [true, false] {
+        model.gains.monotone_phi = monotone;
+        let policy = Policy::new(&model).unwrap();
+        let mut ws = policy.workspace();
+        let mut out = policy.output();
+        let g = model.gains;
+        let mut rng = ChaCha8Rng::seed_from_u64(37);
+        for _ in 0..2000 {
+            let (p, poses, phi) = random_state(&mut rng, &model, &base, &train);
+            let input = StepInput { position: p, frames: &poses, phi };
+            policy.step(&mut ws, &input, &mut out).unwrap();
+            let want = step_naive(&model, &input).unwrap();
+            assert_close("phi", out.phi(), want.phi);
+            // eq. 18 from the step's own outputs, each vote bounded below by -1 when monotone.
+            let mut sum = 0.0;
+            for m in 0..2 {
+                let vote = g.p_phi * (out.phi_corr()[m] - phi);
+                if monotone && vote < -1.0 {
+                    raised += 1;
+                }
+                sum += out.alpha()[m] * if monotone { vote.max(-1.0) } else { vote };
+            }
+            assert_close("eq. 18", out.phi(), phi + g.c_phi * (1.0 + sum));
+            if monotone {
+                // Every vote -1 gives an increment c_phi (1 - sum alpha), zero up to rounding.
+                assert!(out.phi() >= phi - 1e-15, "phi went back from {phi} to {}", out.phi());
+            } else if out.phi() < phi {
+                backwards += 1;
+            }
+        }
+    }
+    // Both regimes were exercised: votes raised, and the paper's rule running phi backwards.
+    assert!(raised > 100 && backwards > 50, "raised {raised}, backwards {backwards}");
+}

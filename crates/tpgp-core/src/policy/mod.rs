@@ -29,7 +29,10 @@
 //!    demonstrated positions at phi ([`crate::attractor`]);
 //! 5. phi_corr_m = mean phi of the `k_corr` training inputs most correlated with x, i.e. nearest
 //!    in lengthscale-scaled distance (exact, ties to the lower training index);
-//! 6. new phi = phi + c_phi + sum_m alpha_m p_phi c_phi (phi_corr_m - phi) (eq. 18);
+//! 6. new phi = phi + c_phi (1 + sum_m alpha_m v_m) with each frame's vote
+//!    v_m = p_phi (phi_corr_m - phi) (eq. 18); with `gains.monotone_phi` (the default
+//!    training's, not the paper's) v_m is raised to at least -1, so phi never decreases and a
+//!    frame whose data are all far from x cannot hold the progress back against the others;
 //! 7. when the model has them, orientation and gripper of the training sample nearest to x in
 //!    the most relevant frame (section VI).
 //!
@@ -799,8 +802,8 @@ impl Policy {
             out.phi_corr[m] = phi_corr;
             ws.nearest[m] = ws.heap.first().map_or(0, |nb| nb.index);
         }
+        let prior = |fp: &FramePolicy| fp.output_scale * fp.output_scale * fp.signal_var;
         if g.confidence > 0.0 {
-            let prior = |fp: &FramePolicy| fp.output_scale * fp.output_scale * fp.signal_var;
             for ((a, fp), v) in out.alpha.iter_mut().zip(&self.frames).zip(&out.variance) {
                 *a = confidence_log_weight(*a, prior(fp), *v, g.confidence);
             }
@@ -810,7 +813,13 @@ impl Policy {
         let mut dphi_sum = 0.0;
         for m in 0..self.frames.len() {
             displacement += out.alpha[m] * ws.frame_displacement[m];
-            dphi_sum += out.alpha[m] * g.p_phi * g.c_phi * (out.phi_corr[m] - phi);
+            let mut lag = out.phi_corr[m] - phi;
+            if g.monotone_phi && g.p_phi * lag < -1.0 {
+                // The vote p_phi lag raised to -1 (Gains::monotone_phi); written on the lag
+                // so that an unbounded vote keeps the paper's arithmetic bit for bit.
+                lag = -1.0 / g.p_phi;
+            }
+            dphi_sum += out.alpha[m] * g.p_phi * g.c_phi * lag;
         }
         if let Some(a) = &self.attractor {
             displacement += a.pull(input.frames, phi, &out.alpha, &input.position);

@@ -203,7 +203,9 @@ pub fn step_naive(model: &Model, input: &StepInput<'_>) -> Result<NaiveStep, Ste
     }
     for m in 0..frames {
         out.displacement += alpha[m] * world_d[m];
-        dphi_sum += alpha[m] * g.p_phi * g.c_phi * (out.phi_corr[m] - phi);
+        let raw = g.p_phi * (out.phi_corr[m] - phi);
+        let vote = if g.monotone_phi && raw < -1.0 { -1.0 } else { raw };
+        dphi_sum += alpha[m] * g.c_phi * vote;
     }
     if let Some(a) = &model.attractor {
         out.displacement += attractor_pull(a, input.frames, phi, &alpha, &input.position);

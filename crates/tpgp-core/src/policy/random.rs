@@ -179,6 +179,7 @@ pub fn random_model(
             p_phi: 0.5,
             k_corr: 10,
             confidence: 0.0,
+            monotone_phi: true,
             c_phi: 1.0 / (DEMO_LEN.min(train_points.max(2)) - 1) as f64,
         },
         max_steps: 2 * DEMO_LEN,

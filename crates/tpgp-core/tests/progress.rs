@@ -1,0 +1,42 @@
+//! The progress rule on a trained model: with frames farther apart than in any demonstration,
+//! the paper's eq. 18 can hold phi back for good (the rollout stops between two goals), the
+//! bounded votes of `Gains::monotone_phi` (the default) let it finish.
+
+use tpgp_core::evaluation::score;
+use tpgp_core::rollout::{RolloutOptions, rollout};
+use tpgp_core::synth::{Shift, Task, generate, generate_shifted};
+use tpgp_core::train::{TrainConfig, train};
+
+#[test]
+fn far_frames_stall_the_papers_progress_and_not_the_bounded_one() {
+    // Seed 23, far configurations 1-3: found by listing where the two rules differ
+    // (two_frame, far, seeds 7-23); the paper's rule stops at phi ~0.52 on all three.
+    let set = generate(Task::TwoFrame, 10, 0, 23).unwrap();
+    let (mut model, _) = train(&set.train, &set.frame_names, &TrainConfig::default()).unwrap();
+    assert!(model.gains.monotone_phi, "on by default");
+    let far = generate_shifted(Task::TwoFrame, Shift::Far, 4, 23).unwrap();
+    for (j, c) in far.iter().enumerate().skip(1) {
+        let start = c.positions()[0];
+        let mut ends = Vec::new();
+        for monotone in [true, false] {
+            model.gains.monotone_phi = monotone;
+            let traj = rollout(&model, &start, c.frames(), &RolloutOptions::default()).unwrap();
+            let phi = *traj.phi.last().unwrap();
+            let steps = traj.positions.len() - 1;
+            let success = score(&set, c, &traj.positions).success;
+            if monotone {
+                assert!(traj.phi.windows(2).all(|w| w[1] >= w[0] - 1e-15), "config {j}");
+            }
+            ends.push((phi, steps, success));
+        }
+        let [(phi_on, steps_on, ok_on), (phi_off, steps_off, ok_off)] = ends[..] else {
+            unreachable!()
+        };
+        assert!(phi_on >= 1.0 && ok_on, "config {j}: bounded rule ends at phi {phi_on}");
+        assert!(steps_on < model.max_steps, "config {j}: {steps_on} steps");
+        assert!(
+            phi_off < 0.6 && steps_off == model.max_steps && !ok_off,
+            "config {j}: paper's rule ends at phi {phi_off} after {steps_off} steps"
+        );
+    }
+}
