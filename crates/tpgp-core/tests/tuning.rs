@@ -54,7 +54,8 @@ fn a_grid_of_the_configured_gains_gives_the_untuned_model() {
 #[test]
 fn validation_rejects_wrecking_gains() {
     let s = set();
-    let wreck = GainsConfig { p_v: 50.0, p_phi: 0.0, k_corr: 1, confidence: 0.0 };
+    let wreck =
+        GainsConfig { p_v: 50.0, p_phi: 0.0, k_corr: 1, confidence: 0.0, monotone_phi: true };
     let good = GainsConfig::default();
     let t = TuneConfig {
         p_v: vec![good.p_v, wreck.p_v],
