@@ -6,8 +6,11 @@
 //! SEEDS like `1-6` or `1,2,3` (never 0 or 7: the shipped data and the tests' seed), TASKS
 //! like `two_frame,three_frame` or `all`. Each VARIANT is `name:key=value,key=value` with keys
 //! mean (0/1), knots, ridge, smooth, p_v, p_phi, k_corr, normalise, lambda_g, confidence
-//! (`gains.confidence`), monotone (0/1, `gains.monotone_phi`), speed (`speed_weighting`), tune (0/1: gains by validation,
-//! `TuneConfig::default()`), attractor (its gain; 0 switches it off), knots_a (its knots); `tpgmm` is the baseline. Without variants: `default` and `tpgmm`.
+//! (`gains.confidence`), monotone (0/1, `gains.monotone_phi`), speed (`speed_weighting`),
+//! tune (0/1: gains by validation, `TuneConfig::default()`), attractor (its gain; 0 switches
+//! it off), knots_a (its knots). `tpgmm` is the baseline; a variant named `paper` starts from
+//! `TrainConfig::paper()` instead of the default (its keys then change that). Without
+//! variants: `default` and `tpgmm`.
 //! The gains a tuned variant chose are written to stderr.
 
 use tpgp_core::attractor::AttractorConfig;
@@ -33,7 +36,8 @@ fn parse_variant(spec: &str) -> (String, Method) {
     if name == "tpgmm" {
         return (name.into(), Method::TpGmm);
     }
-    let mut c = TrainConfig::default();
+    // `paper` starts from the paper-faithful preset, anything else from the default.
+    let mut c = if name == "paper" { TrainConfig::paper() } else { TrainConfig::default() };
     for kv in keys.split(',').filter(|s| !s.is_empty()) {
         let (k, v) = kv.split_once('=').expect("key=value");
         let f: f64 = v.parse().expect("number");
