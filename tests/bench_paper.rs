@@ -63,9 +63,8 @@ fn quick_suite_writes_every_table_and_figure_and_reports_what_it_measured() {
         .count();
     assert_eq!(reported, reached as f64 / 5.0);
     // Every out-of-distribution set, the moving one included, is reported for the three
-    // methods of the generalisation table (the paper-faithful TPGP is trained once, under the
-    // name of the identical disjoint-split variant).
-    for method in ["TPGP", "TPGMM-LQR", "TPGP, disjoint split"] {
+    // methods of the generalisation table.
+    for method in ["TPGP", "TPGMM-LQR", "TPGP (paper)"] {
         let ood = &result(&json, "two_frame", method)["ood"];
         for shift in Shift::ALL.iter().filter(|s| s.applies_to(Task::TwoFrame)) {
             assert_eq!(ood[shift.name()]["configurations"], 5, "{method} {shift}: {ood}");
