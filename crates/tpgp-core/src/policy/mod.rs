@@ -802,8 +802,8 @@ impl Policy {
             out.phi_corr[m] = phi_corr;
             ws.nearest[m] = ws.heap.first().map_or(0, |nb| nb.index);
         }
-        let prior = |fp: &FramePolicy| fp.output_scale * fp.output_scale * fp.signal_var;
         if g.confidence > 0.0 {
+            let prior = |fp: &FramePolicy| fp.output_scale * fp.output_scale * fp.signal_var;
             for ((a, fp), v) in out.alpha.iter_mut().zip(&self.frames).zip(&out.variance) {
                 *a = confidence_log_weight(*a, prior(fp), *v, g.confidence);
             }
