@@ -31,6 +31,10 @@ fn model() -> &'static Path {
         assert!(out.contains("trained on 10 demonstrations"), "{out}");
         assert!(out.contains("frames: frame1, frame2"), "{out}");
         assert!(out.contains("local policy frame1"), "{out}");
+        // The default training's additions to the paper, as `inspect` reports them.
+        let shown = ok(dir.path(), &["inspect", path.to_str().expect("utf-8")]);
+        assert!(shown.contains("progress votes: bounded"), "{shown}");
+        assert!(shown.contains("phase attractor: gain 0.035, 25 knots"), "{shown}");
         (dir, path)
     });
     path

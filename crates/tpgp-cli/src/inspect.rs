@@ -37,9 +37,21 @@ fn inspect_model(path: &Path) -> anyhow::Result<()> {
             println!("  relevance classifier: {} inducing points", m.classifier.inducing.len());
             let g = &m.gains;
             println!(
-                "  gains: p_v {}, p_phi {}, k_corr {}, c_phi {}",
-                g.p_v, g.p_phi, g.k_corr, g.c_phi
+                "  gains: p_v {}, p_phi {}, k_corr {}, c_phi {}, confidence {}",
+                g.p_v, g.p_phi, g.k_corr, g.c_phi, g.confidence
             );
+            // The two additions to the paper the default training makes (TrainConfig::paper()
+            // has neither), so a user can tell which rules a model file runs.
+            println!(
+                "  progress votes: {}",
+                if g.monotone_phi { "bounded (phi never decreases)" } else { "as in eq. 18" }
+            );
+            match &m.attractor {
+                Some(a) => {
+                    println!("  phase attractor: gain {}, {} knots over phi", a.gain, a.knots)
+                }
+                None => println!("  phase attractor: none"),
+            }
             let mut aux = Vec::new();
             if m.auxiliary.orientations.is_some() {
                 aux.push("orientations");
