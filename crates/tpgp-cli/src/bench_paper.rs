@@ -204,17 +204,11 @@ fn score_all(
     configs: &[Demonstration],
     keep: bool,
 ) -> anyhow::Result<(Vec<Outcome>, Vec<Repro>)> {
-    let mut outcomes = Vec::with_capacity(configs.len());
-    let mut kept = Vec::new();
-    for d in configs {
+    score_each(configs, keep, |d| {
         let start = d.positions().first().copied().unwrap_or_else(Vector3::zeros);
         let r = method.reproduce(&start, d.frames())?;
-        outcomes.push(score(set, d, &r.positions));
-        if keep {
-            kept.push(r);
-        }
-    }
-    Ok((outcomes, kept))
+        Ok((score(set, d, &r.positions), r))
+    })
 }
 
 /// [`score_all`] for the moving set.
@@ -224,11 +218,23 @@ fn score_moving_all(
     configs: &[MovingConfiguration],
     keep: bool,
 ) -> anyhow::Result<(Vec<Outcome>, Vec<Repro>)> {
+    score_each(configs, keep, |c| {
+        let (r, times) = method.reproduce_moving(c)?;
+        Ok((score_moving(set, c, &r.positions, &times), r))
+    })
+}
+
+/// The outcome of `one` on every configuration, and the reproductions too when `keep`.
+fn score_each<C>(
+    configs: &[C],
+    keep: bool,
+    mut one: impl FnMut(&C) -> anyhow::Result<(Outcome, Repro)>,
+) -> anyhow::Result<(Vec<Outcome>, Vec<Repro>)> {
     let mut outcomes = Vec::with_capacity(configs.len());
     let mut kept = Vec::new();
     for c in configs {
-        let (r, times) = method.reproduce_moving(c)?;
-        outcomes.push(score_moving(set, c, &r.positions, &times));
+        let (outcome, r) = one(c)?;
+        outcomes.push(outcome);
         if keep {
             kept.push(r);
         }
