@@ -34,7 +34,10 @@ fn model() -> &'static Path {
         // The default training's additions to the paper, as `inspect` reports them.
         let shown = ok(dir.path(), &["inspect", path.to_str().expect("utf-8")]);
         assert!(shown.contains("progress votes: bounded"), "{shown}");
-        assert!(shown.contains("phase attractor: gain 0.035, 25 knots"), "{shown}");
+        assert!(
+            shown.contains("phase attractor: gain 0.07, 25 knots over phi, relevance floor 0.05"),
+            "{shown}"
+        );
         (dir, path)
     });
     path

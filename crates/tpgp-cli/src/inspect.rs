@@ -48,7 +48,10 @@ fn inspect_model(path: &Path) -> anyhow::Result<()> {
             );
             match &m.attractor {
                 Some(a) => {
-                    println!("  phase attractor: gain {}, {} knots over phi", a.gain, a.knots)
+                    println!(
+                        "  phase attractor: gain {}, {} knots over phi, relevance floor {}",
+                        a.gain, a.knots, a.relevance_floor
+                    )
                 }
                 None => println!("  phase attractor: none"),
             }

@@ -8,9 +8,9 @@
 //! mean (0/1), knots, ridge, smooth, p_v, p_phi, k_corr, normalise, lambda_g, confidence
 //! (`gains.confidence`), monotone (0/1, `gains.monotone_phi`), speed (`speed_weighting`),
 //! tune (0/1: gains by validation, `TuneConfig::default()`), attractor (its gain; 0 switches
-//! it off), knots_a (its knots). `tpgmm` is the baseline; a variant named `paper` starts from
-//! `TrainConfig::paper()` instead of the default (its keys then change that). Without
-//! variants: `default` and `tpgmm`.
+//! it off), knots_a (its knots), floor (its `relevance_floor`). `tpgmm` is the baseline; a
+//! variant named `paper` starts from `TrainConfig::paper()` instead of the default (its keys
+//! then change that). Without variants: `default` and `tpgmm`.
 //! The gains a tuned variant chose are written to stderr.
 
 use tpgp_core::attractor::AttractorConfig;
@@ -61,6 +61,7 @@ fn parse_variant(spec: &str) -> (String, Method) {
             "knots_a" => {
                 c.attractor.get_or_insert_with(AttractorConfig::default).knots = f as usize
             }
+            "floor" => c.attractor.get_or_insert_with(AttractorConfig::default).relevance_floor = f,
             _ => panic!("unknown key {k}"),
         }
     }

@@ -14,14 +14,17 @@
 //! `S` of the frame-local training positions near that phi (hat-function weights, the same
 //! partition of unity as [`crate::mean`]). At a step with progress phi and frame poses
 //! `(R_m, t_m)`, the knots' natural parameters are interpolated (`P = S^-1`, `h = P mu`), moved
-//! to the world (`R P R^T`, `R h + R P R^T t`), scaled by the frame's relevance weight alpha and
-//! summed over frames: the product of Gaussians `x* = (sum alpha P_w)^-1 sum alpha h_w`. The
-//! relevance weights matter: an irrelevant frame is placed anywhere, so the demonstrations are
-//! spread in it and its Gaussian is wide, but not infinitely; unweighted, it still pulls, and
-//! when frames are far apart that costs success (two_frame_irrelevant far 0.98 -> 0.95, weighted
-//! 0.99; docs/generalisation.md). The step's displacement gets `gain (x* - x)`: a fraction of the
-//! gap closed per step. Frames follow their current poses every tick, so a moving frame moves the
-//! target with it. The work is O(frames dim^2) and allocation-free.
+//! to the world (`R P R^T`, `R h + R P R^T t`), scaled by the frame's relevance weight alpha
+//! (raised to a small floor) and summed over frames: the product of Gaussians
+//! `x* = (sum w P_w)^-1 sum w h_w`, `w = max(alpha, floor)`. The relevance weights matter: an
+//! irrelevant frame is placed anywhere, so the demonstrations are spread in it and its Gaussian
+//! is wide, but not infinitely; unweighted, it still pulls, and when frames are far apart that
+//! costs success (two_frame_irrelevant far 0.98 -> 0.95, weighted 0.99; docs/generalisation.md).
+//! The floor (0.05) gives back a little of the unweighted product where the relevant frame's
+//! Gaussian is wide ([`Attractor::relevance_floor`]). The step's displacement gets
+//! `gain (x* - x)`: a fraction of the gap closed per step. Frames follow their current poses
+//! every tick, so a moving frame moves the target with it. The work is O(frames dim^2) and
+//! allocation-free.
 
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
@@ -40,13 +43,16 @@ pub struct AttractorConfig {
     /// Added to every knot's covariance, relative to the frame's overall positional variance
     /// (keeps a knot where the demonstrations coincide invertible and finite).
     pub ridge: f64,
+    /// Least weight a frame has in the product, whatever its relevance (0: the relevance
+    /// weights as they are). See [`Attractor::relevance_floor`].
+    pub relevance_floor: f64,
 }
 
 impl Default for AttractorConfig {
-    /// 25 knots and gain 0.035: chosen over seeds 1-6 of the synthetic tasks (never the test
-    /// seeds 0 and 7); see docs/generalisation.md.
+    /// 25 knots, gain 0.07 and relevance floor 0.05: chosen over seeds 1-6 of the synthetic
+    /// tasks (never the test seeds 0 and 7); see docs/generalisation.md.
     fn default() -> Self {
-        Self { knots: 25, gain: 0.035, ridge: 1e-4 }
+        Self { knots: 25, gain: 0.07, ridge: 1e-4, relevance_floor: 0.05 }
     }
 }
 
@@ -59,13 +65,15 @@ pub enum AttractorError {
     /// A NaN or infinite value.
     #[error("attractor: {0} is not finite")]
     NonFinite(&'static str),
-    /// A negative or non-finite gain or ridge.
-    #[error("attractor: {what} is {value}; expected a finite value >= 0")]
+    /// A setting out of its range (negative or non-finite gain or ridge, floor outside 0..=1).
+    #[error("attractor: {what} is {value}; expected {expected}")]
     BadSetting {
         /// Which setting.
         what: &'static str,
         /// Its value.
         value: f64,
+        /// The range it must be in.
+        expected: &'static str,
     },
     /// A knot's covariance is not symmetric positive definite.
     #[error("attractor: the covariance of frame {frame} at knot {knot} is not positive definite")]
@@ -76,6 +84,8 @@ pub enum AttractorError {
         knot: usize,
     },
 }
+
+const AT_LEAST_ZERO: &str = "a finite value >= 0";
 
 /// Knots with less hat weight than this (fewer than about two samples) say nothing.
 const MIN_KNOT_WEIGHT: f64 = 2.0;
@@ -89,8 +99,21 @@ pub struct Attractor {
     pub knots: usize,
     /// Fraction of the distance to the target closed per step.
     pub gain: f64,
+    /// Each frame's weight in the product is `max(alpha, relevance_floor)`. Why: between two
+    /// goals the classifier gives the next goal's frame all the weight, but its demonstrations
+    /// arrive from every direction, so its Gaussian alone is wide and centred on no path; the
+    /// frame just left still knows which way the robot departs. With a small floor it speaks
+    /// where the relevant frame is vague and is outweighed where it is tight, like TP-GMM's
+    /// unweighted product, while a frame that is irrelevant throughout (spread everywhere) adds
+    /// little. 0 in files written before it (relevance weights as they are).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub relevance_floor: f64,
     /// One entry per frame.
     pub frames: Vec<KnotGaussians>,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 /// One frame's Gaussians, knot by knot.
@@ -112,9 +135,13 @@ impl Attractor {
         dim: usize,
         config: &AttractorConfig,
     ) -> Result<Attractor, AttractorError> {
-        check_settings(dim, config.knots, config.gain)?;
+        check_settings(dim, config.knots, config.gain, config.relevance_floor)?;
         if !(config.ridge.is_finite() && config.ridge >= 0.0) {
-            return Err(AttractorError::BadSetting { what: "ridge", value: config.ridge });
+            return Err(AttractorError::BadSetting {
+                what: "ridge",
+                value: config.ridge,
+                expected: AT_LEAST_ZERO,
+            });
         }
         let (d, knots) = (dim + 1, config.knots);
         let frames = inputs
@@ -132,7 +159,13 @@ impl Attractor {
                 Ok(fit_frame(x, dim, knots, config.ridge))
             })
             .collect::<Result<Vec<_>, _>>()?;
-        Ok(Attractor { dim, knots, gain: config.gain, frames })
+        Ok(Attractor {
+            dim,
+            knots,
+            gain: config.gain,
+            relevance_floor: config.relevance_floor,
+            frames,
+        })
     }
 
     /// The product-of-Gaussians target at `phi` for these frame poses and relevance weights
@@ -161,7 +194,7 @@ impl Attractor {
 
     /// Check sizes and values (a model file may hold anything).
     pub fn validate(&self, frames: usize) -> Result<(), AttractorError> {
-        check_settings(self.dim, self.knots, self.gain)?;
+        check_settings(self.dim, self.knots, self.gain, self.relevance_floor)?;
         if self.frames.len() != frames {
             return Err(AttractorError::Shape(format!(
                 "{} frames of Gaussians for a model with {frames} frames",
@@ -189,7 +222,7 @@ impl Attractor {
     }
 }
 
-fn check_settings(dim: usize, knots: usize, gain: f64) -> Result<(), AttractorError> {
+fn check_settings(dim: usize, knots: usize, gain: f64, floor: f64) -> Result<(), AttractorError> {
     if dim != 2 && dim != 3 {
         return Err(AttractorError::Shape(format!("dimension {dim}; expected 2 or 3")));
     }
@@ -197,7 +230,18 @@ fn check_settings(dim: usize, knots: usize, gain: f64) -> Result<(), AttractorEr
         return Err(AttractorError::Shape(format!("{knots} knots; expected 2 to 10000")));
     }
     if !(gain.is_finite() && gain >= 0.0) {
-        return Err(AttractorError::BadSetting { what: "gain", value: gain });
+        return Err(AttractorError::BadSetting {
+            what: "gain",
+            value: gain,
+            expected: AT_LEAST_ZERO,
+        });
+    }
+    if !(floor.is_finite() && (0.0..=1.0).contains(&floor)) {
+        return Err(AttractorError::BadSetting {
+            what: "relevance_floor",
+            value: floor,
+            expected: "a value in 0..=1",
+        });
     }
     Ok(())
 }
@@ -266,6 +310,7 @@ pub(crate) struct CompiledAttractor {
     dim: usize,
     knots: usize,
     gain: f64,
+    relevance_floor: f64,
     /// `frames x knots` precisions `S^-1` (zero for knots without data).
     precision: Vec<Matrix3<f64>>,
     /// `frames x knots` information vectors `S^-1 mu`.
@@ -320,11 +365,18 @@ impl CompiledAttractor {
                 precision.push(p);
             }
         }
-        Ok(CompiledAttractor { dim, knots, gain: a.gain, precision, info })
+        Ok(CompiledAttractor {
+            dim,
+            knots,
+            gain: a.gain,
+            relevance_floor: a.relevance_floor,
+            precision,
+            info,
+        })
     }
 
     /// The product-of-Gaussians target at `phi` for the current frame poses, each frame's
-    /// precision scaled by its relevance weight `alpha` (a frame the classifier calls
+    /// precision scaled by its relevance weight `max(alpha, floor)` (a frame the classifier calls
     /// irrelevant then pulls nowhere), or `None` when no frame has data there.
     /// Allocation-free.
     pub(crate) fn target(&self, frames: &[Pose], phi: f64, alpha: &[f64]) -> Option<Vector3<f64>> {
@@ -339,7 +391,7 @@ impl CompiledAttractor {
             let (Some(h0), Some(h1)) = (self.info.get(i), self.info.get(i + 1)) else {
                 break;
             };
-            let a = alpha.get(f).copied().unwrap_or(0.0);
+            let a = alpha.get(f).copied().unwrap_or(0.0).max(self.relevance_floor);
             let p = a * (w0 * p0 + w1 * p1);
             let h = a * (w0 * h0 + w1 * h1);
             let r = pose.rotation.to_rotation_matrix().into_inner();

@@ -31,7 +31,7 @@ fn random_attractor(dim: usize, frames: usize, knots: usize, seed: u64) -> Attra
             g
         })
         .collect();
-    Attractor { dim, knots, gain: 0.1, frames }
+    Attractor { dim, knots, gain: 0.1, relevance_floor: 0.0, frames }
 }
 
 /// The frame's Gaussian in the world at `phi` computed independently: interpolated natural
@@ -62,14 +62,22 @@ fn world_gaussian(a: &Attractor, f: usize, pose: &Pose, phi: f64, rel: f64) -> O
 
 #[test]
 fn target_is_the_relevance_weighted_product_of_the_frames_world_gaussians() {
-    for (dim, frames) in [(2, 2), (2, 3), (3, 2), (3, 3)] {
-        let a = random_attractor(dim, frames, 5, 40 + dim as u64);
+    // With a floor, a frame weighs max(alpha, floor): the zero weight is raised to it, the
+    // others stay (0.2 < 0.3 is raised too).
+    for (dim, frames, floor) in
+        [(2, 2, 0.0), (2, 3, 0.0), (3, 2, 0.0), (3, 3, 0.0), (2, 3, 0.3), (3, 3, 0.3)]
+    {
+        let mut a = random_attractor(dim, frames, 5, 40 + dim as u64);
+        a.relevance_floor = floor;
         let poses = random_frames(dim, frames, 3);
         let rel: Vec<f64> = (0..frames).map(|f| 0.2 + 0.5 * f as f64).collect();
+        let rel: Vec<f64> =
+            if floor > 0.0 { [0.0].iter().chain(&rel[1..]).copied().collect() } else { rel };
         for phi in [0.0, 0.1, 0.25, 0.6, 0.97, 1.0] {
             let got = a.target(&poses, phi, &rel).unwrap().expect("target");
-            let factors: Vec<Gaussian> =
-                (0..frames).filter_map(|f| world_gaussian(&a, f, &poses[f], phi, rel[f])).collect();
+            let factors: Vec<Gaussian> = (0..frames)
+                .filter_map(|f| world_gaussian(&a, f, &poses[f], phi, rel[f].max(floor)))
+                .collect();
             let want = product(&factors).unwrap().mean;
             for i in 0..dim {
                 assert!(
@@ -100,7 +108,12 @@ fn fit_gives_each_knots_sample_moments() {
         }
     }
     let ridge = 1e-3;
-    let a = Attractor::fit(&[&x], dim, &AttractorConfig { knots, gain: 0.1, ridge }).unwrap();
+    let a = Attractor::fit(
+        &[&x],
+        dim,
+        &AttractorConfig { knots, gain: 0.1, ridge, relevance_floor: 0.0 },
+    )
+    .unwrap();
     let rows: Vec<&[f64]> = x.chunks_exact(dim + 1).collect();
     let all = DMatrix::from_fn(rows.len(), dim, |r, c| rows[r][c]);
     let centred = &all - DMatrix::from_fn(rows.len(), dim, |_, c| all.column(c).mean());
@@ -176,6 +189,13 @@ fn malformed_attractors_are_refused_with_the_reason() {
     assert!(short.validate().unwrap_err().contains("covariance entries"));
     let gain = with(&|a| a.gain = -1.0);
     assert!(Policy::new(&gain).unwrap_err().to_string().contains("gain"));
+    for floor in [-0.1, 1.5, f64::NAN] {
+        let bad = with(&|a| a.relevance_floor = floor);
+        let e = Policy::new(&bad).unwrap_err().to_string();
+        assert!(e.contains("relevance_floor") && e.contains("0..=1"), "{e}");
+        let cfg = AttractorConfig { relevance_floor: floor, ..AttractorConfig::default() };
+        assert!(Attractor::fit(&[&[0.0, 1.0, 0.5]], 2, &cfg).is_err());
+    }
     let frames = with(&|a| {
         a.frames.pop();
     });
@@ -190,16 +210,25 @@ fn malformed_attractors_are_refused_with_the_reason() {
     let poses = random_frames(2, 2, 3);
     assert!(a.target(&poses, 0.5, &[1.0]).unwrap_err().to_string().contains("relevance"));
     assert!(a.target(&poses, f64::NAN, &[0.5, 0.5]).is_err());
-    // A frame with no relevance says nothing: the target is the other frame's knot mean.
+    // Without a floor a frame with no relevance says nothing: the target is the other frame's
+    // knot mean (the floor is checked on random Gaussians in the first test).
+    assert!(a.relevance_floor > 0.0, "random models carry the default floor");
+    let mut a = a.clone();
+    a.relevance_floor = 0.0;
     let alone = a.target(&poses, 0.0, &[0.0, 1.0]).unwrap().unwrap();
     let k = &a.frames[1];
     let local = Vector3::new(k.mean[0], k.mean[1], 0.0);
     assert!((alone - poses[1].point_to_world(&local)).norm() < 1e-9);
     let bad_fit = Attractor::fit(&[&[0.0, 1.0, f64::INFINITY]], 2, &AttractorConfig::default());
     assert_eq!(bad_fit.unwrap_err(), AttractorError::NonFinite("a training input"));
-    // It survives a model file.
+    // It survives a model file, and a file written before the floor existed loads without one.
     let back = Model::from_json(&model.to_json(), std::path::Path::new("m.json")).unwrap();
     assert_eq!(back, model);
+    let mut json: serde_json::Value = serde_json::from_str(&model.to_json()).unwrap();
+    let attractor = json["model"]["attractor"].as_object_mut().unwrap();
+    assert!(attractor.remove("relevance_floor").is_some());
+    let old = Model::from_json(&json.to_string(), std::path::Path::new("old.json")).unwrap();
+    assert_eq!(old.attractor.unwrap().relevance_floor, 0.0);
 }
 
 #[test]

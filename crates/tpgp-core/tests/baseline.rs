@@ -3,7 +3,7 @@
 use nalgebra::{DMatrix, DVector, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use tpgp_core::baseline::gaussian::{Gaussian, gmr, product};
+use tpgp_core::baseline::gaussian::{Gaussian, ScalarGmr, gmr, product};
 use tpgp_core::baseline::lqr::{double_integrator, track};
 use tpgp_core::baseline::{BaselineError, Init, Reproduction, TpGmm, TpGmmConfig};
 use tpgp_core::geometry::Pose;
@@ -105,6 +105,32 @@ fn gmr_mixes_by_input_likelihood() {
         mean += cond.mean * (w[k] / total);
     }
     assert!((mix.mean - mean).amax() < 1e-12);
+}
+
+/// The prepared scalar-input GMR (the receding-horizon TP-GMM's reference) gives what the general
+/// one does at every input, including inputs far outside the components where the weights come
+/// from the log-sum-exp, and a zero prior drops its component in both.
+#[test]
+fn scalar_gmr_equals_gmr_at_every_input() {
+    let mut rng = ChaCha8Rng::seed_from_u64(16);
+    for d in [2, 3, 4] {
+        let gs: Vec<Gaussian> = (0..4)
+            .map(|_| Gaussian { mean: random_vec(&mut rng, d, 1.0), cov: random_spd(&mut rng, d) })
+            .collect();
+        let priors = [0.1, 0.4, 0.0, 0.5];
+        let prepared = ScalarGmr::new(&priors, &gs).unwrap();
+        for t in [-30.0, -1.0, -0.25, 0.0, 0.3, 0.9, 2.0, 40.0] {
+            let (want, _) = gmr(&priors, &gs, &DVector::from_vec(vec![t])).unwrap();
+            let got = prepared.at(t).unwrap();
+            let scale = 1.0 + want.mean.amax().max(want.cov.amax());
+            assert!((&got.mean - &want.mean).amax() < 1e-10 * scale, "d {d} t {t}: mean");
+            assert!((&got.cov - &want.cov).amax() < 1e-10 * scale, "d {d} t {t}: covariance");
+        }
+    }
+    // Sizes are checked the same way.
+    assert!(ScalarGmr::new(&[1.0], &[]).is_err());
+    let one_d = Gaussian { mean: DVector::from_vec(vec![0.0]), cov: DMatrix::identity(1, 1) };
+    assert!(ScalarGmr::new(&[1.0], &[one_d]).is_err());
 }
 
 /// Minimise the tracking cost directly: stack the states as a linear function of the controls

@@ -226,7 +226,7 @@ pub fn step_naive(model: &Model, input: &StepInput<'_>) -> Result<NaiveStep, Ste
     Ok(out)
 }
 
-/// The attractor's pull (precisions scaled by the relevance weights) computed the plain way,
+/// The attractor's pull (precisions scaled by the relevance weights, at least the floor) computed the plain way,
 /// every step from the stored means and covariances: each knot's covariance inverted and the
 /// product of Gaussians solved with dynamically sized Cholesky factors (the real-time step
 /// inverts once at load, in fixed-size 3 x 3 arithmetic, and interpolates the inverses).
@@ -243,7 +243,7 @@ fn attractor_pull(
     let mut eta = DVector::<f64>::zeros(dim);
     for ((g, pose), rel) in a.frames.iter().zip(frames).zip(alpha) {
         for (k, w) in [(b, w0), (b + 1, w1)] {
-            let w = w * rel;
+            let w = w * rel.max(a.relevance_floor);
             if !g.informative[k] {
                 continue;
             }
