@@ -82,6 +82,16 @@ fn quick_suite_writes_every_table_and_figure_and_reports_what_it_measured() {
         })
         .count();
     assert_eq!(reported, Some(reached as f64 / 5.0));
+    // The Fréchet goal row: decided by the reported means, with the test's p-value beside them.
+    let frechet = |m: &str| result(&json, "two_frame", m)["test"]["frechet"].as_f64().unwrap();
+    let row = md
+        .lines()
+        .find(|l| l.starts_with("| two_frame: default held-out Fréchet no worse"))
+        .expect("Fréchet goal row");
+    let p: f64 = row.split("p = ").nth(1).unwrap().split(')').next().unwrap().parse().unwrap();
+    assert!((0.0..=1.0).contains(&p), "{row}");
+    let met = frechet("TPGP") <= frechet("TPGP (paper)");
+    assert!(row.ends_with(if met { "| yes |" } else { "| **no** |" }), "{row}");
     // Ablations are reported beside the default, not instead of it.
     let no_var = result(&json, "two_frame", "TPGP w/o var. min.");
     assert_eq!(no_var["test"]["configurations"], 5);

@@ -20,8 +20,8 @@ use tpgp_core::Pose;
 use tpgp_core::baseline::{Reproduction, TpGmm, TpGmmConfig};
 use tpgp_core::demo::Demonstration;
 use tpgp_core::evaluation::{
-    Metric, Outcome, Summary, TPGMM_REPLANS, score, score_moving, significantly_lower, summarise,
-    tpgmm_moving, tpgp_moving,
+    Metric, Outcome, Summary, TPGMM_REPLANS, compare, score, score_moving, significantly_lower,
+    summarise, tpgmm_moving, tpgp_moving,
 };
 use tpgp_core::model::{Model, write_atomic};
 use tpgp_core::rollout::{RolloutOptions, rollout};
@@ -1033,12 +1033,17 @@ fn goals_section(suite: &Suite) -> String {
         }
         if let Some(p) = paper {
             let (a, b) = (summarise(&tp.test).frechet, summarise(&p.test).frechet);
+            // The means decide the row; the p-value says whether a gap either way is more
+            // than the configurations' spread (one-sided Mann-Whitney U, "default higher").
+            let higher = compare(&tp.test, &p.test, Metric::Frechet).p_greater;
             let _ = writeln!(
                 s,
-                "| {}: default held-out Fréchet no worse than paper-faithful TPGP's | {} vs {} | {} |",
+                "| {}: default held-out Fréchet no worse than paper-faithful TPGP's | {} vs {} \
+                 (default higher: p = {:.2}) | {} |",
                 task.name(),
                 fmt_distance(a),
                 fmt_distance(b),
+                higher,
                 mark(a <= b)
             );
         }
