@@ -20,8 +20,8 @@
 //! irrelevant frame is placed anywhere, so the demonstrations are spread in it and its Gaussian
 //! is wide, but not infinitely; unweighted, it still pulls, and when frames are far apart that
 //! costs success (two_frame_irrelevant far 0.98 -> 0.95, weighted 0.99; docs/generalisation.md).
-//! The floor (0.05) gives back a little of the unweighted product where the relevant frame's
-//! Gaussian is wide ([`Attractor::relevance_floor`]). The step's displacement gets
+//! An optional floor on the weights ([`Attractor::relevance_floor`], off by default) gives back a
+//! little of the unweighted product. The step's displacement gets
 //! `gain (x* - x)`: a fraction of the gap closed per step. Frames follow their current poses
 //! every tick, so a moving frame moves the target with it. The work is O(frames dim^2) and
 //! allocation-free.
@@ -49,10 +49,10 @@ pub struct AttractorConfig {
 }
 
 impl Default for AttractorConfig {
-    /// 25 knots, gain 0.07 and relevance floor 0.05: chosen over seeds 1-6 of the synthetic
-    /// tasks (never the test seeds 0 and 7); see docs/generalisation.md.
+    /// 25 knots, gain 0.07 and no relevance floor: chosen over seeds 1-6 of the synthetic tasks
+    /// (never the test seeds 0 and 7); see docs/generalisation.md.
     fn default() -> Self {
-        Self { knots: 25, gain: 0.07, ridge: 1e-4, relevance_floor: 0.05 }
+        Self { knots: 25, gain: 0.07, ridge: 1e-4, relevance_floor: 0.0 }
     }
 }
 
@@ -99,13 +99,14 @@ pub struct Attractor {
     pub knots: usize,
     /// Fraction of the distance to the target closed per step.
     pub gain: f64,
-    /// Each frame's weight in the product is `max(alpha, relevance_floor)`. Why: between two
-    /// goals the classifier gives the next goal's frame all the weight, but its demonstrations
-    /// arrive from every direction, so its Gaussian alone is wide and centred on no path; the
-    /// frame just left still knows which way the robot departs. With a small floor it speaks
-    /// where the relevant frame is vague and is outweighed where it is tight, like TP-GMM's
-    /// unweighted product, while a frame that is irrelevant throughout (spread everywhere) adds
-    /// little. 0 in files written before it (relevance weights as they are).
+    /// Each frame's weight in the product is `max(alpha, relevance_floor)`; 0 (the default, and
+    /// files written before it) leaves the relevance weights as they are. Meant for the transit
+    /// between two goals, where the classifier gives the next goal's frame all the weight but
+    /// its demonstrations arrive from every direction (its Gaussian alone is wide and centred on
+    /// no path) and the frame just left still knows which way the robot departs. Off by
+    /// default because that frame's Gaussian is tight just after the via-point: with frames
+    /// farther apart than in training it outweighs the next goal's and holds the robot back
+    /// (measured: docs/generalisation.md).
     #[serde(default, skip_serializing_if = "is_zero")]
     pub relevance_floor: f64,
     /// One entry per frame.

@@ -212,7 +212,7 @@ fn malformed_attractors_are_refused_with_the_reason() {
     assert!(a.target(&poses, f64::NAN, &[0.5, 0.5]).is_err());
     // Without a floor a frame with no relevance says nothing: the target is the other frame's
     // knot mean (the floor is checked on random Gaussians in the first test).
-    assert!(a.relevance_floor > 0.0, "random models carry the default floor");
+    assert!(a.relevance_floor > 0.0, "random models carry a floor");
     let mut a = a.clone();
     a.relevance_floor = 0.0;
     let alone = a.target(&poses, 0.0, &[0.0, 1.0]).unwrap().unwrap();

@@ -164,11 +164,14 @@ pub fn random_model(
         })
         .collect();
     let gripper = samples.iter().map(|(_, phi)| if *phi < 0.5 { 0.0 } else { 1.0 }).collect();
-    // The default training adds an attractor, so the benchmarked step carries one too. The fit
-    // fails only for a dimension other than 2 or 3, a model no policy accepts anyway; that 2D
-    // and 3D models carry one is tested (tests/attractor.rs), so none is benchmarked without.
+    // The default training adds an attractor, so the benchmarked step carries one too, with
+    // the (optional) relevance floor on so that the step's tests against the naive one cover
+    // it. The fit fails only for a dimension other than 2 or 3, a model no policy accepts
+    // anyway; that 2D and 3D models carry one is tested (tests/attractor.rs), so none is
+    // benchmarked without.
     let inputs: Vec<&[f64]> = local_policies.iter().map(|lp| lp.inputs.as_slice()).collect();
-    let attractor = Attractor::fit(&inputs, dim, &AttractorConfig::default()).ok();
+    let config = AttractorConfig { relevance_floor: 0.05, ..AttractorConfig::default() };
+    let attractor = Attractor::fit(&inputs, dim, &config).ok();
     Model {
         dim,
         frame_names: (0..frames).map(|m| format!("frame{m}")).collect(),
