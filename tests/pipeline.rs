@@ -57,10 +57,14 @@ fn irrelevant_frame_gets_no_weight() {
     }
 }
 
+/// The paper's Fig. 9 claim, on the method without the attractor: there variance minimisation
+/// is what keeps a rollout near the demonstrations. The default's attractor (gain 0.07) does
+/// much of that job too: on this set it reaches every held-out goal with p_v = 0 as well, so
+/// the claim is tested where it is the paper's.
 #[test]
 fn variance_minimisation_matters() {
     let set = generate(Task::ThreeFrame, 10, 20, SEED).unwrap();
-    let with = fit(&set, &TrainConfig::default());
+    let with = fit(&set, &TrainConfig { attractor: None, ..TrainConfig::default() });
     let mut without = with.clone();
     without.gains.p_v = 0.0;
     let (a, b) = (held_out_success(&with, &set), held_out_success(&without, &set));
