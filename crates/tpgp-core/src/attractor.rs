@@ -15,7 +15,7 @@
 //! partition of unity as [`crate::mean`]). At a step with progress phi and frame poses
 //! `(R_m, t_m)`, the knots' natural parameters are interpolated (`P = S^-1`, `h = P mu`), moved
 //! to the world (`R P R^T`, `R h + R P R^T t`), scaled by the frame's relevance weight alpha
-//! (raised to a small floor) and summed over frames: the product of Gaussians
+//! (raised to the optional floor) and summed over frames: the product of Gaussians
 //! `x* = (sum w P_w)^-1 sum w h_w`, `w = max(alpha, floor)`. The relevance weights matter: an
 //! irrelevant frame is placed anywhere, so the demonstrations are spread in it and its Gaussian
 //! is wide, but not infinitely; unweighted, it still pulls, and when frames are far apart that
@@ -377,8 +377,8 @@ impl CompiledAttractor {
     }
 
     /// The product-of-Gaussians target at `phi` for the current frame poses, each frame's
-    /// precision scaled by its relevance weight `max(alpha, floor)` (a frame the classifier calls
-    /// irrelevant then pulls nowhere), or `None` when no frame has data there.
+    /// precision scaled by its relevance weight `max(alpha, floor)` (without a floor a frame the
+    /// classifier calls irrelevant pulls nowhere), or `None` when no frame has data there.
     /// Allocation-free.
     pub(crate) fn target(&self, frames: &[Pose], phi: f64, alpha: &[f64]) -> Option<Vector3<f64>> {
         let (b, w0, w1) = hats(self.knots, phi);

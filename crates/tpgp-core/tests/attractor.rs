@@ -62,8 +62,8 @@ fn world_gaussian(a: &Attractor, f: usize, pose: &Pose, phi: f64, rel: f64) -> O
 
 #[test]
 fn target_is_the_relevance_weighted_product_of_the_frames_world_gaussians() {
-    // With a floor, a frame weighs max(alpha, floor): the zero weight is raised to it, the
-    // others stay (0.2 < 0.3 is raised too).
+    // With a floor, a frame weighs max(alpha, floor): with floor 0.3 the first frame's weight
+    // 0 is raised to it, the others (0.7, 1.2) stay.
     for (dim, frames, floor) in
         [(2, 2, 0.0), (2, 3, 0.0), (3, 2, 0.0), (3, 3, 0.0), (2, 3, 0.3), (3, 3, 0.3)]
     {

@@ -226,10 +226,11 @@ pub fn step_naive(model: &Model, input: &StepInput<'_>) -> Result<NaiveStep, Ste
     Ok(out)
 }
 
-/// The attractor's pull (precisions scaled by the relevance weights, at least the floor) computed the plain way,
-/// every step from the stored means and covariances: each knot's covariance inverted and the
-/// product of Gaussians solved with dynamically sized Cholesky factors (the real-time step
-/// inverts once at load, in fixed-size 3 x 3 arithmetic, and interpolates the inverses).
+/// The attractor's pull (precisions scaled by the relevance weights, raised to the floor if
+/// any) computed the plain way, every step from the stored means and covariances: each knot's
+/// covariance inverted and the product of Gaussians solved with dynamically sized Cholesky
+/// factors (the real-time step inverts once at load, in fixed-size 3 x 3 arithmetic, and
+/// interpolates the inverses).
 fn attractor_pull(
     a: &crate::attractor::Attractor,
     frames: &[crate::Pose],
