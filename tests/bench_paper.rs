@@ -23,6 +23,23 @@ fn result<'a>(json: &'a serde_json::Value, task: &str, method: &str) -> &'a serd
 fn quick_suite_writes_every_table_and_figure_and_reports_what_it_measured() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("docs");
+    // A clean git checkout whose docs/ the bench overwrites: the commit it reports is the one
+    // it ran at, not "-dirty" from its own output.
+    let git = |args: &[&str]| {
+        let o = std::process::Command::new("git").current_dir(dir.path()).args(args).output();
+        let o = o.expect("git runs");
+        assert!(o.status.success(), "git {args:?}: {}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stdout).trim().to_string()
+    };
+    git(&["init", "-q"]);
+    std::fs::create_dir_all(&out).unwrap();
+    // Tracked copies of what it writes first (a figure) and last (the tables).
+    for name in ["fig6_two_frame.png", "results.json", "results.md"] {
+        std::fs::write(out.join(name), "placeholder\n").unwrap();
+        git(&["add", &format!("docs/{name}")]);
+    }
+    git(&["-c", "user.name=t", "-c", "user.email=t@example.com", "commit", "-qm", "placeholder"]);
+    let head = git(&["rev-parse", "--short=12", "HEAD"]);
     let stdout = ok(dir.path(), &["bench", "paper", "--quick", "--out", out.to_str().unwrap()]);
     assert!(stdout.contains("results.md"), "{stdout}");
     let md = std::fs::read_to_string(out.join("results.md")).unwrap();
@@ -49,6 +66,9 @@ fn quick_suite_writes_every_table_and_figure_and_reports_what_it_measured() {
     // The two-frame held-out success rate, recomputed here from the same seed and defaults.
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    assert_eq!(json["commit"], head.as_str());
+    assert!(md.contains(&format!("at commit `{head}`,")), "{}", md.lines().nth(2).unwrap_or(""));
+    assert!(!git(&["status", "--porcelain"]).is_empty(), "the bench did overwrite a tracked file");
     let reported = result(&json, "two_frame", "TPGP")["test"]["success_rate"].as_f64().unwrap();
     let set = generate(Task::TwoFrame, 10, 5, 0).unwrap();
     let (model, _) = train(&set.train, &set.frame_names, &TrainConfig::default()).unwrap();
