@@ -107,14 +107,10 @@ pub struct Attractor {
     /// default because that frame's Gaussian is tight just after the via-point: with frames
     /// farther apart than in training it outweighs the next goal's and holds the robot back
     /// (measured: docs/generalisation.md).
-    #[serde(default, skip_serializing_if = "is_zero")]
+    #[serde(default, skip_serializing_if = "crate::model::is_zero")]
     pub relevance_floor: f64,
     /// One entry per frame.
     pub frames: Vec<KnotGaussians>,
-}
-
-fn is_zero(v: &f64) -> bool {
-    *v == 0.0
 }
 
 /// One frame's Gaussians, knot by knot.

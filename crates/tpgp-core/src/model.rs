@@ -61,7 +61,8 @@ pub struct Gains {
     pub monotone_phi: bool,
 }
 
-fn is_zero(v: &f64) -> bool {
+/// Serde: a setting whose absence means 0 is left out of files when it is 0.
+pub(crate) fn is_zero(v: &f64) -> bool {
     *v == 0.0
 }
 
