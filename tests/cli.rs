@@ -35,7 +35,9 @@ fn model() -> &'static Path {
         let shown = ok(dir.path(), &["inspect", path.to_str().expect("utf-8")]);
         assert!(shown.contains("progress votes: bounded"), "{shown}");
         assert!(
-            shown.contains("phase attractor: gain 0.07, 25 knots over phi, relevance floor 0"),
+            shown.contains(
+                "phase attractor: gain 0.07, 25 knots over phi, relevance floor 0, feedforward 0.2"
+            ),
             "{shown}"
         );
         (dir, path)

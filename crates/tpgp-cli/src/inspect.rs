@@ -49,8 +49,9 @@ fn inspect_model(path: &Path) -> anyhow::Result<()> {
             match &m.attractor {
                 Some(a) => {
                     println!(
-                        "  phase attractor: gain {}, {} knots over phi, relevance floor {}",
-                        a.gain, a.knots, a.relevance_floor
+                        "  phase attractor: gain {}, {} knots over phi, relevance floor {}, \
+                         feedforward {}",
+                        a.gain, a.knots, a.relevance_floor, a.feedforward
                     )
                 }
                 None => println!("  phase attractor: none"),

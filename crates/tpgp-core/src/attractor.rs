@@ -23,8 +23,17 @@
 //! An optional floor on the weights ([`Attractor::relevance_floor`], off by default) gives back a
 //! little of the unweighted product. The step's displacement gets
 //! `gain (x* - x)`: a fraction of the gap closed per step. Frames follow their current poses
-//! every tick, so a moving frame moves the target with it. The work is O(frames dim^2) and
-//! allocation-free.
+//! every tick, so a moving frame moves the target with it.
+//!
+//! Feedforward: a share `f` of the blended local GPs' displacement `d` is replaced by the
+//! target's own motion over this step, `x*(phi') - x*(phi)` at the same poses and weights
+//! (`phi'` the step's new progress), so the step is `(1 - f) d + f (x*(phi') - x*(phi)) +
+//! gain (x* - x)`. Why: the pull alone only corrects; the GPs copy the demonstration nearest
+//! to the robot, bow and all. Where the demonstrations agree (a letter's stroke, a straight
+//! approach) the target moves the way they do; where they split (a transit the demonstrator
+//! bows to a random side) their mean barely moves and the share of the GPs' bow shrinks.
+//! Measured over seeds 1-6: held-out Fréchet lower on every task at the same success
+//! (docs/generalisation.md). The work is O(frames dim^2) and allocation-free.
 
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
@@ -46,13 +55,16 @@ pub struct AttractorConfig {
     /// Least weight a frame has in the product, whatever its relevance (0: the relevance
     /// weights as they are). See [`Attractor::relevance_floor`].
     pub relevance_floor: f64,
+    /// Share (0..=1) of the local GPs' displacement replaced by the target's own motion over
+    /// the step (0: pull only). See [`Attractor::feedforward`].
+    pub feedforward: f64,
 }
 
 impl Default for AttractorConfig {
-    /// 25 knots, gain 0.07 and no relevance floor: chosen over seeds 1-6 of the synthetic tasks
-    /// (never the test seeds 0 and 7); see docs/generalisation.md.
+    /// 25 knots, gain 0.07, no relevance floor and feedforward 0.2: chosen over seeds 1-6 of
+    /// the synthetic tasks (never the test seeds 0 and 7); see docs/generalisation.md.
     fn default() -> Self {
-        Self { knots: 25, gain: 0.07, ridge: 1e-4, relevance_floor: 0.0 }
+        Self { knots: 25, gain: 0.07, ridge: 1e-4, relevance_floor: 0.0, feedforward: 0.2 }
     }
 }
 
@@ -65,7 +77,8 @@ pub enum AttractorError {
     /// A NaN or infinite value.
     #[error("attractor: {0} is not finite")]
     NonFinite(&'static str),
-    /// A setting out of its range (negative or non-finite gain or ridge, floor outside 0..=1).
+    /// A setting out of its range (negative or non-finite gain or ridge, floor or feedforward
+    /// outside 0..=1).
     #[error("attractor: {what} is {value}; expected {expected}")]
     BadSetting {
         /// Which setting.
@@ -109,6 +122,11 @@ pub struct Attractor {
     /// (measured: docs/generalisation.md).
     #[serde(default, skip_serializing_if = "crate::model::is_zero")]
     pub relevance_floor: f64,
+    /// Share of the blended local GPs' displacement replaced by the target's motion over the
+    /// step, `x*(phi') - x*(phi)` (module docs). 0 (files written before it) is the pull alone;
+    /// 1 would drop the GPs' displacement and track the product path like TP-GMM's reference.
+    #[serde(default, skip_serializing_if = "crate::model::is_zero")]
+    pub feedforward: f64,
     /// One entry per frame.
     pub frames: Vec<KnotGaussians>,
 }
@@ -132,7 +150,7 @@ impl Attractor {
         dim: usize,
         config: &AttractorConfig,
     ) -> Result<Attractor, AttractorError> {
-        check_settings(dim, config.knots, config.gain, config.relevance_floor)?;
+        check_settings(dim, config.knots, config.gain, config.relevance_floor, config.feedforward)?;
         if !(config.ridge.is_finite() && config.ridge >= 0.0) {
             return Err(AttractorError::BadSetting {
                 what: "ridge",
@@ -161,6 +179,7 @@ impl Attractor {
             knots,
             gain: config.gain,
             relevance_floor: config.relevance_floor,
+            feedforward: config.feedforward,
             frames,
         })
     }
@@ -191,7 +210,7 @@ impl Attractor {
 
     /// Check sizes and values (a model file may hold anything).
     pub fn validate(&self, frames: usize) -> Result<(), AttractorError> {
-        check_settings(self.dim, self.knots, self.gain, self.relevance_floor)?;
+        check_settings(self.dim, self.knots, self.gain, self.relevance_floor, self.feedforward)?;
         if self.frames.len() != frames {
             return Err(AttractorError::Shape(format!(
                 "{} frames of Gaussians for a model with {frames} frames",
@@ -219,7 +238,13 @@ impl Attractor {
     }
 }
 
-fn check_settings(dim: usize, knots: usize, gain: f64, floor: f64) -> Result<(), AttractorError> {
+fn check_settings(
+    dim: usize,
+    knots: usize,
+    gain: f64,
+    floor: f64,
+    feedforward: f64,
+) -> Result<(), AttractorError> {
     if dim != 2 && dim != 3 {
         return Err(AttractorError::Shape(format!("dimension {dim}; expected 2 or 3")));
     }
@@ -233,12 +258,10 @@ fn check_settings(dim: usize, knots: usize, gain: f64, floor: f64) -> Result<(),
             expected: AT_LEAST_ZERO,
         });
     }
-    if !(floor.is_finite() && (0.0..=1.0).contains(&floor)) {
-        return Err(AttractorError::BadSetting {
-            what: "relevance_floor",
-            value: floor,
-            expected: "a value in 0..=1",
-        });
+    for (what, value) in [("relevance_floor", floor), ("feedforward", feedforward)] {
+        if !(value.is_finite() && (0.0..=1.0).contains(&value)) {
+            return Err(AttractorError::BadSetting { what, value, expected: "a value in 0..=1" });
+        }
     }
     Ok(())
 }
@@ -308,6 +331,7 @@ pub(crate) struct CompiledAttractor {
     knots: usize,
     gain: f64,
     relevance_floor: f64,
+    feedforward: f64,
     /// `frames x knots` precisions `S^-1` (zero for knots without data).
     precision: Vec<Matrix3<f64>>,
     /// `frames x knots` information vectors `S^-1 mu`.
@@ -367,6 +391,7 @@ impl CompiledAttractor {
             knots,
             gain: a.gain,
             relevance_floor: a.relevance_floor,
+            feedforward: a.feedforward,
             precision,
             info,
         })
@@ -409,23 +434,34 @@ impl CompiledAttractor {
         x.iter().all(|v| v.is_finite()).then_some(x)
     }
 
-    /// `gain (x* - position)`: this step's pull (zero where no frame has data, and in z for
-    /// planar models).
-    pub(crate) fn pull(
+    /// This step's displacement from the blended local GPs' `displacement`:
+    /// `(1 - f) d + f (x*(next_phi) - x*(phi)) + gain (x* - position)` (module docs); `d`
+    /// unchanged where no frame has data at `phi`, the feedforward left out where none has
+    /// at `next_phi`. z stays as it was for planar models (the target's z is pinned at 0).
+    pub(crate) fn apply(
         &self,
         frames: &[Pose],
         phi: f64,
+        next_phi: f64,
         alpha: &[f64],
         position: &Vector3<f64>,
+        displacement: &Vector3<f64>,
     ) -> Vector3<f64> {
-        if self.gain == 0.0 {
-            return Vector3::zeros();
+        if self.gain == 0.0 && self.feedforward == 0.0 {
+            return *displacement;
         }
-        let Some(target) = self.target(frames, phi, alpha) else { return Vector3::zeros() };
-        let mut d = self.gain * (target - position);
+        let Some(target) = self.target(frames, phi, alpha) else { return *displacement };
+        let mut d = *displacement;
+        if self.feedforward > 0.0 {
+            if let Some(next) = self.target(frames, next_phi, alpha) {
+                d = (1.0 - self.feedforward) * d + self.feedforward * (next - target);
+            }
+        }
+        let mut pull = self.gain * (target - position);
         if self.dim == 2 {
-            d.z = 0.0;
+            pull.z = 0.0;
+            d.z = displacement.z;
         }
-        d
+        d + pull
     }
 }

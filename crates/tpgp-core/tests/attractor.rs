@@ -10,7 +10,7 @@ use tpgp_core::attractor::{Attractor, AttractorConfig, AttractorError, KnotGauss
 use tpgp_core::baseline::gaussian::{Gaussian, product};
 use tpgp_core::evaluation::score;
 use tpgp_core::model::Model;
-use tpgp_core::policy::{Policy, random_frames, random_model};
+use tpgp_core::policy::{Policy, StepInput, random_frames, random_model};
 use tpgp_core::rollout::{RolloutOptions, rollout};
 use tpgp_core::synth::{Task, generate};
 use tpgp_core::train::{TrainConfig, train};
@@ -31,7 +31,7 @@ fn random_attractor(dim: usize, frames: usize, knots: usize, seed: u64) -> Attra
             g
         })
         .collect();
-    Attractor { dim, knots, gain: 0.1, relevance_floor: 0.0, frames }
+    Attractor { dim, knots, gain: 0.1, relevance_floor: 0.0, feedforward: 0.0, frames }
 }
 
 /// The frame's Gaussian in the world at `phi` computed independently: interpolated natural
@@ -111,7 +111,7 @@ fn fit_gives_each_knots_sample_moments() {
     let a = Attractor::fit(
         &[&x],
         dim,
-        &AttractorConfig { knots, gain: 0.1, ridge, relevance_floor: 0.0 },
+        &AttractorConfig { knots, gain: 0.1, ridge, ..AttractorConfig::default() },
     )
     .unwrap();
     let rows: Vec<&[f64]> = x.chunks_exact(dim + 1).collect();
@@ -195,6 +195,12 @@ fn malformed_attractors_are_refused_with_the_reason() {
         assert!(e.contains("relevance_floor") && e.contains("0..=1"), "{e}");
         let cfg = AttractorConfig { relevance_floor: floor, ..AttractorConfig::default() };
         assert!(Attractor::fit(&[&[0.0, 1.0, 0.5]], 2, &cfg).is_err());
+        let bad = with(&|a| a.feedforward = floor);
+        let e = Policy::new(&bad).unwrap_err().to_string();
+        assert!(e.contains("feedforward") && e.contains("0..=1"), "{e}");
+        let cfg = AttractorConfig { feedforward: floor, ..AttractorConfig::default() };
+        let e = Attractor::fit(&[&[0.0, 1.0, 0.5]], 2, &cfg).unwrap_err().to_string();
+        assert!(e.contains("feedforward"), "{e}");
     }
     let frames = with(&|a| {
         a.frames.pop();
@@ -221,30 +227,81 @@ fn malformed_attractors_are_refused_with_the_reason() {
     assert!((alone - poses[1].point_to_world(&local)).norm() < 1e-9);
     let bad_fit = Attractor::fit(&[&[0.0, 1.0, f64::INFINITY]], 2, &AttractorConfig::default());
     assert_eq!(bad_fit.unwrap_err(), AttractorError::NonFinite("a training input"));
-    // It survives a model file, and a file written before the floor existed loads without one.
+    // It survives a model file, and a file written before the floor and the feedforward
+    // existed loads without either (the pull alone, as it was written).
     let back = Model::from_json(&model.to_json(), std::path::Path::new("m.json")).unwrap();
     assert_eq!(back, model);
     let mut json: serde_json::Value = serde_json::from_str(&model.to_json()).unwrap();
     let attractor = json["model"]["attractor"].as_object_mut().unwrap();
     assert!(attractor.remove("relevance_floor").is_some());
+    assert!(attractor.remove("feedforward").is_some());
     let old = Model::from_json(&json.to_string(), std::path::Path::new("old.json")).unwrap();
-    assert_eq!(old.attractor.unwrap().relevance_floor, 0.0);
+    let old = old.attractor.unwrap();
+    assert_eq!((old.relevance_floor, old.feedforward), (0.0, 0.0));
 }
 
 #[test]
-fn a_zero_gain_attractor_changes_nothing() {
+fn the_step_is_the_gps_share_plus_the_targets_motion_plus_the_pull() {
+    // (1 - f) d + f (x*(phi') - x*(phi)) + gain (x*(phi) - x), with d and phi' from the same
+    // model without an attractor (the attractor changes neither the blended local GPs'
+    // displacement, the relevance weights nor the progress) and x* from `Attractor::target`
+    // (itself checked against an independent product of Gaussians above).
+    for (dim, seed) in [(2, 31), (3, 32)] {
+        let model = random_model(dim, 3, 30, 600, seed);
+        let a = model.attractor.clone().unwrap();
+        assert!(a.feedforward > 0.0 && a.gain > 0.0, "the default attractor has both");
+        let mut off = model.clone();
+        off.attractor = None;
+        let (with, without) = (Policy::new(&model).unwrap(), Policy::new(&off).unwrap());
+        let (mut ws, mut out, mut out_off) = (with.workspace(), with.output(), without.output());
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let frames = random_frames(dim, 3, seed);
+        let mut checked = 0;
+        for _ in 0..40 {
+            let mut position = Vector3::from_fn(|_, _| rng.random_range(-2.0..2.0));
+            if dim == 2 {
+                position.z = 0.0;
+            }
+            let input = StepInput { position, frames: &frames, phi: rng.random_range(0.0..1.0) };
+            with.step(&mut ws, &input, &mut out).unwrap();
+            without.step(&mut ws, &input, &mut out_off).unwrap();
+            assert_eq!((out.phi(), out.alpha()), (out_off.phi(), out_off.alpha()));
+            let alpha = out.alpha().to_vec();
+            let now = a.target(&frames, input.phi, &alpha).unwrap();
+            let next = a.target(&frames, out.phi(), &alpha).unwrap();
+            let (Some(now), Some(next)) = (now, next) else { continue };
+            let f = a.feedforward;
+            let expected =
+                (1.0 - f) * out_off.displacement() + f * (next - now) + a.gain * (now - position);
+            let scale = 1.0 + expected.norm();
+            for i in 0..dim {
+                let (got, want) = (out.displacement()[i], expected[i]);
+                assert!((got - want).abs() < 1e-9 * scale, "axis {i}: {got} vs {want}");
+            }
+            checked += 1;
+        }
+        assert!(checked >= 30, "only {checked} steps had a target");
+    }
+}
+
+#[test]
+fn an_attractor_without_gain_or_feedforward_changes_nothing() {
     let model = random_model(3, 2, 30, 600, 12);
     let mut off = model.clone();
     off.attractor = None;
-    let mut zero = model.clone();
-    zero.attractor.as_mut().unwrap().gain = 0.0;
+    let with = |gain: f64, feedforward: f64| {
+        let mut m = model.clone();
+        let a = m.attractor.as_mut().unwrap();
+        (a.gain, a.feedforward) = (gain, feedforward);
+        m
+    };
     let frames = random_frames(3, 2, 12);
     let start = Vector3::new(0.1, 0.2, 0.3);
-    let a = rollout(&off, &start, &frames, &RolloutOptions::default()).unwrap();
-    let b = rollout(&zero, &start, &frames, &RolloutOptions::default()).unwrap();
-    assert_eq!(a.positions, b.positions);
-    let c = rollout(&model, &start, &frames, &RolloutOptions::default()).unwrap();
-    assert_ne!(a.positions, c.positions, "a non-zero gain pulls");
+    let path = |m: &Model| rollout(m, &start, &frames, &RolloutOptions::default()).unwrap();
+    let a = path(&off);
+    assert_eq!(a.positions, path(&with(0.0, 0.0)).positions);
+    assert_ne!(a.positions, path(&with(0.07, 0.0)).positions, "a non-zero gain pulls");
+    assert_ne!(a.positions, path(&with(0.0, 0.2)).positions, "a feedforward steers");
 }
 
 #[test]
@@ -269,4 +326,34 @@ fn the_attractor_brings_rollouts_to_the_via_points() {
     let without = via(&TrainConfig { attractor: None, ..TrainConfig::default() });
     eprintln!("via-point distance with {with:.3}, without {without:.3}");
     assert!(with < 0.7 * without, "via-point distance with {with:.3}, without {without:.3}");
+}
+
+#[test]
+fn the_feedforward_brings_held_out_rollouts_closer_to_the_demonstrated_shape() {
+    // Two-frame task (seed 7, the tests' seed): mean Frechet distance of the held-out
+    // rollouts to their demonstrations, default attractor against the pull alone (measured
+    // when written: 4.41 vs 4.60). Every goal must still be reached.
+    let set = generate(Task::TwoFrame, 10, 20, 7).unwrap();
+    let shape = |feedforward: f64| {
+        let attractor = AttractorConfig { feedforward, ..AttractorConfig::default() };
+        let config = TrainConfig { attractor: Some(attractor), ..TrainConfig::default() };
+        let (model, _) = train(&set.train, &set.frame_names, &config).unwrap();
+        let (mut frechet, mut reached) = (0.0, 0);
+        for d in &set.test {
+            let path = rollout(&model, &d.positions()[0], d.frames(), &RolloutOptions::default())
+                .unwrap()
+                .positions;
+            let o = score(&set, d, &path);
+            frechet += o.frechet;
+            reached += usize::from(o.success);
+        }
+        (frechet / set.test.len() as f64, reached)
+    };
+    let default = AttractorConfig::default().feedforward;
+    let ((with, reached_with), (without, reached_without)) = (shape(default), shape(0.0));
+    eprintln!(
+        "Frechet with {with:.3} ({reached_with} reached), without {without:.3} ({reached_without})"
+    );
+    assert_eq!(reached_with, set.test.len());
+    assert!(with < without, "Frechet with {with:.3}, without {without:.3}");
 }

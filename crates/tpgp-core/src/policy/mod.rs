@@ -821,13 +821,14 @@ impl Policy {
             }
             dphi_sum += out.alpha[m] * g.p_phi * g.c_phi * lag;
         }
+        let new_phi = phi + (g.c_phi + dphi_sum);
         if let Some(a) = &self.attractor {
-            displacement += a.pull(input.frames, phi, &out.alpha, &input.position);
+            displacement =
+                a.apply(input.frames, phi, new_phi, &out.alpha, &input.position, &displacement);
         }
         if dim == 2 {
             displacement.z = 0.0;
         }
-        let new_phi = phi + (g.c_phi + dphi_sum);
 
         // Auxiliary channels from the most relevant frame (first on ties).
         let mut best = 0;

@@ -207,13 +207,21 @@ pub fn step_naive(model: &Model, input: &StepInput<'_>) -> Result<NaiveStep, Ste
         let vote = if g.monotone_phi && raw < -1.0 { -1.0 } else { raw };
         dphi_sum += alpha[m] * g.c_phi * vote;
     }
+    out.phi = phi + (g.c_phi + dphi_sum);
     if let Some(a) = &model.attractor {
-        out.displacement += attractor_pull(a, input.frames, phi, &alpha, &input.position);
+        if let Some(target) = attractor_target(a, input.frames, phi, &alpha) {
+            if a.feedforward > 0.0 {
+                if let Some(next) = attractor_target(a, input.frames, out.phi, &alpha) {
+                    out.displacement =
+                        (1.0 - a.feedforward) * out.displacement + a.feedforward * (next - target);
+                }
+            }
+            out.displacement += a.gain * (target - input.position);
+        }
     }
     if dim == 2 {
         out.displacement.z = 0.0;
     }
-    out.phi = phi + (g.c_phi + dphi_sum);
     let mut best = 0;
     for m in 1..frames {
         if alpha[m] > alpha[best] {
@@ -226,18 +234,17 @@ pub fn step_naive(model: &Model, input: &StepInput<'_>) -> Result<NaiveStep, Ste
     Ok(out)
 }
 
-/// The attractor's pull (precisions scaled by the relevance weights, raised to the floor if
+/// The attractor's target (precisions scaled by the relevance weights, raised to the floor if
 /// any) computed the plain way, every step from the stored means and covariances: each knot's
 /// covariance inverted and the product of Gaussians solved with dynamically sized Cholesky
 /// factors (the real-time step inverts once at load, in fixed-size 3 x 3 arithmetic, and
-/// interpolates the inverses).
-fn attractor_pull(
+/// interpolates the inverses). `None` where no frame has data.
+fn attractor_target(
     a: &crate::attractor::Attractor,
     frames: &[crate::Pose],
     phi: f64,
     alpha: &[f64],
-    position: &Vector3<f64>,
-) -> Vector3<f64> {
+) -> Option<Vector3<f64>> {
     let dim = a.dim;
     let (b, w0, w1) = crate::mean::hats(a.knots, phi);
     let mut lam = DMatrix::<f64>::zeros(dim, dim);
@@ -259,11 +266,10 @@ fn attractor_pull(
             lam += w * pw;
         }
     }
-    let Some(chol) = lam.cholesky() else { return Vector3::zeros() };
-    let x = chol.solve(&eta);
-    let mut d = Vector3::zeros();
+    let x = lam.cholesky()?.solve(&eta);
+    let mut t = Vector3::zeros();
     for i in 0..dim {
-        d[i] = a.gain * (x[i] - position[i]);
+        t[i] = x[i];
     }
-    if d.iter().all(|v| v.is_finite()) { d } else { Vector3::zeros() }
+    t.iter().all(|v| v.is_finite()).then_some(t)
 }
