@@ -36,7 +36,7 @@ fn model() -> &'static Path {
         assert!(shown.contains("progress votes: bounded"), "{shown}");
         assert!(
             shown.contains(
-                "phase attractor: gain 0.07, 25 knots over phi, relevance floor 0, feedforward 0.2"
+                "phase attractor: gain 0.07, 25 knots over phi, relevance floor 0, feedforward 0.4"
             ),
             "{shown}"
         );

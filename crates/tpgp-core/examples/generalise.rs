@@ -8,8 +8,9 @@
 //! mean (0/1), knots, ridge, smooth, p_v, p_phi, k_corr, normalise, lambda_g, confidence
 //! (`gains.confidence`), monotone (0/1, `gains.monotone_phi`), speed (`speed_weighting`),
 //! tune (0/1: gains by validation, `TuneConfig::default()`), attractor (its gain; 0 switches
-//! it off), knots_a (its knots), floor (its `relevance_floor`), ff (its `feedforward`). `tpgmm` is the baseline; a
-//! variant named `paper` starts from `TrainConfig::paper()` instead of the default (its keys
+//! it off; put it before knots_a, floor and ff, which it resets), knots_a (its knots), floor
+//! (its `relevance_floor`), ff (its `feedforward`). `tpgmm` is the baseline; a variant named
+//! `paper` starts from `TrainConfig::paper()` instead of the default (its keys
 //! then change that). Without variants: `default` and `tpgmm`.
 //! The gains a tuned variant chose are written to stderr.
 

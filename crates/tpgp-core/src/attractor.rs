@@ -25,15 +25,17 @@
 //! `gain (x* - x)`: a fraction of the gap closed per step. Frames follow their current poses
 //! every tick, so a moving frame moves the target with it.
 //!
-//! Feedforward: a share `f` of the blended local GPs' displacement `d` is replaced by the
-//! target's own motion over this step, `x*(phi') - x*(phi)` at the same poses and weights
-//! (`phi'` the step's new progress), so the step is `(1 - f) d + f (x*(phi') - x*(phi)) +
-//! gain (x* - x)`. Why: the pull alone only corrects; the GPs copy the demonstration nearest
-//! to the robot, bow and all. Where the demonstrations agree (a letter's stroke, a straight
-//! approach) the target moves the way they do; where they split (a transit the demonstrator
-//! bows to a random side) their mean barely moves and the share of the GPs' bow shrinks.
-//! Measured over seeds 1-6: held-out Fréchet lower on every task at the same success
-//! (docs/generalisation.md). The work is O(frames dim^2) and allocation-free.
+//! Feedforward: the target's own motion over this step, `m = x*(phi') - x*(phi)` at the same
+//! poses and weights (`phi'` the step's new progress), turns the blended local GPs'
+//! displacement `d`: a share `f` of `m`'s component across `d` is added, so the step is
+//! `d + f (m - (m . u) u) + gain (x* - x)` with `u = d / |d|`. Why: the pull alone only
+//! corrects; the GPs copy the demonstration nearest to the robot, bow and all, while the
+//! target moves the way the demonstrations do on average (where they bow to random sides, down
+//! the middle). Only the across component, because the target keeps the demonstrations' pace:
+//! with frames farther apart than in training the GPs move faster than it, and replacing a
+//! share of `d` by `m` outright (tried first) made the robot arrive late at via-points and
+//! turn short of them. Measured: docs/generalisation.md. The work is O(frames dim^2) and
+//! allocation-free.
 
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
@@ -55,16 +57,17 @@ pub struct AttractorConfig {
     /// Least weight a frame has in the product, whatever its relevance (0: the relevance
     /// weights as they are). See [`Attractor::relevance_floor`].
     pub relevance_floor: f64,
-    /// Share (0..=1) of the local GPs' displacement replaced by the target's own motion over
-    /// the step (0: pull only). See [`Attractor::feedforward`].
+    /// Share (0..=1) of the target's motion across the local GPs' step added to that step
+    /// (0: pull only). See [`Attractor::feedforward`].
     pub feedforward: f64,
 }
 
 impl Default for AttractorConfig {
-    /// 25 knots, gain 0.07, no relevance floor and feedforward 0.2: chosen over seeds 1-6 of
-    /// the synthetic tasks (never the test seeds 0 and 7); see docs/generalisation.md.
+    /// 25 knots, gain 0.07, no relevance floor and feedforward 0.4: chosen over seeds 1-6 of
+    /// the synthetic tasks (never the test seeds 0 and 7) and a far-configuration failure seen
+    /// on seeds 14-19; see docs/generalisation.md.
     fn default() -> Self {
-        Self { knots: 25, gain: 0.07, ridge: 1e-4, relevance_floor: 0.0, feedforward: 0.2 }
+        Self { knots: 25, gain: 0.07, ridge: 1e-4, relevance_floor: 0.0, feedforward: 0.4 }
     }
 }
 
@@ -122,9 +125,9 @@ pub struct Attractor {
     /// (measured: docs/generalisation.md).
     #[serde(default, skip_serializing_if = "crate::model::is_zero")]
     pub relevance_floor: f64,
-    /// Share of the blended local GPs' displacement replaced by the target's motion over the
-    /// step, `x*(phi') - x*(phi)` (module docs). 0 (files written before it) is the pull alone;
-    /// 1 would drop the GPs' displacement and track the product path like TP-GMM's reference.
+    /// Share of the target's motion over the step, `x*(phi') - x*(phi)`, taken across the
+    /// blended local GPs' displacement and added to it (module docs). 0 (files written before
+    /// it) is the pull alone.
     #[serde(default, skip_serializing_if = "crate::model::is_zero")]
     pub feedforward: f64,
     /// One entry per frame.
@@ -435,7 +438,7 @@ impl CompiledAttractor {
     }
 
     /// This step's displacement from the blended local GPs' `displacement`:
-    /// `(1 - f) d + f (x*(next_phi) - x*(phi)) + gain (x* - position)` (module docs); `d`
+    /// `d + f across(x*(next_phi) - x*(phi), d) + gain (x* - position)` (module docs); `d`
     /// unchanged where no frame has data at `phi`, the feedforward left out where none has
     /// at `next_phi`. z stays as it was for planar models (the target's z is pinned at 0).
     pub(crate) fn apply(
@@ -454,7 +457,7 @@ impl CompiledAttractor {
         let mut d = *displacement;
         if self.feedforward > 0.0 {
             if let Some(next) = self.target(frames, next_phi, alpha) {
-                d = (1.0 - self.feedforward) * d + self.feedforward * (next - target);
+                d += self.feedforward * across(next - target, &d);
             }
         }
         let mut pull = self.gain * (target - position);
@@ -463,5 +466,14 @@ impl CompiledAttractor {
             d.z = displacement.z;
         }
         d + pull
+    }
+}
+
+/// `m` less its component along `d`: the part of the target's motion that turns the local GPs'
+/// step without speeding it up or slowing it down. Zero where `d` is (no direction to turn).
+fn across(m: Vector3<f64>, d: &Vector3<f64>) -> Vector3<f64> {
+    match d.try_normalize(f64::MIN_POSITIVE) {
+        Some(u) => m - m.dot(&u) * u,
+        None => Vector3::zeros(),
     }
 }

@@ -241,8 +241,10 @@ fn malformed_attractors_are_refused_with_the_reason() {
 }
 
 #[test]
-fn the_step_is_the_gps_share_plus_the_targets_motion_plus_the_pull() {
-    // (1 - f) d + f (x*(phi') - x*(phi)) + gain (x*(phi) - x), with d and phi' from the same
+fn the_step_is_the_gps_step_turned_by_the_targets_motion_plus_the_pull() {
+    // d + f (m - (m.d / d.d) d) + gain (x*(phi) - x), m = x*(phi') - x*(phi): the target's
+    // motion across the GPs' step d (it neither speeds d up nor slows it down), with d and
+    // phi' from the same
     // model without an attractor (the attractor changes neither the blended local GPs'
     // displacement, the relevance weights nor the progress) and x* from `Attractor::target`
     // (itself checked against an independent product of Gaussians above).
@@ -270,9 +272,10 @@ fn the_step_is_the_gps_share_plus_the_targets_motion_plus_the_pull() {
             let now = a.target(&frames, input.phi, &alpha).unwrap();
             let next = a.target(&frames, out.phi(), &alpha).unwrap();
             let (Some(now), Some(next)) = (now, next) else { continue };
-            let f = a.feedforward;
-            let expected =
-                (1.0 - f) * out_off.displacement() + f * (next - now) + a.gain * (now - position);
+            let (d, m) = (out_off.displacement(), next - now);
+            let turn = a.feedforward * (m - (m.dot(&d) / d.dot(&d)) * d);
+            assert!(turn.dot(&d).abs() < 1e-9 * (1.0 + turn.norm() * d.norm()));
+            let expected = d + turn + a.gain * (now - position);
             let scale = 1.0 + expected.norm();
             for i in 0..dim {
                 let (got, want) = (out.displacement()[i], expected[i]);
@@ -332,7 +335,7 @@ fn the_attractor_brings_rollouts_to_the_via_points() {
 fn the_feedforward_brings_held_out_rollouts_closer_to_the_demonstrated_shape() {
     // Two-frame task (seed 7, the tests' seed): mean Frechet distance of the held-out
     // rollouts to their demonstrations, default attractor against the pull alone (measured
-    // when written: 4.41 vs 4.60). Every goal must still be reached.
+    // when written: 4.50 vs 4.60). Every goal must still be reached.
     let set = generate(Task::TwoFrame, 10, 20, 7).unwrap();
     let shape = |feedforward: f64| {
         let attractor = AttractorConfig { feedforward, ..AttractorConfig::default() };

@@ -212,8 +212,12 @@ pub fn step_naive(model: &Model, input: &StepInput<'_>) -> Result<NaiveStep, Ste
         if let Some(target) = attractor_target(a, input.frames, phi, &alpha) {
             if a.feedforward > 0.0 {
                 if let Some(next) = attractor_target(a, input.frames, out.phi, &alpha) {
-                    out.displacement =
-                        (1.0 - a.feedforward) * out.displacement + a.feedforward * (next - target);
+                    // The target's motion less its projection on the GPs' step.
+                    let (m, d) = (next - target, out.displacement);
+                    let dd = d.dot(&d);
+                    if dd > 0.0 {
+                        out.displacement += a.feedforward * (m - (m.dot(&d) / dd) * d);
+                    }
                 }
             }
             out.displacement += a.gain * (target - input.position);
