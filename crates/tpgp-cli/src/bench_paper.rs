@@ -888,14 +888,19 @@ pub fn run(args: &BenchPaperArgs) -> anyhow::Result<()> {
     // Paper-faithful TPGP, the default and TPGMM-LQR side by side on every task.
     let t = Instant::now();
     md += "## Generalisation: paper-faithful TPGP, default TPGP and TPGMM-LQR\n\n";
-    md += "`TPGP (paper)` is `TrainConfig::paper()` (zero-mean local GPs, disjoint split, no attractor, eq. 18 as written); `TPGP` the default configuration (cross-fitted classifier, the phase attractor `crate::attractor`, and progress votes bounded so phi never decreases, `Gains::monotone_phi`). Success on training, held-out and each out-of-distribution set (**moving**: a frame that moves during the rollout, see above); Fréchet distance and final error on the held-out configurations; final error pooled over the out-of-distribution sets. The switches tried to improve the default (explicit mean function, confidence-weighted blending, speed-weighted classifier, validation-tuned gains, the phase attractor, bounded progress votes) are measured over six other seeds in `docs/generalisation.md`; of those the attractor and the bounded votes are on by default.\n\n";
+    md += "`TPGP (paper)` is `TrainConfig::paper()` (zero-mean local GPs, disjoint split, no attractor, eq. 18 as written); `TPGP` the default configuration (cross-fitted classifier, the phase attractor `crate::attractor`, and progress votes bounded so phi never decreases, `Gains::monotone_phi`). Success on training, held-out and each out-of-distribution set (**moving**: a frame that moves during the rollout, see above), then the distances. The switches tried to improve the default (explicit mean function, confidence-weighted blending, speed-weighted classifier, validation-tuned gains, the phase attractor, bounded progress votes) are measured over six other seeds in `docs/generalisation.md`; of those the attractor (with its feedforward) and the bounded votes are on by default.\n\n";
     md += "| task | method | success train | test |";
     for shift in Shift::ALL {
         let _ = write!(md, " {shift} |");
     }
-    md += " Fréchet test | final error test | final error OOD |\n|---|---|---:|---:|";
-    md += &"---:|".repeat(Shift::ALL.len() + 3);
+    md += "\n|---|---|---:|---:|";
+    md += &"---:|".repeat(Shift::ALL.len());
     md += "\n";
+    // The distances on the same three sets: training, held-out, and out of distribution
+    // (every shift that applies, pooled).
+    let mut distances = String::from(
+        "\nMean distances on the training, held-out and out-of-distribution (OOD: every set above pooled) configurations; goal distances per goal, in the task's goal order.\n\n| task | method | goal distances train | test | OOD | Fréchet train | test | OOD | final error train | test | OOD |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+    );
     for task in COMPARED {
         for v in [Variant::Paper, Variant::Tpgp, tpgmm] {
             let mut ood_all = Vec::new();
@@ -910,21 +915,27 @@ pub fn run(args: &BenchPaperArgs) -> anyhow::Result<()> {
                 }
             }
             let ev = suite.get(task, v)?;
-            let (tr, te) = (summarise(&ev.train), summarise(&ev.test));
+            let sets = [summarise(&ev.train), summarise(&ev.test), summarise(&ood_all)];
             let _ = writeln!(
                 md,
-                "| {} | {} | {} | {} | {} | {} | {} | {} |",
+                "| {} | {} | {} | {} | {} |",
                 task.name(),
                 v.label(),
-                pct(tr.success_rate),
-                pct(te.success_rate),
+                pct(sets[0].success_rate),
+                pct(sets[1].success_rate),
                 cells.join(" | "),
-                fmt_distance(te.frechet),
-                fmt_distance(te.final_error),
-                fmt_distance(summarise(&ood_all).final_error)
             );
+            let goals = sets.iter().map(|s| {
+                s.goal_distances.iter().map(|&d| fmt_distance(d)).collect::<Vec<_>>().join(", ")
+            });
+            let frechet = sets.iter().map(|s| fmt_distance(s.frechet));
+            let final_error = sets.iter().map(|s| fmt_distance(s.final_error));
+            let row: Vec<String> = goals.chain(frechet).chain(final_error).collect();
+            let _ =
+                writeln!(distances, "| {} | {} | {} |", task.name(), v.label(), row.join(" | "));
         }
     }
+    md += &distances;
     md += "\n";
     times.push(("generalisation", t.elapsed().as_secs_f64()));
 
