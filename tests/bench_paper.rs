@@ -116,4 +116,13 @@ fn quick_suite_writes_every_table_and_figure_and_reports_what_it_measured() {
     let no_var = result(&json, "two_frame", "TPGP w/o var. min.");
     assert_eq!(no_var["test"]["configurations"], 5);
     assert!(md.contains("TPGP w/o var. min."));
+    // Each generalisation switch alone is reported too (--quick: two_frame, no tuned row), on
+    // the held-out and every out-of-distribution set.
+    assert!(md.contains("## Generalisation switches, one at a time"));
+    for label in ["TPGP + mean function", "TPGP - attractor feedforward", "TPGP - attractor"] {
+        let r = result(&json, "two_frame", label);
+        assert_eq!(r["test"]["configurations"], 5, "{label}");
+        assert_eq!(r["ood"]["far"]["configurations"], 5, "{label}");
+        assert!(md.contains(&format!("| two_frame | {label} |")), "{label}");
+    }
 }

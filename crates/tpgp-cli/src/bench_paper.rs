@@ -23,12 +23,14 @@ use tpgp_core::evaluation::{
     Metric, Outcome, Summary, TPGMM_REPLANS, compare, score, score_moving, significantly_lower,
     summarise, tpgmm_moving, tpgp_moving,
 };
+use tpgp_core::mean::MeanConfig;
 use tpgp_core::model::{Model, write_atomic};
 use tpgp_core::rollout::{RolloutOptions, rollout};
 use tpgp_core::synth::{
     self, MovingConfiguration, Shift, Task, TaskSet, generate, generate_moving, generate_shifted,
 };
 use tpgp_core::train::{Split, TrainConfig, train};
+use tpgp_core::tuning::TuneConfig;
 
 use crate::plot::{OtherPath, paths_scene, plane_points, relevance_scene, write_panels};
 use crate::usage;
@@ -72,6 +74,69 @@ enum Variant {
     Paper,
     /// The paper's baseline: TP-GMM with GMR, tracked by an LQR.
     TpGmmLqr,
+    /// The default with one of the generalisation switches changed.
+    Switch(Switch),
+}
+
+/// The switches the generalisation work tried (docs/generalisation.md), each changed alone on
+/// top of the default: the ones that are off by default switched on, the parts of the default
+/// switched off.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+enum Switch {
+    /// An explicit mean function for each local GP (`TrainConfig::mean`).
+    Mean,
+    /// Confidence-weighted blending, beta 1 (`Gains::confidence`).
+    Confidence,
+    /// Gains chosen by leave-demonstrations-out validation (`TrainConfig::tune`).
+    Tuned,
+    /// The classifier's samples weighted by their speed, 1 (`TrainConfig::speed_weighting`).
+    SpeedWeighting,
+    /// No phase attractor.
+    NoAttractor,
+    /// The attractor without its feedforward (the pull alone).
+    NoFeedforward,
+    /// Progress votes as in the paper (`Gains::monotone_phi` off).
+    NoMonotone,
+}
+
+impl Switch {
+    const ALL: [Switch; 7] = [
+        Switch::Mean,
+        Switch::Confidence,
+        Switch::Tuned,
+        Switch::SpeedWeighting,
+        Switch::NoAttractor,
+        Switch::NoFeedforward,
+        Switch::NoMonotone,
+    ];
+
+    fn label(self) -> &'static str {
+        match self {
+            Switch::Mean => "+ mean function",
+            Switch::Confidence => "+ confidence blending (beta 1)",
+            Switch::Tuned => "+ validation-tuned gains",
+            Switch::SpeedWeighting => "+ speed-weighted classifier",
+            Switch::NoAttractor => "- attractor",
+            Switch::NoFeedforward => "- attractor feedforward",
+            Switch::NoMonotone => "- bounded progress votes",
+        }
+    }
+
+    fn apply(self, c: &mut TrainConfig) {
+        match self {
+            Switch::Mean => c.mean = Some(MeanConfig::default()),
+            Switch::Confidence => c.gains.confidence = 1.0,
+            Switch::Tuned => c.tune = Some(TuneConfig::default()),
+            Switch::SpeedWeighting => c.speed_weighting = 1.0,
+            Switch::NoAttractor => c.attractor = None,
+            Switch::NoFeedforward => {
+                if let Some(a) = &mut c.attractor {
+                    a.feedforward = 0.0;
+                }
+            }
+            Switch::NoMonotone => c.gains.monotone_phi = false,
+        }
+    }
 }
 
 impl Variant {
@@ -85,6 +150,7 @@ impl Variant {
             Variant::DemosNoVarMin(n) => format!("{n} demos w/o var. min."),
             Variant::Paper => "TPGP (paper)".into(),
             Variant::TpGmmLqr => "TPGMM-LQR".into(),
+            Variant::Switch(s) => format!("TPGP {}", s.label()),
         }
     }
 
@@ -108,6 +174,7 @@ impl Variant {
             Variant::NoVarMin | Variant::DemosNoVarMin(_) => c.gains.p_v = 0.0,
             Variant::NoJg => c.classifier.lambda_g = 0.0,
             Variant::Disjoint => c.split = Split::Disjoint { classifier_share: 0.5 },
+            Variant::Switch(s) => s.apply(&mut c),
             Variant::TpGmmLqr | Variant::Paper => {}
         }
         c
@@ -938,6 +1005,47 @@ pub fn run(args: &BenchPaperArgs) -> anyhow::Result<()> {
     md += &distances;
     md += "\n";
     times.push(("generalisation", t.elapsed().as_secs_f64()));
+
+    // Each switch alone on top of the default (the issue asks for each in the results table).
+    let t = Instant::now();
+    md += "## Generalisation switches, one at a time\n\n";
+    let (tasks, switches): (&[Task], Vec<Switch>) = if args.quick {
+        // Debug-build tests run --quick: one task, and no validation tuning (minutes there).
+        (&[Task::TwoFrame], Switch::ALL.into_iter().filter(|s| *s != Switch::Tuned).collect())
+    } else {
+        (&COMPARED, Switch::ALL.to_vec())
+    };
+    md += "The default with one switch changed: **+** switched on (off by default), **-** a part of the default switched off. Why each is on or off, over six other seeds: `docs/generalisation.md`. OOD: every out-of-distribution set pooled.";
+    if args.quick {
+        md += " With `--quick`: two_frame only, and no validation-tuned row.";
+    }
+    md += "\n\n| task | configuration | success test | OOD | Fréchet test | final error test | OOD |\n|---|---|---:|---:|---:|---:|---:|\n";
+    for &task in tasks {
+        for v in std::iter::once(Variant::Tpgp).chain(switches.iter().map(|&s| Variant::Switch(s)))
+        {
+            let mut ood = Vec::new();
+            for shift in Shift::ALL {
+                if shift.applies_to(task) {
+                    ood.extend_from_slice(suite.get_ood(task, v, shift)?);
+                }
+            }
+            let te = summarise(&suite.get(task, v)?.test);
+            let oo = summarise(&ood);
+            let _ = writeln!(
+                md,
+                "| {} | {} | {} | {} | {} | {} | {} |",
+                task.name(),
+                v.label(),
+                pct(te.success_rate),
+                pct(oo.success_rate),
+                fmt_distance(te.frechet),
+                fmt_distance(te.final_error),
+                fmt_distance(oo.final_error)
+            );
+        }
+    }
+    md += "\n";
+    times.push(("switches", t.elapsed().as_secs_f64()));
 
     let total = clock.elapsed().as_secs_f64();
     let json_path = args.out.join("results.json");
