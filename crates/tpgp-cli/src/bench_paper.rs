@@ -85,8 +85,8 @@ enum Variant {
 enum Switch {
     /// An explicit mean function for each local GP (`TrainConfig::mean`).
     Mean,
-    /// Confidence-weighted blending, beta 1 (`Gains::confidence`).
-    Confidence,
+    /// Without confidence-weighted blending (`Gains::confidence` 0, the paper's blending).
+    NoConfidence,
     /// Gains chosen by leave-demonstrations-out validation (`TrainConfig::tune`).
     Tuned,
     /// The classifier's samples weighted by their speed, 1 (`TrainConfig::speed_weighting`).
@@ -102,9 +102,9 @@ enum Switch {
 impl Switch {
     const ALL: [Switch; 7] = [
         Switch::Mean,
-        Switch::Confidence,
         Switch::Tuned,
         Switch::SpeedWeighting,
+        Switch::NoConfidence,
         Switch::NoAttractor,
         Switch::NoFeedforward,
         Switch::NoMonotone,
@@ -113,7 +113,7 @@ impl Switch {
     fn label(self) -> &'static str {
         match self {
             Switch::Mean => "+ mean function",
-            Switch::Confidence => "+ confidence blending (beta 1)",
+            Switch::NoConfidence => "- confidence blending",
             Switch::Tuned => "+ validation-tuned gains",
             Switch::SpeedWeighting => "+ speed-weighted classifier",
             Switch::NoAttractor => "- attractor",
@@ -125,7 +125,7 @@ impl Switch {
     fn apply(self, c: &mut TrainConfig) {
         match self {
             Switch::Mean => c.mean = Some(MeanConfig::default()),
-            Switch::Confidence => c.gains.confidence = 1.0,
+            Switch::NoConfidence => c.gains.confidence = 0.0,
             Switch::Tuned => c.tune = Some(TuneConfig::default()),
             Switch::SpeedWeighting => c.speed_weighting = 1.0,
             Switch::NoAttractor => c.attractor = None,

@@ -33,8 +33,8 @@ pub struct BenchStepArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Confidence-weighted blending exponent of the benchmarked models (`gains.confidence`;
-    /// 0, the paper's blending, by default).
-    #[arg(long, default_value_t = 0.0)]
+    /// 1, the default training's, by default; 0 is the paper's blending).
+    #[arg(long, default_value_t = 1.0)]
     pub confidence: f64,
 }
 

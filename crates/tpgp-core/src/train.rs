@@ -49,7 +49,10 @@ pub struct GainsConfig {
     pub p_phi: f64,
     /// Number of most correlated training points for phi_corr.
     pub k_corr: usize,
-    /// Confidence-weighted blending exponent ([`Gains::confidence`]); 0 is the paper's.
+    /// Confidence-weighted blending exponent ([`Gains::confidence`]); 0 is the paper's. The
+    /// default 1 was chosen with the phase attractor and bounded votes on: over seeds 1-6 and
+    /// checked on 8-13 it lowers held-out Fréchet on every task at the same success
+    /// (docs/generalisation.md).
     pub confidence: f64,
     /// Each frame's progress correction bounded below so phi never decreases
     /// ([`Gains::monotone_phi`]); false is the paper's.
@@ -58,7 +61,7 @@ pub struct GainsConfig {
 
 impl Default for GainsConfig {
     fn default() -> Self {
-        Self { p_v: 2.0, p_phi: 10.0, k_corr: 10, confidence: 0.0, monotone_phi: true }
+        Self { p_v: 2.0, p_phi: 10.0, k_corr: 10, confidence: 1.0, monotone_phi: true }
     }
 }
 
@@ -153,7 +156,7 @@ impl TrainConfig {
             speed_weighting: 0.0,
             tune: None,
             attractor: None,
-            gains: GainsConfig { monotone_phi: false, ..GainsConfig::default() },
+            gains: GainsConfig { confidence: 0.0, monotone_phi: false, ..GainsConfig::default() },
             ..Self::default()
         }
     }

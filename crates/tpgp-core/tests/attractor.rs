@@ -335,7 +335,8 @@ fn the_attractor_brings_rollouts_to_the_via_points() {
 fn the_feedforward_brings_held_out_rollouts_closer_to_the_demonstrated_shape() {
     // Two-frame task (seed 7, the tests' seed): mean Frechet distance of the held-out
     // rollouts to their demonstrations, default attractor against the pull alone (measured
-    // when written: 4.50 vs 4.60). Every goal must still be reached.
+    // with confidence blending on, the default: 3.97 vs 4.08; 4.50 vs 4.60 without it). Every
+    // goal must still be reached.
     let set = generate(Task::TwoFrame, 10, 20, 7).unwrap();
     let shape = |feedforward: f64| {
         let attractor = AttractorConfig { feedforward, ..AttractorConfig::default() };

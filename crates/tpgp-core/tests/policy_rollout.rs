@@ -116,6 +116,10 @@ fn check(task: Task) {
     let mut config = TrainConfig::default();
     config.gp.max_iter = 40;
     config.gp.inducing = 40;
+    // The unblended weights: the tolerances above bound the variance's rounding, and blending
+    // carries that rounding into alpha (to the power beta) and everything alpha weighs.
+    // tests/blending.rs compares the blended step (the default) with its own tolerance.
+    config.gains.confidence = 0.0;
     let (model, _) = train(&set.train, &set.frame_names, &config).unwrap();
     let policy = Policy::new(&model).unwrap();
     let mut ws = policy.workspace();

@@ -11,8 +11,12 @@ use tpgp_core::train::{TrainConfig, train};
 fn far_frames_stall_the_papers_progress_and_not_the_bounded_one() {
     // Seed 23, far configurations 1-3: found by listing where the two rules differ
     // (two_frame, far, seeds 7-23); the paper's rule stops at phi ~0.52 on all three.
+    // Found without confidence-weighted blending (then the default); with it the paper's rule
+    // also finishes configuration 2, so the blending is left at the paper's here.
     let set = generate(Task::TwoFrame, 10, 0, 23).unwrap();
-    let (mut model, _) = train(&set.train, &set.frame_names, &TrainConfig::default()).unwrap();
+    let mut config = TrainConfig::default();
+    config.gains.confidence = 0.0;
+    let (mut model, _) = train(&set.train, &set.frame_names, &config).unwrap();
     assert!(model.gains.monotone_phi, "on by default");
     let far = generate_shifted(Task::TwoFrame, Shift::Far, 4, 23).unwrap();
     for (j, c) in far.iter().enumerate().skip(1) {
