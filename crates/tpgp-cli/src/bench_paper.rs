@@ -419,6 +419,15 @@ impl Suite {
         let ev = self.done.get(&(task, variant)).context("evaluated above")?;
         Ok(ev.ood.get(&shift).map_or(&[][..], Vec::as_slice))
     }
+
+    /// Every out-of-distribution set that applies to `task`, pooled in `Shift::ALL` order.
+    fn pooled_ood(&mut self, task: Task, variant: Variant) -> anyhow::Result<Vec<Outcome>> {
+        let mut pooled = Vec::new();
+        for shift in Shift::ALL.into_iter().filter(|s| s.applies_to(task)) {
+            pooled.extend_from_slice(self.get_ood(task, variant, shift)?);
+        }
+        Ok(pooled)
+    }
 }
 
 /// Markdown table of `rows` (label, results): per goal, Frechet and success, train and test.
@@ -970,19 +979,17 @@ pub fn run(args: &BenchPaperArgs) -> anyhow::Result<()> {
     );
     for task in COMPARED {
         for v in [Variant::Paper, Variant::Tpgp, tpgmm] {
-            let mut ood_all = Vec::new();
             let mut cells = Vec::new();
             for shift in Shift::ALL {
                 if shift.applies_to(task) {
-                    let o = suite.get_ood(task, v, shift)?.to_vec();
-                    cells.push(pct(summarise(&o).success_rate));
-                    ood_all.extend(o);
+                    cells.push(pct(summarise(suite.get_ood(task, v, shift)?).success_rate));
                 } else {
                     cells.push("n/a".into());
                 }
             }
+            let ood = summarise(&suite.pooled_ood(task, v)?);
             let ev = suite.get(task, v)?;
-            let sets = [summarise(&ev.train), summarise(&ev.test), summarise(&ood_all)];
+            let sets = [summarise(&ev.train), summarise(&ev.test), ood];
             let _ = writeln!(
                 md,
                 "| {} | {} | {} | {} | {} |",
@@ -1023,14 +1030,8 @@ pub fn run(args: &BenchPaperArgs) -> anyhow::Result<()> {
     for &task in tasks {
         for v in std::iter::once(Variant::Tpgp).chain(switches.iter().map(|&s| Variant::Switch(s)))
         {
-            let mut ood = Vec::new();
-            for shift in Shift::ALL {
-                if shift.applies_to(task) {
-                    ood.extend_from_slice(suite.get_ood(task, v, shift)?);
-                }
-            }
+            let oo = summarise(&suite.pooled_ood(task, v)?);
             let te = summarise(&suite.get(task, v)?.test);
-            let oo = summarise(&ood);
             let _ = writeln!(
                 md,
                 "| {} | {} | {} | {} | {} | {} | {} |",
