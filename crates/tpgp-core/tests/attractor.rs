@@ -244,10 +244,9 @@ fn malformed_attractors_are_refused_with_the_reason() {
 fn the_step_is_the_gps_step_turned_by_the_targets_motion_plus_the_pull() {
     // d + f (m - (m.d / d.d) d) + gain (x*(phi) - x), m = x*(phi') - x*(phi): the target's
     // motion across the GPs' step d (it neither speeds d up nor slows it down), with d and
-    // phi' from the same
-    // model without an attractor (the attractor changes neither the blended local GPs'
-    // displacement, the relevance weights nor the progress) and x* from `Attractor::target`
-    // (itself checked against an independent product of Gaussians above).
+    // phi' from the same model without an attractor (the attractor changes neither the
+    // blended local GPs' displacement, the relevance weights nor the progress) and x* from
+    // `Attractor::target` (itself checked against an independent product of Gaussians above).
     for (dim, seed) in [(2, 31), (3, 32)] {
         let model = random_model(dim, 3, 30, 600, seed);
         let a = model.attractor.clone().unwrap();
