@@ -8,11 +8,35 @@
 //! optimum runs off to one-hot infinity; the whitened GP prior `1/2 |u|^2` keeps the latent
 //! functions finite and smooth. Samples during dwells (near-zero displacement) carry no direction
 //! and are down-weighted by the caller.
+//!
+//! One addition to the paper's loss, for frames whose local policy knows nothing where the robot
+//! is (a frame no demonstration visits, the next goal's frame at a hand-over): a cost
+//! `lambda_v u` per frame, `u` the local GP's predictive variance over its prior variance at the
+//! sample. The paper's costs give such a frame about 0 (its prediction points nowhere in
+//! particular), which beats the relevant frames wherever their costs are poor (at a hand-over,
+//! where the demonstrations' timing disagrees, the just-reached frame's variance rises along
+//! phi and J_g counts against it); with `lambda_v` a frame must also be certain to win.
 
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
 use crate::optim::{LbfgsOptions, minimize};
+
+/// Along which step the sign g of eq. 14 reads a local policy's variance change.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum VarianceChange {
+    /// The paper's: from one training input of the demonstration to the next, progress
+    /// included. Between two inputs phi advances too, so the sign also says whether the other
+    /// demonstrations were still there at the later phi: at a dwell whose length varies they
+    /// are not, and the relevant frame's variance rises.
+    Demonstration,
+    /// Along the local policy's own predicted displacement at fixed progress (the directional
+    /// derivative of its variance): "does following this frame's prediction lead to
+    /// certainty", the question the paper asks of g.
+    #[default]
+    Prediction,
+}
 
 /// Settings of the relevance classifier.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -26,6 +50,11 @@ pub struct ClassifierConfig {
     pub signal_var: f64,
     /// Weight lambda_g of the variance term J_g (eq. 15); 0 gives the paper's ablation.
     pub lambda_g: f64,
+    /// Weight lambda_v of the uncertainty cost (module docs); 0 gives the paper's loss.
+    pub lambda_v: f64,
+    /// How the caller reads the sign g ([`RelevanceData::variance_sign`]); kept here so that
+    /// one configuration says what the classifier was trained on.
+    pub variance_change: VarianceChange,
     /// Weight of the GP prior term relative to the summed per-sample loss.
     pub prior_weight: f64,
     /// Optimiser iterations.
@@ -39,6 +68,8 @@ impl Default for ClassifierConfig {
             lengthscale: 0.08,
             signal_var: 1.0,
             lambda_g: 1.0,
+            lambda_v: 0.5,
+            variance_change: VarianceChange::Prediction,
             prior_weight: 0.1,
             max_iter: 300,
         }
@@ -95,15 +126,22 @@ pub struct RelevanceData {
     pub variance_sign: Vec<f64>,
     /// Per-sample weight (0 drops a sample, e.g. during a dwell).
     pub weight: Vec<f64>,
+    /// `n x frames` row-major: each frame's local predictive variance at the sample over its
+    /// prior variance, in [0, 1]. Empty: no uncertainty cost (as with `lambda_v` 0).
+    pub uncertainty: Vec<f64>,
 }
 
 /// Per-sample, per-frame cost `c_im` so that `J = sum_i w_i sum_m alpha_m c_im`
-/// (eqs. 13-15: `-C_s + lambda_g g`, the g term only where `C_s > 0`).
-fn costs(data: &RelevanceData, lambda_g: f64) -> Vec<f64> {
+/// (eqs. 13-15: `-C_s + lambda_g g`, the g term only where `C_s > 0`; plus `lambda_v u`).
+fn costs(data: &RelevanceData, lambda_g: f64, lambda_v: f64) -> Vec<f64> {
     data.similarity
         .iter()
         .zip(&data.variance_sign)
-        .map(|(&cs, &g)| -cs + if cs > 0.0 { lambda_g * g } else { 0.0 })
+        .enumerate()
+        .map(|(k, (&cs, &g))| {
+            let u = data.uncertainty.get(k).copied().unwrap_or(0.0);
+            -cs + if cs > 0.0 { lambda_g * g } else { 0.0 } + lambda_v * u
+        })
         .collect()
 }
 
@@ -250,11 +288,19 @@ impl Classifier {
         config: &ClassifierConfig,
     ) -> Result<Classifier, ClassifierError> {
         let n = data.phi.len();
+        let uncertainty = (!data.uncertainty.is_empty() || config.lambda_v != 0.0).then_some((
+            "uncertainty",
+            data.uncertainty.len(),
+            n * frames,
+        ));
         for (what, len, expected) in [
             ("similarity", data.similarity.len(), n * frames),
             ("variance_sign", data.variance_sign.len(), n * frames),
             ("weight", data.weight.len(), n),
-        ] {
+        ]
+        .into_iter()
+        .chain(uncertainty)
+        {
             if len != expected {
                 return Err(ClassifierError::Shape { what, got: len, expected });
             }
@@ -264,6 +310,7 @@ impl Classifier {
             ("similarity", &data.similarity),
             ("variance_sign", &data.variance_sign),
             ("weight", &data.weight),
+            ("uncertainty", &data.uncertainty),
         ] {
             if let Some(index) = v.iter().position(|x| !x.is_finite()) {
                 return Err(ClassifierError::NonFinite { what, index });
@@ -287,11 +334,10 @@ impl Classifier {
                 return Err(ClassifierError::Config(format!("{name} must be positive, got {v}")));
             }
         }
-        if !(config.lambda_g.is_finite() && config.lambda_g >= 0.0) {
-            return Err(ClassifierError::Config(format!(
-                "lambda_g must be >= 0, got {}",
-                config.lambda_g
-            )));
+        for (name, v) in [("lambda_g", config.lambda_g), ("lambda_v", config.lambda_v)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(ClassifierError::Config(format!("{name} must be >= 0, got {v}")));
+            }
         }
         let mc = config.inducing;
         let (ls, sv) = (config.lengthscale, config.signal_var);
@@ -304,7 +350,7 @@ impl Classifier {
         let l = chol.l();
         let features =
             l.solve_lower_triangular(&kxz.transpose()).map(|f| f.transpose()).ok_or_else(not_pd)?;
-        let cost = costs(data, config.lambda_g);
+        let cost = costs(data, config.lambda_g, config.lambda_v);
         let opts = LbfgsOptions { max_iter: config.max_iter, ..LbfgsOptions::default() };
         let result = minimize(
             |u, g| objective(u, &features, &cost, &data.weight, frames, config.prior_weight, g),
@@ -343,6 +389,11 @@ mod tests {
                 -0.3,
             ]);
             d.variance_sign.extend([if first { -1.0 } else { 1.0 }, -1.0, 1.0]);
+            d.uncertainty.extend([
+                if first { 0.1 } else { 0.5 },
+                if first { 0.6 } else { 0.2 },
+                0.3,
+            ]);
             d.weight.push(1.0);
         }
         d
@@ -355,7 +406,7 @@ mod tests {
         let mc = cfg.inducing;
         let inducing: Vec<f64> = (0..mc).map(|j| j as f64 / (mc - 1) as f64).collect();
         let feats = DMatrix::from_fn(40, mc, |i, j| kernel(d.phi[i], inducing[j], 0.2, 1.0) * 0.7);
-        let cost = costs(&d, 0.5);
+        let cost = costs(&d, 0.5, 0.3);
         let u: Vec<f64> = (0..3 * mc).map(|i| ((i * 37 % 11) as f64 - 5.0) * 0.3).collect();
         let mut g = vec![0.0; u.len()];
         objective(&u, &feats, &cost, &d.weight, 3, 0.7, &mut g);
@@ -413,9 +464,37 @@ mod tests {
             u[m * mc..(m + 1) * mc].copy_from_slice((l.transpose() * beta).as_slice());
         }
         let mut g = vec![0.0; u.len()];
-        objective(&u, &features, &costs(&d, cfg.lambda_g), &d.weight, 3, cfg.prior_weight, &mut g);
+        // The costs written out from their definition.
+        let cost: Vec<f64> = (0..d.similarity.len())
+            .map(|k| {
+                let cs = d.similarity[k];
+                let g = if cs > 0.0 { cfg.lambda_g * d.variance_sign[k] } else { 0.0 };
+                -cs + g + cfg.lambda_v * d.uncertainty[k]
+            })
+            .collect();
+        objective(&u, &features, &cost, &d.weight, 3, cfg.prior_weight, &mut g);
         let worst = g.iter().fold(0.0f64, |a, b| a.max(b.abs()));
         assert!(worst < 1e-4, "gradient at the stored coefficients: {worst}");
+    }
+
+    /// With the uncertainty cost, a frame whose other costs tie with the relevant one's but
+    /// whose local policy is uncertain loses; without it the two tie.
+    #[test]
+    fn uncertainty_cost_breaks_ties_towards_the_certain_frame() {
+        let mut d = RelevanceData::default();
+        for i in 0..100 {
+            d.phi.push(i as f64 / 99.0);
+            d.similarity.extend([0.0, 0.0]);
+            d.variance_sign.extend([0.0, 0.0]);
+            d.uncertainty.extend([0.05, 0.9]);
+            d.weight.push(1.0);
+        }
+        let mut a = [0.0; 2];
+        Classifier::fit(&d, 2, &ClassifierConfig::default()).unwrap().weights(0.5, &mut a);
+        assert!(a[0] > 0.9, "{a:?}");
+        let without = ClassifierConfig { lambda_v: 0.0, ..Default::default() };
+        Classifier::fit(&d, 2, &without).unwrap().weights(0.5, &mut a);
+        assert!((a[0] - 0.5).abs() < 1e-6, "{a:?}");
     }
 
     #[test]

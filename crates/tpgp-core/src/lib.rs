@@ -12,6 +12,7 @@
 #![cfg_attr(not(test), warn(clippy::unwrap_used, clippy::expect_used, clippy::panic))]
 
 pub mod align;
+pub mod approach;
 pub mod attractor;
 pub mod baseline;
 pub mod classifier;

@@ -12,7 +12,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::align::{self, AlignConfig, AlignError, Alignment};
 use crate::attractor::{Attractor, AttractorConfig, AttractorError};
-use crate::classifier::{Classifier, ClassifierConfig, ClassifierError, RelevanceData};
+use crate::classifier::{
+    Classifier, ClassifierConfig, ClassifierError, RelevanceData, VarianceChange,
+};
 use crate::demo::{DemoError, Demonstration, validate_set};
 use crate::gp::{GpError, SparseGp, SparseGpConfig};
 use crate::mean::{LinearMean, MeanConfig, MeanError};
@@ -85,10 +87,13 @@ pub struct TrainConfig {
     pub gains: GainsConfig,
     /// Rollout step cap as a multiple of the phi grid length.
     pub max_steps_factor: f64,
-    /// Samples slower than this share of the demonstration's median speed carry no direction
-    /// (dwells) and are left out of the classifier's loss. When the robot stands still for more
-    /// than half of a demonstration its median speed is (nearly) zero, so the reference speed is
-    /// never taken below a tenth of the mean speed (path length per step).
+    /// Samples slower than this share of the demonstration's fast speed (the 90th percentile
+    /// of its steps on the phi grid) carry no direction (dwells) and take the classifier costs
+    /// of the nearest moving sample. The reference was the median speed (times 0.2) until
+    /// demonstrations that rest for more than half their length showed its flaw: the median is
+    /// then a resting speed and measurement noise counts as motion. 0.07 of the 90th percentile
+    /// is about 0.2 of the median on demonstrations that mostly move (median / 90th percentile
+    /// 0.23-0.46 on the synthetic tasks).
     pub dwell_speed_share: f64,
     /// Weight each moving sample's classifier cost by `min(1, speed / median speed)` to this
     /// power, and let the samples of the slow start keep their own costs instead of taking
@@ -130,7 +135,7 @@ impl Default for TrainConfig {
             split: Split::CrossFit { folds: 5 },
             gains: GainsConfig::default(),
             max_steps_factor: 3.0,
-            dwell_speed_share: 0.2,
+            dwell_speed_share: 0.07,
             speed_weighting: 0.0,
             normalise: false,
             mean: None,
@@ -146,17 +151,24 @@ impl TrainConfig {
     /// it splits; half each is the plain reading). Alignment, the variance-gradient sign and
     /// the rotation in eq. 17 stay corrected, since the paper's versions are bugs, not choices.
     /// No speed weighting of the classifier's costs, no tuning of the gains (the paper's gains
-    /// are fixed) and no attractor. Keeps the paper's tables reproducible while the default
+    /// are fixed), no attractor, the paper's classifier loss (no uncertainty cost, g read
+    /// along the demonstration) and its warp through one knot per frame (no departure knots). Keeps the paper's tables reproducible while the default
     /// moves on.
     pub fn paper() -> Self {
         Self {
             split: Split::Disjoint { classifier_share: 0.5 },
+            align: AlignConfig { departure: false, ..AlignConfig::default() },
             mean: None,
             normalise: false,
             speed_weighting: 0.0,
             tune: None,
             attractor: None,
             gains: GainsConfig { confidence: 0.0, monotone_phi: false, ..GainsConfig::default() },
+            classifier: ClassifierConfig {
+                lambda_v: 0.0,
+                variance_change: VarianceChange::Demonstration,
+                ..ClassifierConfig::default()
+            },
             ..Self::default()
         }
     }
@@ -290,12 +302,92 @@ fn local_data(dim: usize, grid: &[&GridDemo], demos: &[&Demonstration], frame: u
     LocalData { x, y, mean: None }
 }
 
-/// Cosine similarity, 0 when either vector is (numerically) zero. Training runs on normalised
-/// positions, so the cut-off is relative to the size of the demonstrations.
-fn cosine(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
+/// Cosine similarity, 0 when either vector is shorter than `floor` (then it has no direction).
+fn cosine(a: &Vector3<f64>, b: &Vector3<f64>, floor: f64) -> f64 {
     let na = a.norm();
     let nb = b.norm();
-    if na < 1e-12 || nb < 1e-12 { 0.0 } else { a.dot(b) / (na * nb) }
+    if na <= floor || nb <= floor { 0.0 } else { a.dot(b) / (na * nb) }
+}
+
+/// A vector shorter than this share of a demonstration's fast step length (see
+/// [`TrainConfig::dwell_speed_share`]) counts as zero in the cosine similarity: rounding, not
+/// a direction.
+const COSINE_FLOOR: f64 = 1e-9;
+
+/// A variance change below this share of the local GP's prior variance counts as no change in
+/// the sign g (eq. 14): neither evidence for the frame nor against it.
+const VARIANCE_CHANGE_FLOOR: f64 = 1e-3;
+
+/// The step length of a demonstration that counts as fast: its 90th percentile. Dwells may take
+/// most of a demonstration (so its median is a resting step, measurement noise), but hardly 90 %.
+fn fast_step(lengths: &[f64]) -> f64 {
+    let mut sorted = lengths.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    sorted.get((sorted.len().saturating_sub(1)) * 9 / 10).copied().unwrap_or(0.0)
+}
+
+/// What each frame's local policy says at each grid sample of one demonstration.
+struct FrameView {
+    /// Predicted displacement in the world.
+    prediction: Vec<Vector3<f64>>,
+    /// Predictive variance over the GP's prior variance, in [0, 1].
+    uncertainty: Vec<f64>,
+    /// The sign g of eq. 14 at each sample (0: no change worth the name).
+    variance_sign: Vec<f64>,
+}
+
+/// Evaluate one frame's local policy (`gp` plus its mean function) along grid demonstration
+/// `g` with task frames `pose`; `labels` are the demonstrated displacements.
+fn frame_view(
+    dim: usize,
+    (gp, mean_fn): &(SparseGp, Option<LinearMean>),
+    g: &GridDemo,
+    pose: &crate::geometry::Pose,
+    along: VarianceChange,
+) -> FrameView {
+    let n = g.positions.len();
+    let prior = gp.signal_var * gp.output_scale * gp.output_scale;
+    let mut mean = vec![0.0; dim];
+    let mut grad = vec![0.0; dim + 1];
+    let mut x = vec![0.0; dim + 1];
+    let mut view = FrameView {
+        prediction: Vec::with_capacity(n),
+        uncertainty: Vec::with_capacity(n),
+        variance_sign: Vec::with_capacity(n),
+    };
+    let mut var = Vec::with_capacity(n);
+    let mut along_prediction = Vec::with_capacity(n);
+    for i in 0..n {
+        let q = pose.point_to_local(&g.positions[i]);
+        x[..dim].copy_from_slice(&q.as_slice()[..dim]);
+        x[dim] = i as f64 / (n - 1) as f64;
+        let v = gp.predict_with_grad(&x, &mut mean, &mut grad);
+        if let Some(f) = mean_fn {
+            f.add_to(&x[..dim], x[dim], &mut mean);
+        }
+        let mut local = Vector3::zeros();
+        local.as_mut_slice()[..dim].copy_from_slice(&mean);
+        view.prediction.push(pose.vector_to_world(&local));
+        view.uncertainty.push(if prior > 0.0 { (v / prior).clamp(0.0, 1.0) } else { 1.0 });
+        var.push(v);
+        // The change of the variance over one step along the local policy's own prediction.
+        along_prediction.push((0..dim).map(|k| grad[k] * local[k]).sum::<f64>());
+    }
+    let sign = |change: f64| {
+        if change.abs() <= VARIANCE_CHANGE_FLOOR * prior { 0.0 } else { change.signum() }
+    };
+    for i in 0..n {
+        view.variance_sign.push(match along {
+            VarianceChange::Prediction => sign(along_prediction[i]),
+            // The paper's: the variance at the next training input minus this one's; no
+            // change is no sign (`signum` would give +1, a penalty).
+            VarianceChange::Demonstration => {
+                let change = var.get(i + 1).map_or(0.0, |next| next - var[i]);
+                if change == 0.0 { 0.0 } else { change.signum() }
+            }
+        });
+    }
+    view
 }
 
 /// Relevance data (eqs. 12-14) for `demos`, with one GP per frame that was not fitted on them.
@@ -304,47 +396,34 @@ fn relevance_data(
     gps: &[(SparseGp, Option<LinearMean>)],
     grid: &[&GridDemo],
     demos: &[&Demonstration],
-    dwell_share: f64,
-    speed_power: f64,
+    config: &TrainConfig,
     out: &mut RelevanceData,
 ) {
-    let frames = gps.len();
-    let mut mean = vec![0.0; dim];
-    let mut x = vec![0.0; dim + 1];
+    let (dwell_share, speed_power) = (config.dwell_speed_share, config.speed_weighting);
     for (g, d) in grid.iter().zip(demos) {
         let n = g.positions.len();
         let labels: Vec<Vector3<f64>> =
             (0..n - 1).map(|i| g.positions[i + 1] - g.positions[i]).collect();
-        let mut speeds: Vec<f64> = labels.iter().map(|l| l.norm()).collect();
-        let mean_speed = speeds.iter().sum::<f64>() / speeds.len() as f64;
-        speeds.sort_by(f64::total_cmp);
-        // A demonstration that mostly stands still has a median speed of (nearly) zero, which
-        // would call every resting sample "moving"; its mean speed is never zero.
-        let median = speeds[speeds.len() / 2].max(0.1 * mean_speed);
-        // Variance of every frame's GP along the demonstration, for the sign g (eq. 14).
-        let mut var = vec![vec![0.0; n]; frames];
-        let mut predictions = vec![vec![Vector3::zeros(); n]; frames];
-        for (m, (gp, mean_fn)) in gps.iter().enumerate() {
-            let pose = &d.frames()[m];
-            for i in 0..n {
-                let q = pose.point_to_local(&g.positions[i]);
-                x[..dim].copy_from_slice(&q.as_slice()[..dim]);
-                x[dim] = i as f64 / (n - 1) as f64;
-                var[m][i] = gp.predict(&x, &mut mean);
-                if let Some(f) = mean_fn {
-                    f.add_to(&x[..dim], x[dim], &mut mean);
-                }
-                let mut local = Vector3::zeros();
-                local.as_mut_slice()[..dim].copy_from_slice(&mean);
-                predictions[m][i] = pose.vector_to_world(&local);
-            }
-        }
+        let lengths: Vec<f64> = labels.iter().map(|l| l.norm()).collect();
+        let fast = fast_step(&lengths);
+        let mut sorted = lengths.clone();
+        sorted.sort_by(f64::total_cmp);
+        // Speed weighting's reference: the median, never below a tenth of the mean step.
+        let mean_step = lengths.iter().sum::<f64>() / lengths.len() as f64;
+        let median = sorted[sorted.len() / 2].max(0.1 * mean_step);
+        let views: Vec<FrameView> = gps
+            .iter()
+            .enumerate()
+            .map(|(m, gp)| {
+                frame_view(dim, gp, g, &d.frames()[m], config.classifier.variance_change)
+            })
+            .collect();
         // During a dwell the label has no direction, so cosine similarity and the variance
         // change are noise. The frame that mattered on arrival still matters while the robot
         // rests there: a slow sample takes the costs of the nearest moving sample of the same
         // demonstration (the previous one, or the next for a slow start). Without this the
         // classifier has no data at the final dwell and its weights relax toward uniform there.
-        let moving: Vec<bool> = labels.iter().map(|l| l.norm() >= dwell_share * median).collect();
+        let moving: Vec<bool> = lengths.iter().map(|&l| l >= dwell_share * fast).collect();
         let source = |i: usize| -> Option<usize> {
             if moving[i] {
                 return Some(i);
@@ -357,7 +436,7 @@ fn relevance_data(
             let mut src = source(i);
             let mut w = if src.is_some() { 1.0 } else { 0.0 };
             if speed_power > 0.0 {
-                let informative = (labels[i].norm() / median).min(1.0).powf(speed_power);
+                let informative = (lengths[i] / median).min(1.0).powf(speed_power);
                 if first_moving.is_some_and(|f| i <= f) {
                     // Starting from rest there is no earlier movement to inherit: the sample
                     // keeps its own (noisy) costs at the weight its speed earns.
@@ -369,9 +448,10 @@ fn relevance_data(
             }
             out.weight.push(w);
             let j = src.unwrap_or(i);
-            for m in 0..frames {
-                out.similarity.push(cosine(&predictions[m][j], &labels[j]));
-                out.variance_sign.push((var[m][j + 1] - var[m][j]).signum());
+            for v in &views {
+                out.similarity.push(cosine(&v.prediction[j], &labels[j], COSINE_FLOOR * fast));
+                out.variance_sign.push(v.variance_sign[j]);
+                out.uncertainty.push(v.uncertainty[j]);
             }
         }
     }
@@ -616,15 +696,7 @@ pub fn train_with_progress(
                 local_policies.iter().map(|lp| (lp.gp.clone(), lp.mean.clone())).collect()
             }
         };
-        relevance_data(
-            dim,
-            &gps,
-            &fg,
-            &fd,
-            config.dwell_speed_share,
-            config.speed_weighting,
-            &mut relevance,
-        );
+        relevance_data(dim, &gps, &fg, &fd, config, &mut relevance);
     }
     let classifier = Classifier::fit(&relevance, frames, &config.classifier)?;
     lap(&mut report, "classifier".into());
