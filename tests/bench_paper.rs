@@ -4,11 +4,11 @@
 mod cli_support;
 
 use cli_support::ok;
-use tpgp_core::evaluation::{score_moving, tpgp_moving};
 use tpgp_core::metrics::ordered_success;
 use tpgp_core::rollout::{RolloutOptions, rollout};
-use tpgp_core::synth::{Shift, Task, generate, generate_moving};
 use tpgp_core::train::{TrainConfig, train};
+use tpgp_lab::evaluation::{score_moving, tpgp_moving};
+use tpgp_lab::synth::{Shift, Task, generate, generate_moving};
 
 fn result<'a>(json: &'a serde_json::Value, task: &str, method: &str) -> &'a serde_json::Value {
     json["results"]

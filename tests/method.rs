@@ -9,9 +9,9 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use cli_support::{entries, fails, ok, root};
-use tpgp_core::baseline::{Reproduction, TpGmm, TpGmmConfig, TpGmmModel};
 use tpgp_core::mcap::{ReadOptions, Recording, read_demonstrations};
 use tpgp_core::policy::Vector3;
+use tpgp_lab::baseline::{Reproduction, TpGmm, TpGmmConfig, TpGmmModel};
 
 fn data(rel: &str) -> PathBuf {
     root().join("data").join(rel)

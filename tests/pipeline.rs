@@ -1,11 +1,12 @@
 //! End-to-end: train on the synthetic training demonstrations, roll out on held-out frame
 //! configurations, and check the skill reaches every goal in order (issue 2's acceptance bar).
 
+use tpgp_core::metrics;
 use tpgp_core::model::Model;
 use tpgp_core::rollout::{RolloutOptions, rollout};
-use tpgp_core::synth::{Task, TaskSet, generate};
 use tpgp_core::train::{TrainConfig, train};
-use tpgp_core::{metrics, synth};
+use tpgp_lab::synth;
+use tpgp_lab::synth::{Task, TaskSet, generate};
 
 /// Seed of the shipped evaluation sets; the thresholds below come from an independent reference.
 const SEED: u64 = 7;

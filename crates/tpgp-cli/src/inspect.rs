@@ -4,8 +4,8 @@
 use std::path::{Path, PathBuf};
 
 use clap::Args;
-use tpgp_core::baseline::{AnyModel, Reproduction};
 use tpgp_core::mcap::{expand_inputs, inspect_with, read_source};
+use tpgp_lab::baseline::{AnyModel, Reproduction};
 
 use crate::ReadArgs;
 

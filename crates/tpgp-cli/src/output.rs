@@ -6,9 +6,9 @@ use std::path::Path;
 use anyhow::Context;
 use serde_json::json;
 use tpgp_core::Pose;
-use tpgp_core::baseline::AnyModel;
 use tpgp_core::mcap::{FoxgloveRollout, write_rollout_foxglove};
 use tpgp_core::rollout::Trajectory;
+use tpgp_lab::baseline::AnyModel;
 
 use crate::usage;
 

@@ -305,7 +305,7 @@ fn scene(args: &PlotArgs, model: &Model) -> anyhow::Result<Scene> {
                 usage!("--kind alignment needs --demos INPUT... (at least 2 demonstrations)");
             }
             let config = match &args.config {
-                Some(p) => crate::train::load_config(p)?.align,
+                Some(p) => crate::train::load_config(p)?.train.align,
                 None => AlignConfig::default(),
             };
             let recordings = read_for_model(&args.demos, model, &args.read)?;

@@ -10,10 +10,10 @@ use anyhow::Context;
 use clap::Args;
 use nalgebra::Vector3;
 use tpgp_core::Pose;
-use tpgp_core::baseline::{AnyModel, TpGmmModel};
 use tpgp_core::mcap::{Recording, read_demonstration};
 use tpgp_core::model::Model;
 use tpgp_core::rollout::{RolloutOptions, Settle, Trajectory, rollout};
+use tpgp_lab::baseline::{AnyModel, TpGmmModel};
 
 use crate::frame_spec::{FrameSpec, parse_frame, parse_start};
 use crate::output::{Format, write_trajectory};

@@ -7,7 +7,7 @@ use clap::Args;
 use serde_json::json;
 use tpgp_core::Demonstration;
 use tpgp_core::mcap::{Ros2WriteOptions, write_demonstration_ros2};
-use tpgp_core::synth::{Task, generate};
+use tpgp_lab::synth::{Task, generate};
 
 use crate::progress;
 

@@ -1,7 +1,7 @@
 //! `tpgp train`: demonstrations in, model file out, with a summary.
 //!
 //! `--method tpgp` (the default) trains a TPGP model; `--method tpgmm` fits the TP-GMM
-//! baseline (TPGMM-LQR, [`tpgp_core::baseline`]) from the same inputs and writes a
+//! baseline (TPGMM-LQR, [`tpgp_lab::baseline`]) from the same inputs and writes a
 //! `tpgp-tpgmm` model file, which `rollout` and `eval` take as well.
 
 use std::path::{Path, PathBuf};
@@ -10,9 +10,10 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::{Args, ValueEnum};
 use tpgp_core::Demonstration;
-use tpgp_core::baseline::{Reproduction, TpGmmConfig, TpGmmModel};
 use tpgp_core::mcap::read_demonstrations_with;
-use tpgp_core::train::{TrainConfig, train_with_progress};
+use tpgp_core::train::TrainConfig;
+use tpgp_core::tuning::{TunedConfig, train_tuned};
+use tpgp_lab::baseline::{Reproduction, TpGmmConfig, TpGmmModel};
 
 use crate::{ReadArgs, progress, usage};
 
@@ -83,8 +84,8 @@ pub fn check_inducing(config: &TrainConfig, max: usize) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Read a JSON training configuration.
-pub fn load_config(path: &Path) -> anyhow::Result<TrainConfig> {
+/// Read a JSON training configuration (training's settings and the optional `tune`).
+pub fn load_config(path: &Path) -> anyhow::Result<TunedConfig> {
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("{}: cannot read", path.display()))?;
     serde_json::from_str(&text)
@@ -217,23 +218,23 @@ pub fn run(args: &TrainArgs, quiet: bool) -> anyhow::Result<()> {
     }
     let mut config = match &args.config {
         Some(p) => load_config(p)?,
-        None => TrainConfig::default(),
+        None => TunedConfig::default(),
     };
     if let Some(s) = args.seed {
-        config.seed = s;
+        config.train.seed = s;
     }
-    check_inducing(&config, args.max_inducing)?;
+    check_inducing(&config.train, args.max_inducing)?;
     check_output(&args.output)?;
     let (frame_names, demos, read_s) = read_inputs(args, quiet)?;
 
     let bar = progress::bar(0, "training", quiet);
-    let result = train_with_progress(&demos, &frame_names, &config, &mut |stage| {
+    let result = train_tuned(&demos, &frame_names, &config, &mut |stage| {
         bar.set_length(stage.total as u64);
         bar.set_position(stage.index as u64);
         bar.set_message(stage.name.to_string());
     });
     bar.finish_and_clear();
-    let (model, report) = result.context("training failed")?;
+    let (model, report, _) = result.context("training failed")?;
     model.save(&args.output)?;
 
     let samples: usize = demos.iter().map(Demonstration::len).sum();

@@ -13,8 +13,8 @@
 use std::time::{Duration, Instant};
 
 use tpgp_core::policy::{Policy, StepInput, Vector3};
-use tpgp_core::synth::{Task, generate};
 use tpgp_core::train::{TrainConfig, train};
+use tpgp_lab::synth::{Task, generate};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let set = generate(Task::TwoFrame, 10, 1, 7)?;

@@ -13,10 +13,8 @@
 
 pub mod align;
 pub mod attractor;
-pub mod baseline;
 pub mod classifier;
 pub mod demo;
-pub mod evaluation;
 pub mod geometry;
 pub mod gp;
 pub mod mean;
@@ -25,7 +23,6 @@ pub mod model;
 pub mod optim;
 pub mod policy;
 pub mod rollout;
-pub mod synth;
 pub mod train;
 pub mod tuning;
 

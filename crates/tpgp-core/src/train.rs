@@ -17,7 +17,6 @@ use crate::demo::{DemoError, Demonstration, validate_set};
 use crate::gp::{GpError, SparseGp, SparseGpConfig};
 use crate::mean::{LinearMean, MeanConfig, MeanError};
 use crate::model::{Auxiliary, Gains, LocalPolicy, Model};
-use crate::tuning::{TuneConfig, TuneReport, tune_gains};
 
 /// How the demonstrations are shared between the local policies and the classifier.
 ///
@@ -81,7 +80,8 @@ pub struct TrainConfig {
     pub classifier: ClassifierConfig,
     /// Data split between local policies and classifier.
     pub split: Split,
-    /// Rollout gains stored in the model.
+    /// Rollout gains stored in the model ([`crate::tuning::train_tuned`] can choose them by
+    /// validation instead).
     pub gains: GainsConfig,
     /// Rollout step cap as a multiple of the phi grid length.
     pub max_steps_factor: f64,
@@ -110,9 +110,6 @@ pub struct TrainConfig {
     /// coefficients varying over phi ([`crate::mean`]), fitted by least squares before the GP,
     /// which then models the residual. `None`: zero-mean GPs, as in the paper.
     pub mean: Option<MeanConfig>,
-    /// Choose the rollout gains by K-fold leave-demonstrations-out validation on the
-    /// training demonstrations ([`crate::tuning`]); `None` keeps [`TrainConfig::gains`].
-    pub tune: Option<TuneConfig>,
     /// Pull each step towards the product of the frames' Gaussians of the demonstrated
     /// positions at this phi ([`crate::attractor`]): reaches via-points the blended local
     /// policies cut. `None`: the paper's rollout.
@@ -134,7 +131,6 @@ impl Default for TrainConfig {
             speed_weighting: 0.0,
             normalise: false,
             mean: None,
-            tune: None,
             attractor: Some(AttractorConfig::default()),
         }
     }
@@ -154,7 +150,6 @@ impl TrainConfig {
             mean: None,
             normalise: false,
             speed_weighting: 0.0,
-            tune: None,
             attractor: None,
             gains: GainsConfig { confidence: 0.0, monotone_phi: false, ..GainsConfig::default() },
             ..Self::default()
@@ -215,8 +210,6 @@ pub struct TrainReport {
     /// were divided by this (the RMS distance of the demonstrated positions from their
     /// centroid) before training and the model's lengths multiplied back; 1 without.
     pub data_scale: f64,
-    /// The validation search and the gains it chose, when [`TrainConfig::tune`] is set.
-    pub tuning: Option<TuneReport>,
 }
 
 /// One demonstration resampled on the uniform phi grid.
@@ -383,7 +376,7 @@ fn relevance_data(
 /// that is exact in floating point gives bit-identical normalised data (and so a bit-identical
 /// model up to the exact transform). The RMS is taken after dividing by the largest distance,
 /// so it neither overflows nor underflows; a (degenerate) zero spread gives 1.
-fn data_frame(demos: &[Demonstration]) -> (Vector3<f64>, f64) {
+pub(crate) fn data_frame(demos: &[Demonstration]) -> (Vector3<f64>, f64) {
     let origin = demos.first().and_then(|d| d.positions().first()).copied().unwrap_or_default();
     let count = demos.iter().map(|d| d.len()).sum::<usize>().max(1) as f64;
     let offsets = || demos.iter().flat_map(|d| d.positions()).map(|p| p - origin);
@@ -473,8 +466,8 @@ fn check_config(c: &TrainConfig) -> Result<(), TrainError> {
 pub struct Stage<'a> {
     /// Zero-based index of the stage.
     pub index: usize,
-    /// Number of stages (alignment, one local policy per frame, classifier, and tuning when
-    /// [`TrainConfig::tune`] is set).
+    /// Number of stages (alignment, one local policy per frame, classifier, and tuning in
+    /// [`crate::tuning::train_tuned`]).
     pub total: usize,
     /// Its name, as in [`TrainReport::stages`].
     pub name: &'a str,
@@ -525,7 +518,7 @@ pub fn train_with_progress(
         demos
     };
     let mut report = TrainReport { demos: demos.len(), data_scale, ..Default::default() };
-    let total = frames + 2 + usize::from(config.tune.is_some());
+    let total = frames + 2;
     progress(Stage { index: 0, total, name: "alignment" });
     let mut clock = Instant::now();
     let mut lap = |report: &mut TrainReport, name: String| {
@@ -643,16 +636,7 @@ pub fn train_with_progress(
             denormalise(lp, dim, data_scale);
         }
     }
-    let mut gains = config.gains;
-    if let Some(t) = &config.tune {
-        progress(Stage { index: frames + 2, total, name: "tuning" });
-        // In the units training works in (normalised ones with `normalise`).
-        let (_, scale) = data_frame(demos);
-        let found = tune_gains(demos, frame_names, config, t, &alignment, scale)?;
-        gains = found.gains;
-        report.tuning = Some(found);
-        lap(&mut report, "tuning".into());
-    }
+    let gains = config.gains;
     // From the local policies' inputs in the original units (after `denormalise`).
     let attractor = match &config.attractor {
         Some(a) => {

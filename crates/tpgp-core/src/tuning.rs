@@ -1,5 +1,5 @@
-//! Rollout gains chosen by leave-demonstrations-out validation on the training demonstrations
-//! (issue 8, item 3).
+//! Training with the rollout gains chosen by leave-demonstrations-out validation on the
+//! training demonstrations: [`train_tuned`] wraps [`crate::train`], which knows nothing of it.
 //!
 //! The demonstrations are split into K folds. For each fold a model is trained on the other
 //! folds and, for every candidate `(p_v, p_phi, k_corr)` of a grid, rolled out from each
@@ -26,8 +26,82 @@ use serde::{Deserialize, Serialize};
 use crate::align::{self, Alignment};
 use crate::demo::Demonstration;
 use crate::metrics::{final_error, frechet, ordered_success};
+use crate::model::Model;
 use crate::rollout::{RolloutOptions, rollout};
-use crate::train::{GainsConfig, TrainConfig, TrainError, train};
+use crate::train::{
+    GainsConfig, Stage, TrainConfig, TrainError, TrainReport, data_frame, train,
+    train_with_progress,
+};
+
+/// Training settings plus the validation search of the gains: what `tpgp train --config`
+/// reads. In JSON the search is the key `tune` beside [`TrainConfig`]'s own keys (one flat
+/// object, as before the search moved out of training).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct TunedConfig {
+    /// Everything training itself uses.
+    pub train: TrainConfig,
+    /// Choose the rollout gains by K-fold leave-demonstrations-out validation on the
+    /// training demonstrations; `None` keeps [`TrainConfig::gains`].
+    pub tune: Option<TuneConfig>,
+}
+
+impl Serialize for TunedConfig {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        // Flattening serialises fine (it is only reading that cannot refuse unknown keys
+        // through a flattened struct, hence the hand-written `Deserialize` below).
+        #[derive(Serialize)]
+        struct Flat<'a> {
+            #[serde(flatten)]
+            train: &'a TrainConfig,
+            tune: &'a Option<TuneConfig>,
+        }
+        Flat { train: &self.train, tune: &self.tune }.serialize(s)
+    }
+}
+
+impl<'de> Deserialize<'de> for TunedConfig {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::Error;
+        let mut value = serde_json::Value::deserialize(d)?;
+        let tune = match value.as_object_mut().and_then(|m| m.remove("tune")) {
+            None | Some(serde_json::Value::Null) => None,
+            Some(t) => Some(TuneConfig::deserialize(t).map_err(D::Error::custom)?),
+        };
+        let train = TrainConfig::deserialize(value).map_err(D::Error::custom)?;
+        Ok(Self { train, tune })
+    }
+}
+
+impl From<TrainConfig> for TunedConfig {
+    fn from(train: TrainConfig) -> Self {
+        Self { train, tune: None }
+    }
+}
+
+/// Errors of [`train_tuned`].
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum TuneError {
+    /// Training failed (the final model or a fold's).
+    #[error(transparent)]
+    Train(#[from] TrainError),
+    /// A setting of the search is out of range.
+    #[error("tune: {field} must be {expected}, got {value}")]
+    Setting {
+        /// The key in [`TuneConfig`].
+        field: &'static str,
+        /// What it must be.
+        expected: &'static str,
+        /// The value given.
+        value: String,
+    },
+    /// Validation needs demonstrations to hold out and at least two to train each fold on.
+    #[error("tune: validation needs at least 3 demonstrations, got {got}")]
+    TooFewDemonstrations {
+        /// Demonstrations given.
+        got: usize,
+    },
+}
 
 /// Settings of the validation search.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -84,27 +158,81 @@ pub struct TuneReport {
     pub seconds: f64,
 }
 
-fn check(t: &TuneConfig) -> Result<(), TrainError> {
-    let bad = |m: String| Err(TrainError::Config(format!("tune: {m}")));
+fn check(t: &TuneConfig) -> Result<(), TuneError> {
+    let bad = |field, expected, value: String| Err(TuneError::Setting { field, expected, value });
     if t.folds < 2 {
-        return bad(format!("folds must be >= 2, got {}", t.folds));
+        return bad("folds", ">= 2", t.folds.to_string());
     }
-    if t.p_v.is_empty() || t.p_phi.is_empty() || t.k_corr.is_empty() {
-        return bad("the p_v, p_phi and k_corr grids must not be empty".into());
+    for (field, empty) in
+        [("p_v", t.p_v.is_empty()), ("p_phi", t.p_phi.is_empty()), ("k_corr", t.k_corr.is_empty())]
+    {
+        if empty {
+            return bad(field, "a non-empty grid", "[]".into());
+        }
     }
-    if let Some(v) = t.p_v.iter().chain(&t.p_phi).find(|v| !(v.is_finite() && **v >= 0.0)) {
-        return bad(format!("gains must be finite and >= 0, got {v}"));
+    for (field, grid) in [("p_v", &t.p_v), ("p_phi", &t.p_phi)] {
+        if let Some(v) = grid.iter().find(|v| !(v.is_finite() && **v >= 0.0)) {
+            return bad(field, "finite and >= 0", v.to_string());
+        }
     }
     if t.k_corr.contains(&0) {
-        return bad("k_corr candidates must be at least 1".into());
+        return bad("k_corr", "at least 1", "0".into());
     }
-    for (name, v) in [("tolerance_share", t.tolerance_share), ("frechet_weight", t.frechet_weight)]
+    for (field, v) in [("tolerance_share", t.tolerance_share), ("frechet_weight", t.frechet_weight)]
     {
         if !(v.is_finite() && v > 0.0) {
-            return bad(format!("{name} must be finite and > 0, got {v}"));
+            return bad(field, "finite and > 0", v.to_string());
         }
     }
     Ok(())
+}
+
+/// Store `gains` in `model` (`c_phi` stays: it follows from the phi grid).
+fn set_gains(model: &mut Model, gains: &GainsConfig) {
+    model.gains.p_v = gains.p_v;
+    model.gains.p_phi = gains.p_phi;
+    model.gains.k_corr = gains.k_corr;
+    model.gains.confidence = gains.confidence;
+    model.gains.monotone_phi = gains.monotone_phi;
+}
+
+/// [`crate::train::train_with_progress`], then, when `config.tune` is set, the validation
+/// search of the rollout gains, whose choice the model stores; its report comes third. The
+/// search is one more stage for `progress` and in [`TrainReport::stages`] ("tuning").
+pub fn train_tuned(
+    demos: &[Demonstration],
+    frame_names: &[String],
+    config: &TunedConfig,
+    progress: &mut dyn FnMut(Stage<'_>),
+) -> Result<(Model, TrainReport, Option<TuneReport>), TuneError> {
+    let Some(t) = &config.tune else {
+        let (model, report) = train_with_progress(demos, frame_names, &config.train, progress)?;
+        return Ok((model, report, None));
+    };
+    check(t)?;
+    let (mut model, mut report) =
+        train_with_progress(demos, frame_names, &config.train, &mut |s| {
+            progress(Stage { total: s.total + 1, ..s })
+        })?;
+    let stages = report.stages.len();
+    progress(Stage { index: stages, total: stages + 1, name: "tuning" });
+    let clock = Instant::now();
+    // The search runs in the units training works in (normalised ones with `normalise`), on
+    // the alignment training computed (alignment is deterministic, so this is the same one).
+    let normalised: Vec<Demonstration>;
+    let demos = if config.train.normalise {
+        let (centre, scale) = data_frame(demos);
+        normalised = demos.iter().map(|d| d.normalised(&centre, scale)).collect();
+        &normalised[..]
+    } else {
+        demos
+    };
+    let alignment = align::align(demos, &config.train.align).map_err(TrainError::from)?;
+    let (_, scale) = data_frame(demos);
+    let found = tune_gains(demos, frame_names, &config.train, t, &alignment, scale)?;
+    set_gains(&mut model, &found.gains);
+    report.stages.push(("tuning".into(), clock.elapsed().as_secs_f64()));
+    Ok((model, report, Some(found)))
 }
 
 /// The key points of demonstration `index`: its positions at its alignment points, in the
@@ -169,30 +297,26 @@ fn candidates(configured: &GainsConfig, t: &TuneConfig) -> Vec<GainsConfig> {
 
 /// Choose the rollout gains for `demos` (in the units training works in) by K-fold
 /// validation; `alignment` is the alignment of all of `demos` and `scale` their data scale.
-/// The fold models are trained with `config` minus the search itself.
-pub(crate) fn tune_gains(
+/// The fold models are trained with `config` in the units given (no normalisation).
+fn tune_gains(
     demos: &[Demonstration],
     frame_names: &[String],
     config: &TrainConfig,
     t: &TuneConfig,
     alignment: &Alignment,
     scale: f64,
-) -> Result<TuneReport, TrainError> {
-    check(t)?;
+) -> Result<TuneReport, TuneError> {
     let clock = Instant::now();
     let grid = candidates(&config.gains, t);
     let k = t.folds.min(demos.len());
     // Every fold model needs at least two demonstrations to train on.
     if demos.len() < 3 {
-        return Err(TrainError::Config(format!(
-            "tune: validation needs at least 3 demonstrations, got {}",
-            demos.len()
-        )));
+        return Err(TuneError::TooFewDemonstrations { got: demos.len() });
     }
     let mut order: Vec<usize> = (0..demos.len()).collect();
     // A different stream from the cross-fitting folds of training.
     order.shuffle(&mut ChaCha8Rng::seed_from_u64(config.seed ^ 0x7475_6e65));
-    let inner = TrainConfig { tune: None, normalise: false, ..config.clone() };
+    let inner = TrainConfig { normalise: false, ..config.clone() };
     let mut total = vec![0.0; grid.len()];
     let mut reached = vec![0usize; grid.len()];
     let scale = if scale.is_finite() && scale > 0.0 { scale } else { 1.0 };
@@ -202,9 +326,7 @@ pub(crate) fn tune_gains(
             order.iter().filter(|i| !held.contains(i)).map(|&i| demos[i].clone()).collect();
         let (mut model, _) = train(&rest, frame_names, &inner)?;
         for (c, gains) in grid.iter().enumerate() {
-            model.gains.p_v = gains.p_v;
-            model.gains.p_phi = gains.p_phi;
-            model.gains.k_corr = gains.k_corr;
+            set_gains(&mut model, gains);
             for &i in &held {
                 let d = &demos[i];
                 let keys = key_points(d, alignment, i);
@@ -256,12 +378,34 @@ mod tests {
         assert_eq!(candidates(&off, &t).len(), c.len() + 1);
     }
 
+    /// Four demonstrations from the origin to frame 1, a dwell, then to frame 2 and a dwell;
+    /// the frames move from one demonstration to the next.
+    fn two_frame_set() -> Vec<Demonstration> {
+        use crate::geometry::Pose;
+        (0..4)
+            .map(|i| {
+                let f = f64::from(i);
+                let frames = [(3.0, 1.0 + 0.5 * f), (6.0, -1.0 - 0.4 * f)];
+                let mut path = Vec::new();
+                let mut from = Vector3::zeros();
+                for &(x, y) in &frames {
+                    let to = Vector3::new(x, y, 0.0);
+                    path.extend((1..=40).map(|k| from + (to - from) * (f64::from(k) / 40.0)));
+                    path.extend(std::iter::repeat_n(to, 10));
+                    from = to;
+                }
+                let poses = frames.iter().map(|&(x, y)| Pose::planar(x, y, 0.3 * f).unwrap());
+                Demonstration::uniform(2, 0.02, path, poses.collect()).unwrap()
+            })
+            .collect()
+    }
+
     #[test]
     fn a_demonstration_reproduced_exactly_has_zero_loss() {
-        let set = crate::synth::generate(crate::synth::Task::TwoFrame, 4, 0, 5).unwrap();
-        let alignment = align::align(&set.train, &Default::default()).unwrap();
+        let demos = two_frame_set();
+        let alignment = align::align(&demos, &Default::default()).unwrap();
         let t = TuneConfig::default();
-        for (i, d) in set.train.iter().enumerate() {
+        for (i, d) in demos.iter().enumerate() {
             let keys = key_points(d, &alignment, i);
             // Two visited frames and the end.
             assert_eq!(keys.len(), 3);
@@ -283,7 +427,7 @@ mod tests {
             TuneConfig { tolerance_share: 0.0, ..Default::default() },
         ];
         for t in bad {
-            assert!(matches!(check(&t), Err(TrainError::Config(_))), "{t:?}");
+            assert!(matches!(check(&t), Err(TuneError::Setting { .. })), "{t:?}");
         }
     }
 }

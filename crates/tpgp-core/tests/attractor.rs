@@ -7,13 +7,13 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use tpgp_core::Pose;
 use tpgp_core::attractor::{Attractor, AttractorConfig, AttractorError, KnotGaussians};
-use tpgp_core::baseline::gaussian::{Gaussian, product};
-use tpgp_core::evaluation::score;
 use tpgp_core::model::Model;
 use tpgp_core::policy::{Policy, StepInput, random_frames, random_model};
 use tpgp_core::rollout::{RolloutOptions, rollout};
-use tpgp_core::synth::{Task, generate};
 use tpgp_core::train::{TrainConfig, train};
+use tpgp_lab::baseline::gaussian::{Gaussian, product};
+use tpgp_lab::evaluation::score;
+use tpgp_lab::synth::{Task, generate};
 
 /// A random attractor with SPD covariances at every knot but the last of frame 0.
 fn random_attractor(dim: usize, frames: usize, knots: usize, seed: u64) -> Attractor {

@@ -8,8 +8,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use tpgp_core::model::Model;
 use tpgp_core::policy::{Policy, StepInput, step_naive};
-use tpgp_core::synth::{Task, generate};
 use tpgp_core::train::{TrainConfig, train};
+use tpgp_lab::synth::{Task, generate};
 
 fn trained(task: Task, confidence: f64) -> Model {
     let set = generate(task, 4, 0, 13).unwrap();

@@ -3,8 +3,8 @@
 use std::path::Path;
 
 use tpgp_core::model::{Model, ModelError};
-use tpgp_core::synth::{Task, generate};
 use tpgp_core::train::{TrainConfig, train};
+use tpgp_lab::synth::{Task, generate};
 
 fn small_model() -> Model {
     let set = generate(Task::TwoFrame, 3, 0, 11).unwrap();

@@ -3,11 +3,11 @@
 //! the moving rollout is the ordinary rollout when nothing moves.
 
 use tpgp_core::Pose;
-use tpgp_core::evaluation::{score_moving, tpgp_moving};
 use tpgp_core::model::Model;
 use tpgp_core::rollout::{RolloutError, RolloutOptions, rollout, rollout_moving};
-use tpgp_core::synth::{Task, TaskSet, generate, generate_moving};
 use tpgp_core::train::{TrainConfig, train};
+use tpgp_lab::evaluation::{score_moving, tpgp_moving};
+use tpgp_lab::synth::{Task, TaskSet, generate, generate_moving};
 
 fn trained() -> (Model, TaskSet) {
     let set = generate(Task::TwoFrame, 10, 2, 7).unwrap();

@@ -9,8 +9,8 @@ use rand_chacha::ChaCha8Rng;
 use tpgp_core::model::Model;
 use tpgp_core::policy::{Policy, StepInput, StepOutput, Workspace, step_naive};
 use tpgp_core::rollout::{RolloutOptions, rollout};
-use tpgp_core::synth::{Task, generate};
 use tpgp_core::train::{TrainConfig, train};
+use tpgp_lab::synth::{Task, generate};
 
 /// Relative agreement with the reference for the well-conditioned outputs (mean, alpha, phi).
 const TOL: f64 = 1e-11;

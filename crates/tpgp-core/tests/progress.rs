@@ -2,10 +2,10 @@
 //! the paper's eq. 18 can hold phi back for good (the rollout stops between two goals), the
 //! bounded votes of `Gains::monotone_phi` (the default) let it finish.
 
-use tpgp_core::evaluation::score;
 use tpgp_core::rollout::{RolloutOptions, rollout};
-use tpgp_core::synth::{Shift, Task, generate, generate_shifted};
 use tpgp_core::train::{TrainConfig, train};
+use tpgp_lab::evaluation::score;
+use tpgp_lab::synth::{Shift, Task, generate, generate_shifted};
 
 #[test]
 fn far_frames_stall_the_papers_progress_and_not_the_bounded_one() {

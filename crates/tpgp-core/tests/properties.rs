@@ -11,8 +11,8 @@ use tpgp_core::demo::Demonstration;
 use tpgp_core::geometry::Pose;
 use tpgp_core::model::Model;
 use tpgp_core::policy::{Policy, StepError, StepInput, random_model};
-use tpgp_core::synth::{Task, generate};
 use tpgp_core::train::{TrainConfig, train};
+use tpgp_lab::synth::{Task, generate};
 
 fn vec3(range: f64, dim: usize) -> impl Strategy<Value = Vector3<f64>> {
     (-range..range, -range..range, -range..range)

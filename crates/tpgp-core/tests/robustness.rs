@@ -9,8 +9,8 @@ use tpgp_core::gp::{GpError, Hyperparameters, SparseGp, SparseGpConfig, collapse
 use tpgp_core::metrics::ordered_success;
 use tpgp_core::model::Model;
 use tpgp_core::rollout::{RolloutOptions, rollout};
-use tpgp_core::synth::{Task, TaskSet, generate};
 use tpgp_core::train::{TrainConfig, TrainError, TrainReport, train};
+use tpgp_lab::synth::{Task, TaskSet, generate};
 
 /// A configuration small enough for debug builds; the behaviour under test does not depend on
 /// the sizes.

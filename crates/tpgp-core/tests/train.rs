@@ -3,8 +3,8 @@
 use nalgebra::Vector3;
 use tpgp_core::demo::{DemoError, Demonstration};
 use tpgp_core::geometry::Pose;
-use tpgp_core::synth::{Task, generate};
 use tpgp_core::train::{TrainConfig, TrainError, train};
+use tpgp_lab::synth::{Task, generate};
 
 fn names(n: usize) -> Vec<String> {
     tpgp_core::train::default_frame_names(n)

@@ -1,8 +1,21 @@
-//! Gains chosen by leave-demonstrations-out validation (`TrainConfig::tune`).
+//! Gains chosen by leave-demonstrations-out validation (`tuning::train_tuned`).
 
-use tpgp_core::synth::{Task, TaskSet, generate};
-use tpgp_core::train::{GainsConfig, TrainConfig, train};
-use tpgp_core::tuning::TuneConfig;
+use tpgp_core::demo::Demonstration;
+use tpgp_core::model::Model;
+use tpgp_core::train::{GainsConfig, TrainConfig, TrainReport, train};
+use tpgp_core::tuning::{TuneConfig, TuneError, TuneReport, TunedConfig, train_tuned};
+use tpgp_lab::synth::{Task, TaskSet, generate};
+
+fn tuned(
+    demos: &[Demonstration],
+    names: &[String],
+    train: TrainConfig,
+    tune: TuneConfig,
+) -> Result<(Model, TrainReport, TuneReport), TuneError> {
+    let config = TunedConfig { train, tune: Some(tune) };
+    let (model, report, tuning) = train_tuned(demos, names, &config, &mut |_| {})?;
+    Ok((model, report, tuning.expect("a tuning report when tune is set")))
+}
 
 fn quick() -> TrainConfig {
     let mut c = TrainConfig::default();
@@ -17,11 +30,15 @@ fn set() -> TaskSet {
 
 #[test]
 fn off_by_default_and_absent_from_old_config_files() {
-    assert!(TrainConfig::default().tune.is_none());
-    let old: TrainConfig = serde_json::from_str(r#"{"seed": 3}"#).unwrap();
+    assert!(TunedConfig::default().tune.is_none());
+    let old: TunedConfig = serde_json::from_str(r#"{"seed": 3}"#).unwrap();
     assert!(old.tune.is_none());
-    let on = TrainConfig { tune: Some(TuneConfig::default()), ..TrainConfig::default() };
-    let back: TrainConfig = serde_json::from_str(&serde_json::to_string(&on).unwrap()).unwrap();
+    assert_eq!(old.train.seed, 3);
+    let on = TunedConfig { tune: Some(TuneConfig::default()), ..TunedConfig::default() };
+    let text = serde_json::to_string(&on).unwrap();
+    // One flat object: the search beside training's own keys.
+    assert!(text.contains(r#""tune":{"folds":5"#) && text.contains(r#""phi_grid":100"#), "{text}");
+    let back: TunedConfig = serde_json::from_str(&text).unwrap();
     assert_eq!(back, on);
 }
 
@@ -37,10 +54,8 @@ fn a_grid_of_the_configured_gains_gives_the_untuned_model() {
         k_corr: vec![g.k_corr],
         ..Default::default()
     };
-    let (model, report) =
-        train(&s.train, &s.frame_names, &TrainConfig { tune: Some(t), ..quick() }).unwrap();
+    let (model, report, r) = tuned(&s.train, &s.frame_names, quick(), t).unwrap();
     assert_eq!(model, plain);
-    let r = report.tuning.unwrap();
     assert_eq!((r.candidates, r.gains), (1, g));
     assert_eq!(r.chosen_loss, r.configured_loss);
     assert_eq!(report.stages.last().unwrap().0, "tuning");
@@ -63,9 +78,8 @@ fn validation_rejects_wrecking_gains() {
         k_corr: vec![good.k_corr, wreck.k_corr],
         ..Default::default()
     };
-    let from_wreck = TrainConfig { gains: wreck, tune: Some(t.clone()), ..quick() };
-    let (model, report) = train(&s.train, &s.frame_names, &from_wreck).unwrap();
-    let r = report.tuning.unwrap();
+    let from_wreck = TrainConfig { gains: wreck, ..quick() };
+    let (model, _, r) = tuned(&s.train, &s.frame_names, from_wreck.clone(), t.clone()).unwrap();
     assert_eq!(r.candidates, 8);
     assert_ne!(r.gains, wreck);
     assert!(r.chosen_loss < r.configured_loss, "{r:?}");
@@ -74,11 +88,10 @@ fn validation_rejects_wrecking_gains() {
         (model.gains.p_v, model.gains.p_phi, model.gains.k_corr),
         (r.gains.p_v, r.gains.p_phi, r.gains.k_corr)
     );
-    let again = train(&s.train, &s.frame_names, &from_wreck).unwrap().1.tuning.unwrap();
+    let again = tuned(&s.train, &s.frame_names, from_wreck, t.clone()).unwrap().2;
     assert_eq!((again.gains, again.chosen_loss), (r.gains, r.chosen_loss));
 
-    let from_good = TrainConfig { tune: Some(t), ..quick() };
-    let r = train(&s.train, &s.frame_names, &from_good).unwrap().1.tuning.unwrap();
+    let r = tuned(&s.train, &s.frame_names, quick(), t).unwrap().2;
     assert_ne!(r.gains.p_v, wreck.p_v, "{r:?}");
     assert!(r.chosen_loss <= r.configured_loss);
 }
@@ -86,7 +99,7 @@ fn validation_rejects_wrecking_gains() {
 #[test]
 fn too_few_demonstrations_is_an_error_naming_the_count() {
     let s = generate(Task::TwoFrame, 2, 0, 4).unwrap();
-    let c = TrainConfig { tune: Some(TuneConfig::default()), ..quick() };
-    let err = train(&s.train, &s.frame_names, &c).unwrap_err();
+    let err = tuned(&s.train, &s.frame_names, quick(), TuneConfig::default()).unwrap_err();
+    assert!(matches!(err, TuneError::TooFewDemonstrations { got: 2 }), "{err}");
     assert!(err.to_string().contains("at least 3 demonstrations, got 2"), "{err}");
 }

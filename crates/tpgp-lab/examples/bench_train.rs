@@ -10,8 +10,8 @@ use std::time::Instant;
 use nalgebra::Vector3;
 use tpgp_core::align::interpolate;
 use tpgp_core::demo::Demonstration;
-use tpgp_core::synth::{Task, generate};
 use tpgp_core::train::{TrainConfig, train};
+use tpgp_lab::synth::{Task, generate};
 
 /// Resample a demonstration to `n` samples over the same duration.
 fn upsample(d: &Demonstration, n: usize) -> Demonstration {

@@ -8,8 +8,9 @@
 
 use tpgp_core::metrics::{frechet, goal_distances, ordered_success};
 use tpgp_core::rollout::{RolloutOptions, Settle, rollout};
-use tpgp_core::synth::{Task, TaskSet, generate};
-use tpgp_core::train::{Split, TrainConfig, train};
+use tpgp_core::train::{Split, TrainConfig};
+use tpgp_core::tuning::{TuneConfig, TunedConfig, train_tuned};
+use tpgp_lab::synth::{Task, TaskSet, generate};
 
 /// Share of configurations reached in order.
 fn evaluate(
@@ -55,6 +56,7 @@ fn main() {
     let task: Task = args.first().map_or("two_frame", String::as_str).parse().expect("task");
     let seed: u64 = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(1);
     let mut c = TrainConfig::default();
+    let mut tune = None;
     let mut opts = RolloutOptions::default();
     for kv in args.iter().skip(2) {
         let (k, v) = kv.split_once('=').expect("key=value");
@@ -74,22 +76,22 @@ fn main() {
             "threshold" => c.align.threshold = f,
             "normalise" => c.normalise = f != 0.0,
             "speed" => c.speed_weighting = f,
-            "tune" => {
-                c.tune = (f != 0.0).then(tpgp_core::tuning::TuneConfig::default);
-            }
+            "tune" => tune = (f != 0.0).then(TuneConfig::default),
             "settle" => opts.settle = Some(Settle { tolerance: f, max_steps: 200 }),
             _ => panic!("unknown key {k}"),
         }
     }
     let set = generate(task, 10, 20, seed).unwrap();
     let t = std::time::Instant::now();
-    let (model, report) = train(&set.train, &set.frame_names, &c).expect("train");
+    let config = TunedConfig { train: c, tune };
+    let (model, report, tuning) =
+        train_tuned(&set.train, &set.frame_names, &config, &mut |_| {}).expect("train");
     println!(
         "trained in {:.2}s unvisited={:?}",
         t.elapsed().as_secs_f64(),
         report.unvisited_frames
     );
-    if let Some(r) = &report.tuning {
+    if let Some(r) = &tuning {
         println!(
             "tuned in {:.2}s: {:?} loss {:.3} -> {:.3} success {:.2} -> {:.2}",
             r.seconds,

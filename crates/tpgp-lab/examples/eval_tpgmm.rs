@@ -7,9 +7,9 @@
 //! start frame), vel (0/1, LQR tracks velocity), steps, iter, tol, ntest. Defaults are chosen on validation seeds (1-3), never on
 //! the seeds of the shipped test sets (0 and 7).
 
-use tpgp_core::baseline::{Init, Reproduction, TpGmm, TpGmmConfig};
 use tpgp_core::metrics::{frechet, goal_distances, ordered_success};
-use tpgp_core::synth::{Task, TaskSet, generate};
+use tpgp_lab::baseline::{Init, Reproduction, TpGmm, TpGmmConfig};
+use tpgp_lab::synth::{Task, TaskSet, generate};
 
 fn evaluate(model: &TpGmm, set: &TaskSet, test: bool, method: Reproduction) {
     let demos = if test { &set.test } else { &set.train };

@@ -15,20 +15,21 @@
 //! The gains a tuned variant chose are written to stderr.
 
 use tpgp_core::attractor::AttractorConfig;
-use tpgp_core::baseline::{Reproduction, TpGmm, TpGmmConfig};
 use tpgp_core::demo::Demonstration;
-use tpgp_core::evaluation::{
-    Outcome, TPGMM_REPLANS, score, score_moving, summarise, tpgmm_moving, tpgp_moving,
-};
 use tpgp_core::mean::MeanConfig;
 use tpgp_core::rollout::{RolloutOptions, rollout};
-use tpgp_core::synth::{
+use tpgp_core::train::TrainConfig;
+use tpgp_core::tuning::{TuneConfig, TunedConfig, train_tuned};
+use tpgp_lab::baseline::{Reproduction, TpGmm, TpGmmConfig};
+use tpgp_lab::evaluation::{
+    Outcome, TPGMM_REPLANS, score, score_moving, summarise, tpgmm_moving, tpgp_moving,
+};
+use tpgp_lab::synth::{
     MovingConfiguration, Shift, Task, TaskSet, generate, generate_moving, generate_shifted,
 };
-use tpgp_core::train::{TrainConfig, train};
 
 enum Method {
-    Tpgp(Box<TrainConfig>),
+    Tpgp(Box<TunedConfig>),
     TpGmm,
 }
 
@@ -39,6 +40,7 @@ fn parse_variant(spec: &str) -> (String, Method) {
     }
     // `paper` starts from the paper-faithful preset, anything else from the default.
     let mut c = if name == "paper" { TrainConfig::paper() } else { TrainConfig::default() };
+    let mut tune = None;
     for kv in keys.split(',').filter(|s| !s.is_empty()) {
         let (k, v) = kv.split_once('=').expect("key=value");
         let f: f64 = v.parse().expect("number");
@@ -55,7 +57,7 @@ fn parse_variant(spec: &str) -> (String, Method) {
             "confidence" => c.gains.confidence = f,
             "monotone" => c.gains.monotone_phi = f != 0.0,
             "speed" => c.speed_weighting = f,
-            "tune" => c.tune = (f != 0.0).then(tpgp_core::tuning::TuneConfig::default),
+            "tune" => tune = (f != 0.0).then(TuneConfig::default),
             "attractor" => {
                 c.attractor = (f != 0.0).then(|| AttractorConfig { gain: f, ..Default::default() })
             }
@@ -67,7 +69,7 @@ fn parse_variant(spec: &str) -> (String, Method) {
             _ => panic!("unknown key {k}"),
         }
     }
-    (name.into(), Method::Tpgp(Box::new(c)))
+    (name.into(), Method::Tpgp(Box::new(TunedConfig { train: c, tune })))
 }
 
 /// Outcomes per static set of `configs`, then one entry for the moving set `moving`.
@@ -83,8 +85,9 @@ fn run(
     }
     let fitted = match method {
         Method::Tpgp(c) => {
-            let (model, report) = train(&set.train, &set.frame_names, c).expect("train");
-            if let Some(t) = &report.tuning {
+            let (model, _, tuning) =
+                train_tuned(&set.train, &set.frame_names, c, &mut |_| {}).expect("train");
+            if let Some(t) = &tuning {
                 eprintln!(
                     "{}: tuned {:?} loss {:.3} -> {:.3} in {:.1}s",
                     set.task.name(),

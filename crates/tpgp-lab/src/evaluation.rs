@@ -9,15 +9,15 @@
 use nalgebra::Vector3;
 
 use crate::baseline::{BaselineError, TpGmm};
-use crate::demo::Demonstration;
-use crate::geometry::Pose;
-use crate::metrics::{
+use crate::synth::{MovingConfiguration, TaskSet};
+use tpgp_core::demo::Demonstration;
+use tpgp_core::geometry::Pose;
+use tpgp_core::metrics::{
     MannWhitney, final_error, frechet, goal_distances, mann_whitney_u, moving_goal_distances,
     ordered_success_moving,
 };
-use crate::model::Model;
-use crate::rollout::{RolloutError, RolloutOptions, Trajectory, rollout_moving};
-use crate::synth::{MovingConfiguration, TaskSet};
+use tpgp_core::model::Model;
+use tpgp_core::rollout::{RolloutError, RolloutOptions, Trajectory, rollout_moving};
 
 /// Significance level of the paper's tables.
 pub const SIGNIFICANCE: f64 = 0.05;
@@ -98,7 +98,7 @@ pub fn score(set: &TaskSet, demo: &Demonstration, path: &[Vector3<f64>]) -> Outc
     Outcome {
         goal_distances: goal_distances(path, &goals),
         frechet: frechet(path, demo.positions()),
-        success: crate::metrics::ordered_success(path, &goals, set.tolerance),
+        success: tpgp_core::metrics::ordered_success(path, &goals, set.tolerance),
         final_error: demo.positions().last().map_or(f64::INFINITY, |g| final_error(path, g)),
     }
 }
@@ -111,7 +111,7 @@ pub fn score(set: &TaskSet, demo: &Demonstration, path: &[Vector3<f64>]) -> Outc
 ///   reproduction came closest to the goal as it then was;
 /// - success: every goal reached within the tolerance in order, goal `j` counting as reached
 ///   at sample `i` when `|path[i] - goal_j(times[i])| <= tolerance`
-///   ([`crate::metrics::ordered_success_moving`]);
+///   ([`tpgp_core::metrics::ordered_success_moving`]);
 /// - final error: distance from the path's last point to where the configuration's
 ///   demonstration ends, which was recorded with the frame at its final pose (where it rests
 ///   once the motion is over; both methods run past the end of the motion);

@@ -14,7 +14,7 @@
 //! never overlap, and asking for more demonstrations leaves the first ones unchanged.
 //!
 //! ```
-//! use tpgp_core::synth::{Task, generate};
+//! use tpgp_lab::synth::{Task, generate};
 //! let set = generate(Task::TwoFrame, 10, 20, 42).unwrap();
 //! assert_eq!((set.train.len(), set.test.len()), (10, 20));
 //! let goals = set.world_goals(set.train[0].frames());
@@ -30,8 +30,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::demo::{DemoError, Demonstration};
-use crate::geometry::Pose;
+use tpgp_core::demo::{DemoError, Demonstration};
+use tpgp_core::geometry::Pose;
 
 /// Planar tasks: frame origins are drawn in `[-FRAME_BOUND, FRAME_BOUND]^2`.
 pub const FRAME_BOUND: f64 = 10.0;

@@ -3,13 +3,13 @@
 use nalgebra::{DMatrix, DVector, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use tpgp_core::baseline::gaussian::{Gaussian, ScalarGmr, gmr, product};
-use tpgp_core::baseline::lqr::{double_integrator, track};
-use tpgp_core::baseline::{BaselineError, Init, Reproduction, TpGmm, TpGmmConfig};
 use tpgp_core::geometry::Pose;
 use tpgp_core::metrics::{goal_distances, ordered_success};
-use tpgp_core::synth::{Task, generate};
 use tpgp_core::{DemoError, Demonstration};
+use tpgp_lab::baseline::gaussian::{Gaussian, ScalarGmr, gmr, product};
+use tpgp_lab::baseline::lqr::{double_integrator, track};
+use tpgp_lab::baseline::{BaselineError, Init, Reproduction, TpGmm, TpGmmConfig};
+use tpgp_lab::synth::{Task, generate};
 
 fn random_spd(rng: &mut ChaCha8Rng, d: usize) -> DMatrix<f64> {
     let a = DMatrix::from_fn(d, d, |_, _| rng.random_range(-1.0..1.0));

@@ -8,7 +8,7 @@ use rand_chacha::ChaCha8Rng;
 use tpgp_core::Pose;
 use tpgp_core::demo::{Demonstration, validate_set};
 use tpgp_core::metrics::{frechet, goal_distances, ordered_success};
-use tpgp_core::synth::{
+use tpgp_lab::synth::{
     FRAME_BOUND, IRRELEVANT_CLEARANCE, LETTER_RADIUS, MIN_FRAME_SPACING, MIN_TABLE_SPACING,
     SynthError, TABLE_CENTRE, TABLE_MAX_HEIGHT, TABLE_SIDE, Task, TaskSet, demonstrate, generate,
     letter_outline, random_frames,
@@ -296,7 +296,7 @@ fn demonstrate_rejects_bad_frames() {
 
 mod shifted {
     use tpgp_core::metrics::ordered_success;
-    use tpgp_core::synth::{
+    use tpgp_lab::synth::{
         MIN_FRAME_SPACING, MIN_TABLE_SPACING, Shift, SynthError, TABLE_CENTRE, TABLE_SIDE, Task,
         generate, generate_shifted,
     };
@@ -330,7 +330,7 @@ mod shifted {
                 }
                 let set = generate_shifted(task, shift, 12, 5).unwrap();
                 assert_eq!(set, generate_shifted(task, shift, 12, 5).unwrap(), "deterministic");
-                let probe = tpgp_core::synth::generate(task, 1, 0, 5).unwrap();
+                let probe = tpgp_lab::synth::generate(task, 1, 0, 5).unwrap();
                 for d in &set {
                     // The demonstrator still solves the shifted configuration.
                     let goals = probe.world_goals(d.frames());
@@ -390,7 +390,7 @@ mod shifted {
 mod moving {
     use tpgp_core::Pose;
     use tpgp_core::metrics::ordered_success;
-    use tpgp_core::synth::{
+    use tpgp_lab::synth::{
         FRAME_BOUND, FrameMotion, MIN_FRAME_SPACING, MIN_TABLE_SPACING, MOTION_END,
         PICK_PLACE_MOTION, PLANAR_MOTION, TABLE_CENTRE, TABLE_SIDE, Task, YAW_DRIFT_DEGREES,
         generate, generate_moving,

@@ -7,11 +7,12 @@ use numpy::{PyArray1, PyArray2};
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use tpgp_core::baseline::AnyModel;
 use tpgp_core::demo::Demonstration;
 use tpgp_core::model::Model;
 use tpgp_core::rollout::{RolloutOptions, Settle, Trajectory, rollout};
-use tpgp_core::train::{TrainConfig, TrainReport, train};
+use tpgp_core::train::TrainReport;
+use tpgp_core::tuning::{TunedConfig, train_tuned};
+use tpgp_lab::baseline::AnyModel;
 
 use crate::convert;
 use crate::demo::PyDemonstration;
@@ -26,14 +27,14 @@ use crate::policy::PyPolicy;
 /// its value; fields also read as attributes (``config.seed``).
 #[pyclass(module = "tpgp", name = "TrainConfig", frozen)]
 pub struct PyTrainConfig {
-    pub config: TrainConfig,
+    pub config: TunedConfig,
 }
 
 fn config_with(
     py: Python<'_>,
-    base: &TrainConfig,
+    base: &TunedConfig,
     fields: Option<&Bound<'_, PyDict>>,
-) -> PyResult<TrainConfig> {
+) -> PyResult<TunedConfig> {
     let Some(fields) = fields else { return Ok(base.clone()) };
     let overlay = json::to_value(fields.as_any(), "config")?;
     json::with_fields(base, overlay).map_err(|msg| {
@@ -50,7 +51,7 @@ impl PyTrainConfig {
     #[new]
     #[pyo3(signature = (**fields))]
     fn new(py: Python<'_>, fields: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
-        Ok(Self { config: config_with(py, &TrainConfig::default(), fields)? })
+        Ok(Self { config: config_with(py, &TunedConfig::default(), fields)? })
     }
 
     /// A copy with the given fields replaced.
@@ -202,8 +203,8 @@ fn train_tpgp(
     seed: Option<u64>,
 ) -> PyResult<PyModel> {
     let mut config = match config {
-        None => TrainConfig::default(),
-        Some(c) if c.is_none() => TrainConfig::default(),
+        None => TunedConfig::default(),
+        Some(c) if c.is_none() => TunedConfig::default(),
         Some(c) => match c.cast::<PyTrainConfig>() {
             Ok(tc) => tc.get().config.clone(),
             Err(_) => {
@@ -212,14 +213,15 @@ fn train_tpgp(
                         "config: expected a tpgp.TrainConfig or a dict of its fields",
                     )
                 })?;
-                config_with(py, &TrainConfig::default(), Some(dict))?
+                config_with(py, &TunedConfig::default(), Some(dict))?
             }
         },
     };
     if let Some(seed) = seed {
-        config.seed = seed;
+        config.train.seed = seed;
     }
-    let (model, report) = py.detach(|| train(&demos, &names, &config)).or_raise(py)?;
+    let (model, report, _) =
+        py.detach(|| train_tuned(&demos, &names, &config, &mut |_| {})).or_raise(py)?;
     Ok(PyModel { model: Arc::new(model), report: Some(report) })
 }
 

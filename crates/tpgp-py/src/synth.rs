@@ -1,7 +1,7 @@
 //! `tpgp.synth`: seeded synthetic demonstration sets for the paper's tasks (core `synth`).
 
 use pyo3::prelude::*;
-use tpgp_core::synth::{Task, TaskSet, generate};
+use tpgp_lab::synth::{Task, TaskSet, generate};
 
 use crate::convert;
 use crate::demo::PyDemonstration;

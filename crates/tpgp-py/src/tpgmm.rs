@@ -7,8 +7,8 @@ use std::sync::Arc;
 use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use tpgp_core::baseline::{Reproduction, TpGmmConfig, TpGmmModel};
 use tpgp_core::demo::Demonstration;
+use tpgp_lab::baseline::{Reproduction, TpGmmConfig, TpGmmModel};
 
 use crate::convert;
 use crate::errors::{IntoPyResult, tpgp_error};

@@ -1,11 +1,11 @@
 //! The TP-GMM model file, and one loader for both kinds of model file.
 //!
-//! A TP-GMM file is JSON like a TPGP one ([`crate::model`]), with its own format name:
+//! A TP-GMM file is JSON like a TPGP one ([`tpgp_core::model`]), with its own format name:
 //! `{"format": "tpgp-tpgmm", "version": 1, "model": {...}}`. It carries the frame names (so
 //! poses can be given by name), the reproduction method and the fitted [`TpGmm`]. The same
 //! guarantees hold: every f64 round-trips, the version is checked before the contents, the
 //! contents are validated on load (so a reproduction can never index out of bounds) and the
-//! file is written atomically with [`crate::model::write_atomic`].
+//! file is written atomically with [`tpgp_core::model::write_atomic`].
 //!
 //! [`AnyModel::load`] reads the header once and hands the file to the loader of its format,
 //! so every command can take either file.
@@ -16,9 +16,9 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use super::{BaselineError, Reproduction, TpGmm, TpGmmConfig};
-use crate::demo::Demonstration;
-use crate::geometry::Pose;
-use crate::model::{self, Model, ModelError};
+use tpgp_core::demo::Demonstration;
+use tpgp_core::geometry::Pose;
+use tpgp_core::model::{self, Model, ModelError};
 
 /// Name written in every TP-GMM model file.
 pub const FORMAT_NAME: &str = "tpgp-tpgmm";
@@ -212,7 +212,7 @@ impl TpGmmModel {
         Ok(file.model)
     }
 
-    /// Write the model atomically (see [`crate::model::write_atomic`]).
+    /// Write the model atomically (see [`tpgp_core::model::write_atomic`]).
     pub fn save(&self, path: &Path) -> Result<(), TpGmmFileError> {
         model::write_atomic(path, self.to_json().as_bytes())
             .map_err(|source| TpGmmFileError::Io { path: path.to_path_buf(), source })

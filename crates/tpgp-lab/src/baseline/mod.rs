@@ -47,9 +47,9 @@ pub use file::{AnyModel, AnyModelError, TpGmmFileError, TpGmmModel};
 use nalgebra::{DMatrix, DVector, Vector3};
 use serde::{Deserialize, Serialize};
 
-use crate::demo::{DemoError, Demonstration, validate_set};
-use crate::geometry::Pose;
 use gaussian::Gaussian;
+use tpgp_core::demo::{DemoError, Demonstration, validate_set};
+use tpgp_core::geometry::Pose;
 
 /// Fewest demonstrations [`TpGmm::fit`] accepts: frame relevance is learnt from how the
 /// demonstrations vary, which one alone cannot show.
