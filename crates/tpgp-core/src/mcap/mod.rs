@@ -23,22 +23,30 @@
 //! about `z` is read as 2D; in 3D the trajectory's orientations become the demonstration's
 //! orientation channel. Forcing 2D on spatial data projects it onto the plane (yaw kept).
 
+mod assemble;
 mod cdr;
+mod decode;
+mod inspect;
 mod json;
 mod protobuf;
 mod read;
 mod record;
+mod rosbag2;
+mod scan;
+mod sources;
 #[cfg(test)]
 mod tests;
+mod tf;
 mod write;
 
 use std::path::PathBuf;
 
+pub use inspect::{ChannelInfo, Inventory, inspect, inspect_bytes, inspect_with};
 pub use read::{
-    ChannelInfo, Inventory, ReadLimits, ReadOptions, Recording, Source, expand_inputs, inspect,
-    inspect_bytes, inspect_with, read_demonstration, read_demonstration_bytes, read_demonstrations,
-    read_demonstrations_with, read_source,
+    ReadLimits, ReadOptions, Recording, read_demonstration, read_demonstration_bytes,
+    read_demonstrations, read_demonstrations_with, read_source,
 };
+pub use sources::{Source, expand_inputs};
 pub use write::{
     Compression, FoxgloveRollout, Ros2WriteOptions, write_demonstration_ros2,
     write_rollout_foxglove,
