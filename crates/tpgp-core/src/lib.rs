@@ -12,7 +12,6 @@
 #![cfg_attr(not(test), warn(clippy::unwrap_used, clippy::expect_used, clippy::panic))]
 
 pub mod align;
-pub mod approach;
 pub mod attractor;
 pub mod classifier;
 pub mod demo;

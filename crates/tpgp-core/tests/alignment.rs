@@ -439,7 +439,8 @@ fn large_sets_compare_a_bounded_spread_of_partners() {
 
 #[test]
 fn config_round_trips_and_rejects_unknown_fields() {
-    let c = AlignConfig { samples: 80, threshold: 0.05, band: 0.4, min_share: 0.6 };
+    let c =
+        AlignConfig { samples: 80, threshold: 0.05, band: 0.4, min_share: 0.6, departure: false };
     let json = serde_json::to_string(&c).unwrap();
     assert_eq!(serde_json::from_str::<AlignConfig>(&json).unwrap(), c);
     let partial: AlignConfig = serde_json::from_str(r#"{"samples": 120}"#).unwrap();

@@ -212,8 +212,14 @@ fn demo_set() -> impl Strategy<Value = Vec<Demonstration>> {
 }
 
 fn align_config() -> impl Strategy<Value = AlignConfig> {
-    (5usize..60, 0.005..0.5f64, 0.05..=1.0f64, 0.1..=1.0f64).prop_map(
-        |(samples, threshold, band, min_share)| AlignConfig { samples, threshold, band, min_share },
+    (5usize..60, 0.005..0.5f64, 0.05..=1.0f64, 0.1..=1.0f64, any::<bool>()).prop_map(
+        |(samples, threshold, band, min_share, departure)| AlignConfig {
+            samples,
+            threshold,
+            band,
+            min_share,
+            departure,
+        },
     )
 }
 

@@ -4,6 +4,8 @@
 //!
 //! - [`synth`]: seeded synthetic demonstration sets of the paper's tasks, with held-out and
 //!   out-of-distribution configurations;
+//! - [`approach`]: a second generator, written apart from `synth` with another motion model
+//!   (goals approached along a direction and dwelt on, grasp and place, tilted frames, mm);
 //! - [`baseline`]: the paper's comparison method, TP-GMM with GMR tracked by an LQR
 //!   (TPGMM-LQR), and its model file;
 //! - [`evaluation`]: scoring a reproduction against a configuration, summaries and
@@ -14,6 +16,7 @@
 //! not need it.
 #![cfg_attr(not(test), warn(clippy::unwrap_used, clippy::expect_used, clippy::panic))]
 
+pub mod approach;
 pub mod baseline;
 pub mod evaluation;
 pub mod paper;

@@ -23,7 +23,7 @@
 //! configuration `j` stream `2 j + 1`, shifted sets far away), so a seed fixes the set.
 //!
 //! ```
-//! use tpgp_core::approach::{Scene, generate};
+//! use tpgp_lab::approach::{Scene, generate};
 //! let set = generate(Scene::Reach, 4, 2, 3).unwrap();
 //! let goals = set.world_goals(set.train[0].frames());
 //! assert!(tpgp_core::metrics::ordered_success(set.train[0].positions(), &goals, set.tolerance));
@@ -37,8 +37,9 @@ use nalgebra::{Unit, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::demo::{DemoError, Demonstration};
-use crate::geometry::Pose;
+use tpgp_core::demo::{DemoError, Demonstration};
+use tpgp_core::geometry::Pose;
+
 use crate::synth::Goal;
 
 /// Integration step of the hand's dynamics, seconds.
@@ -678,7 +679,7 @@ pub fn demonstrate(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::metrics::ordered_success;
+    use tpgp_core::metrics::ordered_success;
 
     #[test]
     fn demonstrations_reach_their_goals_dwell_and_avoid_the_distractor() {
