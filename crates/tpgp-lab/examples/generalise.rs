@@ -9,7 +9,12 @@
 //! (`gains.confidence`), monotone (0/1, `gains.monotone_phi`), speed (`speed_weighting`),
 //! tune (0/1: gains by validation, `TuneConfig::default()`), attractor (its gain; 0 switches
 //! it off; put it before knots_a, floor and ff, which it resets), knots_a (its knots), floor
-//! (its `relevance_floor`), ff (its `feedforward`). `tpgmm` is the baseline; a variant named
+//! (its `relevance_floor`), ff (its `feedforward`), lambda_v (the classifier's uncertainty
+//! cost), vchange (0: g along the demonstration, the paper's; 1: along the prediction),
+//! departure (0/1: departure knots), prior (the classifier's `prior_weight`), dwell
+//! (`dwell_speed_share`), disjoint (0: cross-fitting; else the disjoint split's classifier
+//! share). Column `ua` is the largest relevance weight a frame without a goal gets along any
+//! rollout of the static sets (`-` when every frame has a goal or for TP-GMM). `tpgmm` is the baseline; a variant named
 //! `paper` starts from `TrainConfig::paper()` instead of the default (its keys
 //! then change that). Without variants: `default` and `tpgmm`.
 //! The gains a tuned variant chose are written to stderr.
@@ -54,6 +59,24 @@ fn parse_variant(spec: &str) -> (String, Method) {
             "k_corr" => c.gains.k_corr = f as usize,
             "normalise" => c.normalise = f != 0.0,
             "lambda_g" => c.classifier.lambda_g = f,
+            "lambda_v" => c.classifier.lambda_v = f,
+            "vchange" => {
+                c.classifier.variance_change = if f == 0.0 {
+                    tpgp_core::classifier::VarianceChange::Demonstration
+                } else {
+                    tpgp_core::classifier::VarianceChange::Prediction
+                }
+            }
+            "departure" => c.align.departure = f != 0.0,
+            "prior" => c.classifier.prior_weight = f,
+            "dwell" => c.dwell_speed_share = f,
+            "disjoint" => {
+                c.split = if f == 0.0 {
+                    tpgp_core::train::Split::CrossFit { folds: 5 }
+                } else {
+                    tpgp_core::train::Split::Disjoint { classifier_share: f }
+                }
+            }
             "confidence" => c.gains.confidence = f,
             "monotone" => c.gains.monotone_phi = f != 0.0,
             "speed" => c.speed_weighting = f,
@@ -78,7 +101,10 @@ fn run(
     set: &TaskSet,
     configs: &[&[Demonstration]],
     moving: &[MovingConfiguration],
+    unvisited_alpha: &mut f64,
 ) -> Vec<Vec<Outcome>> {
+    let unvisited: Vec<usize> =
+        (0..set.frame_names.len()).filter(|m| set.goals.iter().all(|g| g.frame != *m)).collect();
     enum Fitted {
         Tpgp(Box<tpgp_core::model::Model>),
         TpGmm(TpGmm),
@@ -124,9 +150,14 @@ fn run(
                     let start = d.positions()[0];
                     let path = match &fitted {
                         Fitted::Tpgp(m) => {
-                            rollout(m, &start, d.frames(), &RolloutOptions::default())
-                                .expect("rollout")
-                                .positions
+                            let r = rollout(m, &start, d.frames(), &RolloutOptions::default())
+                                .expect("rollout");
+                            for a in &r.alpha {
+                                for &u in &unvisited {
+                                    *unvisited_alpha = unvisited_alpha.max(a[u]);
+                                }
+                            }
+                            r.positions
                         }
                         Fitted::TpGmm(g) => {
                             g.reproduce(&start, d.frames(), Reproduction::Lqr).expect("reproduce")
@@ -156,7 +187,7 @@ fn main() {
         if args.len() > 2 { args[2..].to_vec() } else { vec!["default".into(), "tpgmm".into()] };
     let variants: Vec<(String, Method)> = specs.iter().map(|s| parse_variant(s)).collect();
     println!(
-        "{:<22} {:<14} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6}  {:>7} {:>7}",
+        "{:<22} {:<14} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6}  {:>7} {:>7} {:>5}",
         "task",
         "method",
         "train",
@@ -167,11 +198,13 @@ fn main() {
         "rot",
         "move",
         "fr_test",
-        "fe_ood"
+        "fe_ood",
+        "ua"
     );
     for task in &tasks {
         for (name, method) in &variants {
             let mut pooled: Vec<Vec<Outcome>> = vec![Vec::new(); 2 + Shift::ALL.len()];
+            let mut ua = -1.0f64;
             for &seed in &seeds {
                 let set = generate(*task, 10, 20, seed).unwrap();
                 let shifted: Vec<Vec<Demonstration>> = Shift::ALL
@@ -188,7 +221,7 @@ fn main() {
                 let mut configs: Vec<&[Demonstration]> = vec![&set.train, &set.test];
                 configs.extend(shifted.iter().map(Vec::as_slice));
                 let moving = generate_moving(*task, 20, seed).unwrap();
-                for (p, o) in pooled.iter_mut().zip(run(method, &set, &configs, &moving)) {
+                for (p, o) in pooled.iter_mut().zip(run(method, &set, &configs, &moving, &mut ua)) {
                     p.extend(o);
                 }
             }
@@ -201,7 +234,7 @@ fn main() {
             };
             let ood: Vec<Outcome> = pooled[2..].iter().flatten().cloned().collect();
             println!(
-                "{:<22} {:<14} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6}  {:>7.3} {:>7.3}",
+                "{:<22} {:<14} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6}  {:>7.3} {:>7.3} {:>5}",
                 task.name(),
                 name,
                 rate(&pooled[0]),
@@ -213,6 +246,7 @@ fn main() {
                 rate(&pooled[6]),
                 summarise(&pooled[1]).frechet,
                 summarise(&ood).final_error,
+                if ua >= 0.0 { format!("{ua:.2}") } else { "-".into() },
             );
         }
     }
