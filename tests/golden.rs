@@ -1,6 +1,7 @@
 //! The committed model file of format version 1 (`tests/golden/model-v1.json`, trained once
-//! from `data/two_frame/train`) must keep loading and keep rolling out to where it did when it
-//! was committed; a file from a future format version must fail with an explicit message.
+//! from `data/two_frame/train`) must keep loading (upgraded to the current version) and keep
+//! rolling out to where it did when it was committed; a file from a future format version must
+//! fail with an explicit message.
 //!
 //! Regenerate the expected rollout (only when a change of the rollout is intended):
 //! `cargo test -p tpgp-tests --test golden -- --ignored bless`.
@@ -67,7 +68,7 @@ fn golden_model_keeps_its_rollout() {
 fn future_format_version_is_refused_by_name() {
     let text = std::fs::read_to_string(golden("model-v1.json")).expect("golden model");
     let future = FORMAT_VERSION + 1;
-    let old = format!("\"version\":{FORMAT_VERSION}");
+    let old = "\"version\":1".to_string();
     assert!(text.contains(&old), "the golden file stores {old}");
     let bumped = text.replacen(&old, &format!("\"version\":{future}"), 1);
     let path = Path::new("model-v2.json");
@@ -120,9 +121,22 @@ fn bless() {
 #[test]
 fn saving_round_trips_and_is_atomic_under_concurrent_writers() {
     let model = model();
-    // The committed file is exactly what this build writes for that model.
+    // The upgraded version 1 file: c_phi became the phi grid bit for bit, no attractor so no
+    // attractor gains, the legacy timing, and it round-trips in the current format.
     let text = std::fs::read_to_string(golden("model-v1.json")).expect("golden model");
-    assert_eq!(model.to_json(), text.trim_end());
+    let v1: Value = serde_json::from_str(&text).expect("JSON");
+    let c_phi = v1["model"]["gains"]["c_phi"].as_f64().expect("c_phi");
+    assert_eq!((model.phi_grid, model.c_phi().to_bits()), (40, c_phi.to_bits()));
+    assert_eq!(
+        (model.gains.pull, model.gains.feedforward, model.gains.confidence),
+        (0.0, 0.0, 0.0)
+    );
+    assert!(!model.gains.monotone_phi);
+    let legacy = tpgp_core::model::Timing::LEGACY_GRID_PERIOD;
+    assert!((model.grid_period() - legacy).abs() < 1e-15, "{}", model.grid_period());
+    let written = model.to_json();
+    assert!(written.contains(&format!("\"version\":{FORMAT_VERSION}")));
+    assert_eq!(Model::from_json(&written, Path::new("m.json")).expect("reads back"), model);
     let dir = tempfile::tempdir().expect("tempdir");
     let path = dir.path().join("m.json");
     std::thread::scope(|s| {

@@ -129,11 +129,7 @@ impl Switch {
             Switch::Tuned => c.tune = Some(TuneConfig::default()),
             Switch::SpeedWeighting => c.speed_weighting = 1.0,
             Switch::NoAttractor => c.attractor = None,
-            Switch::NoFeedforward => {
-                if let Some(a) = &mut c.attractor {
-                    a.feedforward = 0.0;
-                }
-            }
+            Switch::NoFeedforward => c.gains.feedforward = 0.0,
             Switch::NoMonotone => c.gains.monotone_phi = false,
         }
     }

@@ -1,6 +1,6 @@
 //! `tpgp bench step`: latency of one policy step, side by side with a straightforward step.
 //!
-//! Models are random but valid ([`tpgp_core::policy::random_model`]): the cost of a step
+//! Models are random but valid ([`tpgp_core::testing::random_model`]): the cost of a step
 //! depends on the model's sizes, not on whether it was trained. States are training positions
 //! and phi plus noise, with the frames moved a little every call (a moving object). Every call
 //! is timed on its own with `std::time::Instant`; allocations are counted by the CLI's
@@ -11,9 +11,9 @@ use std::time::Instant;
 use anyhow::{Context, bail};
 use tpgp_core::Pose;
 use tpgp_core::model::Model;
-use tpgp_core::policy::{
-    Policy, StepInput, Vector3, random_frames, random_model, random_training_positions, step_naive,
-};
+use tpgp_core::policy::{Policy, StepInput, Vector3};
+use tpgp_core::rollout::{RolloutOptions, Run, drive};
+use tpgp_core::testing::{random_frames, random_model, random_training_positions, step_naive};
 
 use crate::alloc_counter::allocations;
 
@@ -173,15 +173,15 @@ fn bench_config(args: &BenchStepArgs, c: Config) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// A rollout from the first training sample with the training frames. c_phi is halved from
-/// the model's one-grid-step so that phi does not reach 1 before the cap: every rollout then
-/// runs exactly [`ROLLOUT_STEPS`] steps. Repeated [`ROLLOUT_REPEATS`] times; `total_us` is the
+/// A rollout from the first training sample with the training frames, on a phi grid of twice
+/// [`ROLLOUT_STEPS`] steps so that phi does not reach 1 before the cap: every rollout then
+/// runs exactly [`ROLLOUT_STEPS`] steps (and one final evaluation). Repeated [`ROLLOUT_REPEATS`] times; `total_us` is the
 /// fastest run (a run of milliseconds on a shared machine is nearly always preempted at least
 /// once, which per-call percentiles filter out but one total cannot), `median_us` the median.
 fn bench_rollout(args: &BenchStepArgs, c: Config) -> anyhow::Result<()> {
     let seed = args.seed;
     let mut model = random_model(c.dim, c.frames, c.inducing, c.train_points, seed);
-    model.gains.c_phi = 0.5 / ROLLOUT_STEPS as f64;
+    model.phi_grid = 2 * ROLLOUT_STEPS + 1;
     model.gains.confidence = args.confidence;
     let policy = Policy::new(&model).context("building the policy of the random model")?;
     let frames = random_frames(c.dim, c.frames, seed);
@@ -194,13 +194,16 @@ fn bench_rollout(args: &BenchStepArgs, c: Config) -> anyhow::Result<()> {
     let mut totals = vec![0u64; ROLLOUT_REPEATS];
     let mut steps = 0;
     let mut checksum = 0.0;
-    policy.rollout_into(&mut ws, &mut out, start, &frames, ROLLOUT_STEPS, |_, _| {})?;
+    let mut poses = frames.clone();
+    let options = RolloutOptions { max_steps: Some(ROLLOUT_STEPS), ..RolloutOptions::default() };
+    let run = Run { start, min_steps: 0, options };
+    drive(&policy, (&mut ws, &mut out), &mut poses, |_, _| {}, &run, |_, _, _| {})?;
     let before = allocations();
     for total in totals.iter_mut() {
         let t0 = Instant::now();
-        let s = policy.rollout_into(&mut ws, &mut out, start, &frames, ROLLOUT_STEPS, |_, o| {
-            checksum += o.phi()
-        })?;
+        let on_row =
+            |_: &Vector3<f64>, _: f64, o: &tpgp_core::policy::StepOutput| checksum += o.phi();
+        let s = drive(&policy, (&mut ws, &mut out), &mut poses, |_, _| {}, &run, on_row)?;
         *total = t0.elapsed().as_micros() as u64;
         steps = s.steps;
     }

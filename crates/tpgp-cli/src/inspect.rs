@@ -38,7 +38,11 @@ fn inspect_model(path: &Path) -> anyhow::Result<()> {
             let g = &m.gains;
             println!(
                 "  gains: p_v {}, p_phi {}, k_corr {}, c_phi {}, confidence {}",
-                g.p_v, g.p_phi, g.k_corr, g.c_phi, g.confidence
+                g.p_v,
+                g.p_phi,
+                g.k_corr,
+                m.c_phi(),
+                g.confidence
             );
             // The two additions to the paper the default training makes (TrainConfig::paper()
             // has neither), so a user can tell which rules a model file runs.
@@ -51,7 +55,7 @@ fn inspect_model(path: &Path) -> anyhow::Result<()> {
                     println!(
                         "  phase attractor: gain {}, {} knots over phi, relevance floor {}, \
                          feedforward {}",
-                        a.gain, a.knots, a.relevance_floor, a.feedforward
+                        g.pull, a.knots, g.relevance_floor, g.feedforward
                     )
                 }
                 None => println!("  phase attractor: none"),

@@ -57,13 +57,14 @@ fn parse_variant(spec: &str) -> (String, Method) {
             "speed" => c.speed_weighting = f,
             "tune" => c.tune = (f != 0.0).then(tpgp_core::tuning::TuneConfig::default),
             "attractor" => {
-                c.attractor = (f != 0.0).then(|| AttractorConfig { gain: f, ..Default::default() })
+                c.attractor = (f != 0.0).then(AttractorConfig::default);
+                c.gains.pull = f;
             }
             "knots_a" => {
                 c.attractor.get_or_insert_with(AttractorConfig::default).knots = f as usize
             }
-            "floor" => c.attractor.get_or_insert_with(AttractorConfig::default).relevance_floor = f,
-            "ff" => c.attractor.get_or_insert_with(AttractorConfig::default).feedforward = f,
+            "floor" => c.gains.relevance_floor = f,
+            "ff" => c.gains.feedforward = f,
             _ => panic!("unknown key {k}"),
         }
     }

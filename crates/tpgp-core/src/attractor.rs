@@ -15,20 +15,20 @@
 //! partition of unity as [`crate::mean`]). At a step with progress phi and frame poses
 //! `(R_m, t_m)`, the knots' natural parameters are interpolated (`P = S^-1`, `h = P mu`), moved
 //! to the world (`R P R^T`, `R h + R P R^T t`), scaled by the frame's relevance weight alpha
-//! (raised to the optional floor) and summed over frames: the product of Gaussians
+//! (raised to the optional floor [`StepGains::relevance_floor`]) and summed over frames: the product of Gaussians
 //! `x* = (sum w P_w)^-1 sum w h_w`, `w = max(alpha, floor)`. The relevance weights matter: an
 //! irrelevant frame is placed anywhere, so the demonstrations are spread in it and its Gaussian
 //! is wide, but not infinitely; unweighted, it still pulls, and when frames are far apart that
 //! costs success (two_frame_irrelevant far 0.98 -> 0.95, weighted 0.99; docs/generalisation.md).
-//! An optional floor on the weights ([`Attractor::relevance_floor`], off by default) gives back a
-//! little of the unweighted product. The step's displacement gets
-//! `gain (x* - x)`: a fraction of the gap closed per step. Frames follow their current poses
+//! An optional floor on the weights (off by default) gives back a little of the unweighted
+//! product. The step's displacement gets `pull (x* - x)`: a fraction of the gap closed per
+//! phi-grid step ([`StepGains::pull`]). Frames follow their current poses
 //! every tick, so a moving frame moves the target with it.
 //!
 //! Feedforward: the target's own motion over this step, `m = x*(phi') - x*(phi)` at the same
 //! poses and weights (`phi'` the step's new progress), turns the blended local GPs'
-//! displacement `d`: a share `f` of `m`'s component across `d` is added, so the step is
-//! `d + f (m - (m . u) u) + gain (x* - x)` with `u = d / |d|`. Why: the pull alone only
+//! displacement `d`: a share `f` ([`StepGains::feedforward`]) of `m`'s component across `d` is
+//! added, so the step is `d + f (m - (m . u) u) + pull (x* - x)` with `u = d / |d|`. Why: the pull alone only
 //! corrects; the GPs copy the demonstration nearest to the robot, bow and all, while the
 //! target moves the way the demonstrations do on average (where they bow to random sides, down
 //! the middle). Only the across component, because the target keeps the demonstrations' pace:
@@ -42,32 +42,25 @@ use serde::{Deserialize, Serialize};
 
 use crate::geometry::Pose;
 use crate::mean::hats;
+#[cfg(doc)]
+use crate::model::StepGains;
 
-/// Settings of [`Attractor::fit`].
+/// Settings of [`Attractor::fit`]; the gains the step applies it with are in
+/// [`StepGains`] (`pull`, `feedforward`, `relevance_floor`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct AttractorConfig {
     /// Number of phi knots (>= 2).
     pub knots: usize,
-    /// Fraction of the distance to the target closed per step (0 switches the pull off).
-    pub gain: f64,
     /// Added to every knot's covariance, relative to the frame's overall positional variance
     /// (keeps a knot where the demonstrations coincide invertible and finite).
     pub ridge: f64,
-    /// Least weight a frame has in the product, whatever its relevance (0: the relevance
-    /// weights as they are). See [`Attractor::relevance_floor`].
-    pub relevance_floor: f64,
-    /// Share (0..=1) of the target's motion across the local GPs' step added to that step
-    /// (0: pull only). See [`Attractor::feedforward`].
-    pub feedforward: f64,
 }
 
 impl Default for AttractorConfig {
-    /// 25 knots, gain 0.07, no relevance floor and feedforward 0.4: chosen over seeds 1-6 of
-    /// the synthetic tasks (never the test seeds 0 and 7) and a far-configuration failure seen
-    /// on seeds 14-19; see docs/generalisation.md.
+    /// 25 knots (docs/generalisation.md).
     fn default() -> Self {
-        Self { knots: 25, gain: 0.07, ridge: 1e-4, relevance_floor: 0.0, feedforward: 0.4 }
+        Self { knots: 25, ridge: 1e-4 }
     }
 }
 
@@ -80,8 +73,7 @@ pub enum AttractorError {
     /// A NaN or infinite value.
     #[error("attractor: {0} is not finite")]
     NonFinite(&'static str),
-    /// A setting out of its range (negative or non-finite gain or ridge, floor or feedforward
-    /// outside 0..=1).
+    /// A setting out of its range (a negative or non-finite ridge).
     #[error("attractor: {what} is {value}; expected {expected}")]
     BadSetting {
         /// Which setting.
@@ -113,23 +105,6 @@ pub struct Attractor {
     pub dim: usize,
     /// Number of phi knots.
     pub knots: usize,
-    /// Fraction of the distance to the target closed per step.
-    pub gain: f64,
-    /// Each frame's weight in the product is `max(alpha, relevance_floor)`; 0 (the default, and
-    /// files written before it) leaves the relevance weights as they are. Meant for the transit
-    /// between two goals, where the classifier gives the next goal's frame all the weight but
-    /// its demonstrations arrive from every direction (its Gaussian alone is wide and centred on
-    /// no path) and the frame just left still knows which way the robot departs. Off by
-    /// default because that frame's Gaussian is tight just after the via-point: with frames
-    /// farther apart than in training it outweighs the next goal's and holds the robot back
-    /// (measured: docs/generalisation.md).
-    #[serde(default, skip_serializing_if = "crate::model::is_zero")]
-    pub relevance_floor: f64,
-    /// Share of the target's motion over the step, `x*(phi') - x*(phi)`, taken across the
-    /// blended local GPs' displacement and added to it (module docs). 0 (files written before
-    /// it) is the pull alone.
-    #[serde(default, skip_serializing_if = "crate::model::is_zero")]
-    pub feedforward: f64,
     /// One entry per frame.
     pub frames: Vec<KnotGaussians>,
 }
@@ -153,7 +128,7 @@ impl Attractor {
         dim: usize,
         config: &AttractorConfig,
     ) -> Result<Attractor, AttractorError> {
-        check_settings(dim, config.knots, config.gain, config.relevance_floor, config.feedforward)?;
+        check_settings(dim, config.knots)?;
         if !(config.ridge.is_finite() && config.ridge >= 0.0) {
             return Err(AttractorError::BadSetting {
                 what: "ridge",
@@ -177,25 +152,20 @@ impl Attractor {
                 Ok(fit_frame(x, dim, knots, config.ridge))
             })
             .collect::<Result<Vec<_>, _>>()?;
-        Ok(Attractor {
-            dim,
-            knots,
-            gain: config.gain,
-            relevance_floor: config.relevance_floor,
-            feedforward: config.feedforward,
-            frames,
-        })
+        Ok(Attractor { dim, knots, frames })
     }
 
     /// The product-of-Gaussians target at `phi` for these frame poses and relevance weights
-    /// (`None` where no frame has data): what the step pulls towards. Validates and inverts
-    /// on every call, so it is for offline use (plots, tests); the real-time step keeps the
+    /// (`None` where no frame has data): what the step pulls towards. Each weight is raised to
+    /// at least `relevance_floor` ([`StepGains::relevance_floor`]). Validates and inverts on
+    /// every call, so it is for offline use (plots, tests); the real-time step keeps the
     /// inverted form.
     pub fn target(
         &self,
         frames: &[Pose],
         phi: f64,
         relevance: &[f64],
+        relevance_floor: f64,
     ) -> Result<Option<Vector3<f64>>, AttractorError> {
         let n = self.frames.len();
         if frames.len() != n || relevance.len() != n {
@@ -208,12 +178,17 @@ impl Attractor {
         if !phi.is_finite() || relevance.iter().any(|a| !a.is_finite()) {
             return Err(AttractorError::NonFinite("phi or a relevance weight"));
         }
-        Ok(CompiledAttractor::new(self, n, self.dim)?.target(frames, phi, relevance))
+        Ok(CompiledAttractor::new(self, n, self.dim)?.target(
+            frames,
+            phi,
+            relevance,
+            relevance_floor,
+        ))
     }
 
     /// Check sizes and values (a model file may hold anything).
     pub fn validate(&self, frames: usize) -> Result<(), AttractorError> {
-        check_settings(self.dim, self.knots, self.gain, self.relevance_floor, self.feedforward)?;
+        check_settings(self.dim, self.knots)?;
         if self.frames.len() != frames {
             return Err(AttractorError::Shape(format!(
                 "{} frames of Gaussians for a model with {frames} frames",
@@ -241,30 +216,12 @@ impl Attractor {
     }
 }
 
-fn check_settings(
-    dim: usize,
-    knots: usize,
-    gain: f64,
-    floor: f64,
-    feedforward: f64,
-) -> Result<(), AttractorError> {
+fn check_settings(dim: usize, knots: usize) -> Result<(), AttractorError> {
     if dim != 2 && dim != 3 {
         return Err(AttractorError::Shape(format!("dimension {dim}; expected 2 or 3")));
     }
     if !(2..=10_000).contains(&knots) {
         return Err(AttractorError::Shape(format!("{knots} knots; expected 2 to 10000")));
-    }
-    if !(gain.is_finite() && gain >= 0.0) {
-        return Err(AttractorError::BadSetting {
-            what: "gain",
-            value: gain,
-            expected: AT_LEAST_ZERO,
-        });
-    }
-    for (what, value) in [("relevance_floor", floor), ("feedforward", feedforward)] {
-        if !(value.is_finite() && (0.0..=1.0).contains(&value)) {
-            return Err(AttractorError::BadSetting { what, value, expected: "a value in 0..=1" });
-        }
     }
     Ok(())
 }
@@ -332,9 +289,6 @@ fn fit_frame(x: &[f64], dim: usize, knots: usize, ridge: f64) -> KnotGaussians {
 pub(crate) struct CompiledAttractor {
     dim: usize,
     knots: usize,
-    gain: f64,
-    relevance_floor: f64,
-    feedforward: f64,
     /// `frames x knots` precisions `S^-1` (zero for knots without data).
     precision: Vec<Matrix3<f64>>,
     /// `frames x knots` information vectors `S^-1 mu`.
@@ -389,22 +343,20 @@ impl CompiledAttractor {
                 precision.push(p);
             }
         }
-        Ok(CompiledAttractor {
-            dim,
-            knots,
-            gain: a.gain,
-            relevance_floor: a.relevance_floor,
-            feedforward: a.feedforward,
-            precision,
-            info,
-        })
+        Ok(CompiledAttractor { dim, knots, precision, info })
     }
 
     /// The product-of-Gaussians target at `phi` for the current frame poses, each frame's
     /// precision scaled by its relevance weight `max(alpha, floor)` (without a floor a frame the
     /// classifier calls irrelevant pulls nowhere), or `None` when no frame has data there.
     /// Allocation-free.
-    pub(crate) fn target(&self, frames: &[Pose], phi: f64, alpha: &[f64]) -> Option<Vector3<f64>> {
+    pub(crate) fn target(
+        &self,
+        frames: &[Pose],
+        phi: f64,
+        alpha: &[f64],
+        relevance_floor: f64,
+    ) -> Option<Vector3<f64>> {
         let (b, w0, w1) = hats(self.knots, phi);
         let mut lam = Matrix3::zeros();
         let mut eta = Vector3::zeros();
@@ -416,7 +368,7 @@ impl CompiledAttractor {
             let (Some(h0), Some(h1)) = (self.info.get(i), self.info.get(i + 1)) else {
                 break;
             };
-            let a = alpha.get(f).copied().unwrap_or(0.0).max(self.relevance_floor);
+            let a = alpha.get(f).copied().unwrap_or(0.0).max(relevance_floor);
             let p = a * (w0 * p0 + w1 * p1);
             let h = a * (w0 * h0 + w1 * h1);
             let r = pose.rotation.to_rotation_matrix().into_inner();
@@ -438,35 +390,47 @@ impl CompiledAttractor {
     }
 
     /// This step's displacement from the blended local GPs' `displacement`:
-    /// `d + f across(x*(next_phi) - x*(phi), d) + gain (x* - position)` (module docs); `d`
+    /// `d + f across(x*(next_phi) - x*(phi), d) + pull (x* - position)` (module docs); `d`
     /// unchanged where no frame has data at `phi`, the feedforward left out where none has
     /// at `next_phi`. z stays as it was for planar models (the target's z is pinned at 0).
     pub(crate) fn apply(
         &self,
+        gains: &AttractorGains,
         frames: &[Pose],
-        phi: f64,
-        next_phi: f64,
+        (phi, next_phi): (f64, f64),
         alpha: &[f64],
         position: &Vector3<f64>,
         displacement: &Vector3<f64>,
     ) -> Vector3<f64> {
-        if self.gain == 0.0 && self.feedforward == 0.0 {
+        if gains.pull == 0.0 && gains.feedforward == 0.0 {
             return *displacement;
         }
-        let Some(target) = self.target(frames, phi, alpha) else { return *displacement };
+        let floor = gains.relevance_floor;
+        let Some(target) = self.target(frames, phi, alpha, floor) else { return *displacement };
         let mut d = *displacement;
-        if self.feedforward > 0.0 {
-            if let Some(next) = self.target(frames, next_phi, alpha) {
-                d += self.feedforward * across(next - target, &d);
+        if gains.feedforward > 0.0 {
+            if let Some(next) = self.target(frames, next_phi, alpha, floor) {
+                d += gains.feedforward * across(next - target, &d);
             }
         }
-        let mut pull = self.gain * (target - position);
+        let mut pull = gains.pull * (target - position);
         if self.dim == 2 {
             pull.z = 0.0;
             d.z = displacement.z;
         }
         d + pull
     }
+}
+
+/// The attractor's share of the step gains, as one step applies them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct AttractorGains {
+    /// Fraction of the distance to the target closed this step.
+    pub(crate) pull: f64,
+    /// Share of the target's motion across the step added to it.
+    pub(crate) feedforward: f64,
+    /// Least relevance weight of a frame in the product.
+    pub(crate) relevance_floor: f64,
 }
 
 /// `m` less its component along `d`: the part of the target's motion that turns the local GPs'

@@ -152,7 +152,7 @@ fn cholesky_with_jitter(
 }
 
 impl Classifier {
-    /// Relevance weights at progress `phi` into `out` (length `frames`); allocation-free.
+    /// Relevance weights at progress `phi` into `out` (length `frames`).
     ///
     /// Always in [0, 1] and summing to 1 (up to rounding), for any `phi` and any parameters:
     /// a latent value that overflows saturates at +-`f64::MAX` and a NaN one (NaN `phi`,
@@ -162,28 +162,44 @@ impl Classifier {
     /// [`Classifier::frames`]); a model whose coefficient array is too short reads the
     /// missing coefficients as 0.
     pub fn weights(&self, phi: f64, out: &mut [f64]) {
+        let mut kernel = vec![0.0; self.inducing.len()];
+        self.weights_into(phi, &mut kernel, out);
+    }
+
+    /// [`Classifier::weights`] without allocating: `kernel` (one entry per inducing point) is
+    /// scratch. The kernel over phi is evaluated once for all frames.
+    pub(crate) fn weights_into(&self, phi: f64, kernel: &mut [f64], out: &mut [f64]) {
         let m = self.inducing.len();
         let inv = 1.0 / (2.0 * self.lengthscale * self.lengthscale);
-        let mut max = f64::NEG_INFINITY;
-        for (f, o) in out.iter_mut().enumerate().take(self.frames) {
+        for (e, z) in kernel.iter_mut().zip(&self.inducing) {
+            let d = phi - z;
+            *e = (-d * d * inv).exp();
+        }
+        let frames = self.frames.min(out.len());
+        let out = &mut out[..frames];
+        for (f, o) in out.iter_mut().enumerate() {
             let c = self.coefficients.get(f * m..(f + 1) * m).unwrap_or(&[]);
             let mut s = 0.0;
-            for (z, b) in self.inducing.iter().zip(c) {
-                let d = phi - z;
-                s += self.signal_var * (-d * d * inv).exp() * b;
+            for (e, b) in kernel.iter().zip(c) {
+                s += self.signal_var * e * b;
             }
-            let s = if s.is_nan() { -f64::MAX } else { s.clamp(-f64::MAX, f64::MAX) };
-            *o = s;
-            max = max.max(s);
+            *o = if s.is_nan() { -f64::MAX } else { s.clamp(-f64::MAX, f64::MAX) };
         }
-        let mut total = 0.0;
-        for o in out.iter_mut().take(self.frames) {
-            *o = (*o - max).exp();
-            total += *o;
-        }
-        for o in out.iter_mut().take(self.frames) {
-            *o /= total;
-        }
+        normalise_log_weights(out);
+    }
+}
+
+/// Softmax in place: log weights (the classifier's latent values, or the step's confidence
+/// log weights) into weights summing to 1, shifted by the largest so nothing overflows.
+pub(crate) fn normalise_log_weights(w: &mut [f64]) {
+    let max = w.iter().fold(f64::NEG_INFINITY, |m, v| m.max(*v));
+    let mut total = 0.0;
+    for v in w.iter_mut() {
+        *v = (*v - max).exp();
+        total += *v;
+    }
+    for v in w.iter_mut() {
+        *v /= total;
     }
 }
 

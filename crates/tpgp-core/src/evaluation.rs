@@ -43,7 +43,7 @@ pub fn tpgp_moving(
     model: &Model,
     config: &MovingConfiguration,
 ) -> Result<(Trajectory, Vec<f64>), RolloutError> {
-    let c_phi = model.gains.c_phi;
+    let c_phi = model.c_phi();
     let frames_at =
         |tick: usize, poses: &mut [Pose]| config.write_frames_at(tick as f64 * c_phi, poses);
     // A non-finite or non-positive c_phi is refused by the policy's validation; 0 ticks then.

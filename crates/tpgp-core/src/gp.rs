@@ -270,43 +270,6 @@ fn sandwich_inverse(l: MatRef<'_, f64>, x: Mat<f64>) -> Mat<f64> {
     t
 }
 
-/// exp(x) for x <= 709 (0 below -708), accurate to about 1 ulp. Branch-free so the kernel
-/// loops vectorise; the libm call it replaces dominated the cost of an evaluation.
-#[inline(always)]
-fn exp_fast(x: f64) -> f64 {
-    // ln 2 split as in fdlibm: the high part has trailing zero bits, so n * LN2_HI is exact.
-    const LN2_HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000);
-    const LN2_LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76);
-    // 1.5 * 2^52: adding it rounds to an integer held in the low mantissa bits.
-    const SHIFT: f64 = 6_755_399_441_055_744.0;
-    let xc = x.clamp(-708.0, 709.0);
-    let t = xc * std::f64::consts::LOG2_E + SHIFT;
-    let nf = t - SHIFT;
-    let r = xc - nf * LN2_HI - nf * LN2_LO;
-    // Taylor series to degree 13 on |r| <= ln2 / 2: truncation below 1e-17.
-    let mut q = 1.0 / 6_227_020_800.0;
-    for c in [
-        1.0 / 479_001_600.0,
-        1.0 / 39_916_800.0,
-        1.0 / 3_628_800.0,
-        1.0 / 362_880.0,
-        1.0 / 40_320.0,
-        1.0 / 5_040.0,
-        1.0 / 720.0,
-        1.0 / 120.0,
-        1.0 / 24.0,
-        1.0 / 6.0,
-        0.5,
-        1.0,
-        1.0,
-    ] {
-        q = q * r + c;
-    }
-    let n = (t.to_bits() as i64).wrapping_sub(SHIFT.to_bits() as i64);
-    let scale = f64::from_bits(((n + 1023) as u64) << 52);
-    if x < -708.0 { 0.0 } else { q * scale }
-}
-
 /// Buffers of the size of the data reused across evaluations of one fit.
 struct Workspace {
     /// K(Z, X), M x N.
@@ -368,7 +331,7 @@ fn evaluate(
             }
         }
         for o in kc.iter_mut() {
-            *o = s2 * exp_fast(-0.5 * *o);
+            *o = s2 * crate::kernel::exp_fast(-0.5 * *o);
         }
     }
     let kuf = &ws.kuf;
@@ -1134,21 +1097,6 @@ mod tests {
         let mut pts: Vec<(i64, i64)> = z.chunks(2).map(|c| (c[0] as i64, c[1] as i64)).collect();
         pts.sort();
         assert_eq!(pts, vec![(0, 0), (1, 1), (2, 2)]);
-    }
-
-    #[test]
-    fn exp_fast_matches_std() {
-        let mut worst = 0.0_f64;
-        for i in 0..200_001 {
-            let x = -708.0 + 717.0 * i as f64 / 200_000.0;
-            let (a, b) = (exp_fast(x), x.exp());
-            worst = worst.max(((a - b) / b).abs());
-        }
-        assert!(worst < 4.0 * f64::EPSILON, "worst relative error {worst:e}");
-        assert_eq!(exp_fast(0.0), 1.0);
-        assert_eq!(exp_fast(-800.0), 0.0);
-        assert_eq!(exp_fast(f64::NEG_INFINITY), 0.0);
-        assert!(exp_fast(f64::NAN).is_nan());
     }
 
     #[test]

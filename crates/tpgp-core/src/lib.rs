@@ -19,6 +19,7 @@ pub mod demo;
 pub mod evaluation;
 pub mod geometry;
 pub mod gp;
+mod kernel;
 pub mod mean;
 pub mod metrics;
 pub mod model;
@@ -28,6 +29,10 @@ pub mod rollout;
 pub mod synth;
 pub mod train;
 pub mod tuning;
+mod validate;
+
+#[cfg(feature = "testing")]
+pub mod testing;
 
 #[cfg(feature = "mcap")]
 pub mod mcap;

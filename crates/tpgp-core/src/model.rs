@@ -14,6 +14,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::classifier::Classifier;
 use crate::gp::SparseGp;
+pub use crate::validate::InvalidModel;
 
 /// One frame's local policy: its sparse GP and the frame-local training inputs it was fitted
 /// on (needed for phi_corr and for the auxiliary channels).
@@ -30,23 +31,29 @@ pub struct LocalPolicy {
     pub mean: Option<crate::mean::LinearMean>,
 }
 
-/// Gains of the rollout (eqs. 10, 11, 18).
+/// The gains of the step: everything [`crate::policy::Policy::step`] reads besides the fitted
+/// parts, in one place. Training copies them from [`crate::train::TrainConfig::gains`] (the
+/// fit-time settings stay there); c_phi is not a gain but follows from the phi grid
+/// ([`Model::c_phi`]).
+///
+/// One idiom for what is optional: a term scaled by a gain is off at 0 (the paper's rollout
+/// has `confidence`, `pull`, `feedforward` and `relevance_floor` at 0); a fitted part is an
+/// `Option` ([`Model::attractor`], [`LocalPolicy::mean`]), absent when not fitted; the
+/// attractor's three gains act only when the model has one.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Gains {
-    /// Variance-minimisation gain p_v (eq. 10). 0 disables it.
+#[serde(default, deny_unknown_fields)]
+pub struct StepGains {
+    /// Variance-minimisation gain p_v (eq. 10).
     pub p_v: f64,
-    /// Progress correction gain p_phi (eq. 11).
+    /// Progress correction gain p_phi (eqs. 11, 18).
     pub p_phi: f64,
     /// Number of most correlated training points averaged for phi_corr.
     pub k_corr: usize,
-    /// Constant progress increment c_phi (one phi-grid step).
-    pub c_phi: f64,
     /// Confidence-weighted blending exponent beta: each frame's relevance weight is
     /// multiplied by its local GP's relative precision (prior variance over predictive
     /// variance) to this power and the weights renormalised, so that a frame whose GP is
     /// certain at the current state counts for more, as a product of Gaussians weighs frames
-    /// in TP-GMM. 0 is the paper's blending (eq. 17). Absent in files written before it.
-    #[serde(default, skip_serializing_if = "is_zero")]
+    /// in TP-GMM. 0 is the paper's blending (eq. 17).
     pub confidence: f64,
     /// Bound each frame's progress correction (eq. 18) from below: its vote
     /// `p_phi (phi_corr_m - phi)` is raised to at least -1 before the relevance weighting, so
@@ -55,19 +62,86 @@ pub struct Gains {
     /// demonstration), its phi_corr comes from whichever training points are least far, often
     /// the start of the skill, and its unbounded vote held the progress back for good against
     /// the other frames' (the rollout stopped between two goals). A frame that sees the robot
-    /// lagging still stops the progress until it catches up. false is the paper's eq. 18;
-    /// absent (false) in files written before it.
-    #[serde(default, skip_serializing_if = "is_false")]
+    /// lagging still stops the progress until it catches up. false is the paper's eq. 18.
     pub monotone_phi: bool,
+    /// The attractor's pull: the fraction of the distance to its target closed per phi-grid
+    /// step ([`crate::attractor`]).
+    pub pull: f64,
+    /// Share (0..=1) of the attractor target's motion across the local GPs' step that is
+    /// added to that step ([`crate::attractor`]).
+    pub feedforward: f64,
+    /// Least weight (0..=1) a frame has in the attractor's product whatever its relevance.
+    /// Meant for the transit between two goals, where the classifier gives the next goal's
+    /// frame all the weight but its demonstrations arrive from every direction (its Gaussian
+    /// alone is wide and centred on no path) and the frame just left still knows which way the
+    /// robot departs. 0 by default because that frame's Gaussian is tight just after the
+    /// via-point: with frames farther apart than in training it outweighs the next goal's and
+    /// holds the robot back (docs/generalisation.md).
+    pub relevance_floor: f64,
 }
 
-/// Serde: a setting whose absence means 0 is left out of files when it is 0.
-pub(crate) fn is_zero(v: &f64) -> bool {
-    *v == 0.0
+impl Default for StepGains {
+    /// The default training's gains; the choices are measured in docs/generalisation.md.
+    fn default() -> Self {
+        Self {
+            p_v: 2.0,
+            p_phi: 10.0,
+            k_corr: 10,
+            confidence: 1.0,
+            monotone_phi: true,
+            pull: 0.07,
+            feedforward: 0.4,
+            relevance_floor: 0.0,
+        }
+    }
 }
 
-fn is_false(v: &bool) -> bool {
-    !*v
+impl StepGains {
+    /// The paper's rollout (section IV-E): eq. 17's blending, eq. 18's votes unbounded, no
+    /// attractor terms.
+    pub fn paper() -> Self {
+        Self {
+            confidence: 0.0,
+            monotone_phi: false,
+            pull: 0.0,
+            feedforward: 0.0,
+            relevance_floor: 0.0,
+            ..Self::default()
+        }
+    }
+}
+
+/// When the demonstrations happened, in seconds: what turns the phi grid into time.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Timing {
+    /// Median interval between consecutive samples of the recordings (s): the
+    /// demonstrations' rate, the default control period of `tpgp rollout`.
+    pub sample_period: f64,
+    /// Each training demonstration's duration, last stamp minus first (s).
+    pub durations: Vec<f64>,
+}
+
+impl Timing {
+    /// Seconds per phi-grid step a file of format version 1 is taken to have (tpgp's old
+    /// `rollout --dt` default): such files store no timing.
+    pub const LEGACY_GRID_PERIOD: f64 = 0.01;
+
+    /// The median demonstration duration (s): how long the skill lasts.
+    pub fn duration(&self) -> f64 {
+        median(&self.durations)
+    }
+}
+
+/// Median of a non-empty list (mean of the middle two for an even count); 0 when empty.
+pub(crate) fn median(values: &[f64]) -> f64 {
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    match v.len() {
+        0 => 0.0,
+        n if n % 2 == 1 => v[n / 2],
+        n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
+    }
 }
 
 /// Auxiliary channels per training sample (row n as in [`LocalPolicy::inputs`]).
@@ -90,9 +164,14 @@ pub struct Model {
     pub local_policies: Vec<LocalPolicy>,
     /// Relevance classifier over phi.
     pub classifier: Classifier,
-    /// Rollout gains.
-    pub gains: Gains,
-    /// Default step cap of a rollout.
+    /// The step's gains.
+    pub gains: StepGains,
+    /// Samples per demonstration on the uniform phi grid the local policies were trained on:
+    /// each training displacement is one grid step, and c_phi = 1 / (phi_grid - 1).
+    pub phi_grid: usize,
+    /// The demonstrations' timing.
+    pub timing: Timing,
+    /// Default step cap of a rollout, in phi-grid steps.
     pub max_steps: usize,
     /// Auxiliary channels of the training samples.
     pub auxiliary: Auxiliary,
@@ -111,12 +190,22 @@ impl Model {
     pub fn train_points(&self) -> usize {
         self.local_policies.first().map_or(0, |l| l.inputs.len() / (self.dim + 1))
     }
+    /// The constant progress increment c_phi of one phi-grid step, 1 / (phi_grid - 1).
+    pub fn c_phi(&self) -> f64 {
+        1.0 / (self.phi_grid.max(2) - 1) as f64
+    }
+    /// Seconds per phi-grid step: the median demonstration's duration over the grid.
+    pub fn grid_period(&self) -> f64 {
+        self.timing.duration() * self.c_phi()
+    }
 }
 
 /// Name written in every model file.
 pub const FORMAT_NAME: &str = "tpgp-model";
-/// Version of the model file format this build writes and reads.
-pub const FORMAT_VERSION: u32 = 1;
+/// Version of the model file format this build writes; it reads this one and every older one.
+/// Version 2 gathered the step's gains in one place ([`StepGains`]) and added the phi grid and
+/// the demonstrations' timing; version 1 files are upgraded on load ([`upgrade_v1`]).
+pub const FORMAT_VERSION: u32 = 2;
 /// Largest [`Model::max_steps`] a model file may hold (training writes a few hundred).
 pub const MAX_STEPS: usize = 1_000_000;
 
@@ -156,12 +245,12 @@ pub enum ModelError {
         found: u64,
     },
     /// Parsed, but the contents are inconsistent.
-    #[error("{path}: invalid model: {message}")]
+    #[error("{path}: invalid model: {source}")]
     Invalid {
         /// The file.
         path: PathBuf,
         /// What is wrong.
-        message: String,
+        source: InvalidModel,
     },
 }
 
@@ -183,124 +272,7 @@ struct FileIn {
     model: Model,
 }
 
-fn expect_len(what: &str, got: usize, expected: usize) -> Result<(), String> {
-    if got == expected {
-        Ok(())
-    } else {
-        Err(format!("{what} has {got} values, expected {expected}"))
-    }
-}
-
-fn expect_finite(what: &str, v: &[f64]) -> Result<(), String> {
-    match v.iter().position(|x| !x.is_finite()) {
-        Some(i) => Err(format!("{what}[{i}] is not finite")),
-        None => Ok(()),
-    }
-}
-
 impl Model {
-    /// Check every size and value a policy relies on.
-    pub fn validate(&self) -> Result<(), String> {
-        let d = self.dim;
-        if d != 2 && d != 3 {
-            return Err(format!("dim must be 2 or 3, got {d}"));
-        }
-        let m = self.frame_names.len();
-        if m == 0 {
-            return Err("the model has no frames".into());
-        }
-        expect_len("local_policies", self.local_policies.len(), m)?;
-        let n = self.train_points();
-        if n == 0 {
-            return Err("the model has no training points".into());
-        }
-        for (f, lp) in self.local_policies.iter().enumerate() {
-            let gp = &lp.gp;
-            let name = &self.frame_names[f];
-            if gp.input_dim != d + 1 || gp.output_dim != d {
-                return Err(format!(
-                    "local policy '{name}' maps {} -> {} values, expected {} -> {d}",
-                    gp.input_dim,
-                    gp.output_dim,
-                    d + 1
-                ));
-            }
-            let mi = gp.num_inducing();
-            if mi == 0 {
-                return Err(format!("local policy '{name}' has no inducing points"));
-            }
-            expect_len(&format!("{name}.inputs"), lp.inputs.len(), n * (d + 1))?;
-            expect_len(&format!("{name}.lengthscales"), gp.lengthscales.len(), d + 1)?;
-            expect_len(&format!("{name}.inducing"), gp.inducing.len(), mi * (d + 1))?;
-            expect_len(&format!("{name}.weights"), gp.weights.len(), mi * d)?;
-            expect_len(&format!("{name}.var_matrix"), gp.var_matrix.len(), mi * mi)?;
-            for (what, v) in [
-                ("inputs", &lp.inputs),
-                ("lengthscales", &gp.lengthscales),
-                ("inducing", &gp.inducing),
-                ("weights", &gp.weights),
-                ("var_matrix", &gp.var_matrix),
-            ] {
-                expect_finite(&format!("{name}.{what}"), v)?;
-            }
-            if let Some(mean) = &lp.mean {
-                if mean.dim != d {
-                    return Err(format!("{name}.mean is {}D, the model {d}D", mean.dim));
-                }
-                mean.validate().map_err(|e| format!("{name}.mean: {e}"))?;
-            }
-            if gp.lengthscales.iter().any(|l| *l <= 0.0) {
-                return Err(format!("{name}.lengthscales must be positive"));
-            }
-            for (what, v) in [("signal_var", gp.signal_var), ("output_scale", gp.output_scale)] {
-                if !(v.is_finite() && v > 0.0) {
-                    return Err(format!("{name}.{what} must be positive, got {v}"));
-                }
-            }
-        }
-        let c = &self.classifier;
-        expect_len("classifier.frames", c.frames, m)?;
-        if c.inducing.is_empty() {
-            return Err("classifier has no inducing points".into());
-        }
-        expect_len("classifier.coefficients", c.coefficients.len(), m * c.inducing.len())?;
-        expect_finite("classifier.coefficients", &c.coefficients)?;
-        expect_finite("classifier.inducing", &c.inducing)?;
-        if !(c.lengthscale.is_finite() && c.lengthscale > 0.0 && c.signal_var.is_finite()) {
-            return Err("classifier lengthscale must be positive and signal_var finite".into());
-        }
-        let g = &self.gains;
-        if !(g.p_v.is_finite() && g.p_phi.is_finite() && g.c_phi.is_finite() && g.c_phi > 0.0) {
-            return Err("gains must be finite with c_phi > 0".into());
-        }
-        if !(g.confidence.is_finite() && g.confidence >= 0.0) {
-            return Err(format!("gains.confidence must be finite and >= 0, got {}", g.confidence));
-        }
-        if g.k_corr == 0 {
-            return Err("gains.k_corr must be at least 1".into());
-        }
-        // A rollout keeps one row per step: a hostile step cap must not exhaust memory.
-        if self.max_steps > MAX_STEPS {
-            return Err(format!(
-                "max_steps is {}, at most {MAX_STEPS} is accepted",
-                self.max_steps
-            ));
-        }
-        if let Some(o) = &self.auxiliary.orientations {
-            expect_len("auxiliary.orientations", o.len(), n)?;
-            expect_finite("auxiliary.orientations", o.as_flattened())?;
-        }
-        if let Some(gr) = &self.auxiliary.gripper {
-            expect_len("auxiliary.gripper", gr.len(), n)?;
-            expect_finite("auxiliary.gripper", gr)?;
-        }
-        if let Some(a) = &self.attractor {
-            crate::attractor::CompiledAttractor::new(a, self.frames(), d)
-                .map_err(|e| e.to_string())?;
-        }
-        Ok(())
-    }
-
     /// The model file contents as a JSON string.
     pub fn to_json(&self) -> String {
         let file = FileOut { format: FORMAT_NAME, version: FORMAT_VERSION, model: self };
@@ -330,8 +302,8 @@ impl Model {
                 });
             }
         }
-        match header.version {
-            Some(v) if v == u64::from(FORMAT_VERSION) => {}
+        let version = match header.version {
+            Some(v) if (1..=u64::from(FORMAT_VERSION)).contains(&v) => v,
             Some(v) => {
                 return Err(ModelError::UnsupportedVersion { path: path.to_path_buf(), found: v });
             }
@@ -341,11 +313,18 @@ impl Model {
                     message: "missing field `version`".into(),
                 });
             }
-        }
-        let file: FileIn = serde_json::from_str(text).map_err(parse)?;
+        };
+        let file: FileIn = if version == 1 {
+            let mut value: serde_json::Value = serde_json::from_str(text).map_err(parse)?;
+            upgrade_v1(&mut value["model"])
+                .map_err(|message| ModelError::Parse { path: path.to_path_buf(), message })?;
+            serde_json::from_value(value).map_err(parse)?
+        } else {
+            serde_json::from_str(text).map_err(parse)?
+        };
         file.model
             .validate()
-            .map_err(|message| ModelError::Invalid { path: path.to_path_buf(), message })?;
+            .map_err(|source| ModelError::Invalid { path: path.to_path_buf(), source })?;
         Ok(file.model)
     }
 
@@ -361,6 +340,60 @@ impl Model {
             .map_err(|source| ModelError::Io { path: path.to_path_buf(), source })?;
         Self::from_json(&text, path)
     }
+}
+
+/// Turn the `model` object of a version 1 file into a version 2 one, in place: c_phi (one
+/// phi-grid step) gives the grid size, the attractor's gain, relevance floor and feedforward
+/// move to the step gains (0 where absent, as version 1 read them), and the timing, which
+/// version 1 did not store, is taken as [`Timing::LEGACY_GRID_PERIOD`] per grid step (tpgp's
+/// old `rollout --dt` default). Version 1 orientations were world quaternions of the training
+/// samples, which this version no longer replays: such a file is refused, to be retrained.
+fn upgrade_v1(model: &mut serde_json::Value) -> Result<(), String> {
+    use serde_json::{Value, json};
+    let Some(m) = model.as_object_mut() else { return Err("`model` is not an object".into()) };
+    let Some(Value::Object(gains)) = m.get_mut("gains") else {
+        return Err("missing field `gains`".into());
+    };
+    let c_phi = gains.remove("c_phi").and_then(|v| v.as_f64()).unwrap_or(f64::NAN);
+    let steps = 1.0 / c_phi;
+    if !((1.0..1e9).contains(&steps) && (steps - steps.round()).abs() < 1e-6) {
+        return Err(format!(
+            "gains.c_phi is {c_phi}; a version 1 file must hold one step of a phi grid, \
+             1 / (grid points - 1)"
+        ));
+    }
+    let phi_grid = steps.round() as u64 + 1;
+    let zero = || Value::from(0.0);
+    let (pull, floor, feedforward) = match m.get_mut("attractor") {
+        Some(Value::Object(a)) => (
+            a.remove("gain").unwrap_or_else(zero),
+            a.remove("relevance_floor").unwrap_or_else(zero),
+            a.remove("feedforward").unwrap_or_else(zero),
+        ),
+        _ => (zero(), zero(), zero()),
+    };
+    if let Some(Value::Object(gains)) = m.get_mut("gains") {
+        gains.entry("confidence").or_insert_with(zero);
+        gains.entry("monotone_phi").or_insert(Value::Bool(false));
+        gains.insert("pull".into(), pull);
+        gains.insert("relevance_floor".into(), floor);
+        gains.insert("feedforward".into(), feedforward);
+    }
+    if m.get("auxiliary").and_then(|a| a.get("orientations")).is_some_and(|o| !o.is_null()) {
+        return Err("a version 1 file with orientations: version 1 replayed world orientations, \
+                    this tpgp keeps them relative to the frames; retrain the model (tpgp train)"
+            .into());
+    }
+    let grid_steps = (phi_grid - 1) as f64;
+    m.insert("phi_grid".into(), json!(phi_grid));
+    m.insert(
+        "timing".into(),
+        json!({
+            "sample_period": Timing::LEGACY_GRID_PERIOD,
+            "durations": [Timing::LEGACY_GRID_PERIOD * grid_steps],
+        }),
+    );
+    Ok(())
 }
 
 /// Write `bytes` to `path` via a temporary file in the same directory and a rename, so readers

@@ -2,8 +2,9 @@
 //!
 //! [`rollout`] runs the real-time [`Policy`] itself, so an offline rollout and a controller
 //! calling [`Policy::step`] every tick produce the same numbers ([`rollout_moving`] does the
-//! same while the frames move, with each tick's poses); the straightforward reference
-//! the policy is tested against is [`crate::policy::step_naive`]. One step, for the current
+//! same while the frames move, with each tick's poses). Both are [`drive`], the one step
+//! loop, which allocates nothing itself. The straightforward reference the policy is tested
+//! against is `tpgp_core::testing::step_naive` (feature `testing`). One step, for the current
 //! world position `p`, frame poses `T_m = (t_m, R_m)` and progress `phi`:
 //!
 //! 1. `alpha = softmax(f(phi))` from the relevance classifier (eq. 16);
@@ -19,82 +20,31 @@
 use nalgebra::{UnitQuaternion, Vector3};
 
 use crate::geometry::Pose;
-use crate::model::Model;
-use crate::policy::{Policy, PolicyError, StepError, StepInput, StepOutput};
+use crate::model::{InvalidModel, Model};
+use crate::policy::{Policy, StepError, StepInput, StepOutput, Workspace};
 
-/// Errors from stepping or rolling out a model.
+/// Errors from rolling out a model.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
 pub enum RolloutError {
-    /// The number of frame poses differs from the model's frames.
-    #[error("the model has {expected} frames ({names}) but {got} poses were given")]
-    FrameCount {
-        /// Frames of the model.
-        expected: usize,
-        /// Poses given.
-        got: usize,
-        /// The model's frame names.
-        names: String,
+    /// A 2D model got a start off the plane.
+    #[error("the model is 2D but the start has z = {z}")]
+    NotPlanarStart {
+        /// The start's z.
+        z: f64,
     },
-    /// A non-finite input value.
-    #[error("{what} is not finite ({value})")]
-    NonFinite {
-        /// Which input.
-        what: &'static str,
-        /// The value.
-        value: f64,
+    /// A 2D model got a frame pose that is not planar.
+    #[error("the model is 2D but the pose of frame {frame} is not planar (z = 0, yaw only)")]
+    NotPlanarFrame {
+        /// Frame index.
+        frame: usize,
     },
-    /// A 2D model got a 3D position or a non-planar frame.
-    #[error("the model is 2D but {0}")]
-    NotPlanar(String),
-    /// The model cannot be stepped (inconsistent sizes or values).
+    /// The model cannot be stepped.
     #[error("invalid model: {0}")]
-    Model(#[from] PolicyError),
-    /// A step was refused.
+    Model(#[from] InvalidModel),
+    /// A step was refused (non-finite input, wrong number of poses, ...).
     #[error("step: {0}")]
     Step(#[from] StepError),
-}
-
-/// Check that the poses and position fit the model.
-pub fn check_inputs(
-    model: &Model,
-    position: &Vector3<f64>,
-    frames: &[Pose],
-    phi: f64,
-) -> Result<(), RolloutError> {
-    if frames.len() != model.frames() {
-        return Err(RolloutError::FrameCount {
-            expected: model.frames(),
-            got: frames.len(),
-            names: model.frame_names.join(", "),
-        });
-    }
-    for v in position.iter() {
-        if !v.is_finite() {
-            return Err(RolloutError::NonFinite { what: "position", value: *v });
-        }
-    }
-    if !phi.is_finite() {
-        return Err(RolloutError::NonFinite { what: "phi", value: phi });
-    }
-    for f in frames {
-        for v in f.translation.iter().chain(f.rotation.coords.iter()) {
-            if !v.is_finite() {
-                return Err(RolloutError::NonFinite { what: "frame pose", value: *v });
-            }
-        }
-    }
-    if model.dim == 2 {
-        if position.z != 0.0 {
-            return Err(RolloutError::NotPlanar(format!("the position has z = {}", position.z)));
-        }
-        if let Some(i) = frames.iter().position(|f| !f.is_planar(1e-9)) {
-            return Err(RolloutError::NotPlanar(format!(
-                "frame '{}' is not a planar pose",
-                model.frame_names.get(i).map_or("?", String::as_str)
-            )));
-        }
-    }
-    Ok(())
 }
 
 /// The settle phase: once phi reaches 1, hold it there and keep stepping until the displacement
@@ -149,6 +99,19 @@ impl Trajectory {
     }
 }
 
+/// How a [`drive`] ended.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RolloutSummary {
+    /// Steps taken (the final evaluation, which moves nothing, not counted).
+    pub steps: usize,
+    /// Position after the last step.
+    pub position: Vector3<f64>,
+    /// phi after the last step.
+    pub phi: f64,
+    /// True when phi reached 1 (false: the step cap stopped it).
+    pub finished: bool,
+}
+
 /// Roll the skill out from `start` with fixed frame poses (eq. 19) until phi >= 1 or the step
 /// cap, then optionally settle. Row `i` is the state before step `i`; the final row is where the
 /// rollout stopped. Runs the real-time [`Policy`] on one workspace.
@@ -158,13 +121,16 @@ pub fn rollout(
     frames: &[Pose],
     options: &RolloutOptions,
 ) -> Result<Trajectory, RolloutError> {
-    // Checked here so that the copy below never sees a wrong count.
-    check_inputs(model, start, frames, 0.0)?;
     let same = |_: usize, poses: &mut [Pose]| {
         for (p, f) in poses.iter_mut().zip(frames) {
             *p = *f;
         }
     };
+    if frames.len() != model.frames() {
+        // Reported by the step's own check, before any pose is copied.
+        let got = frames.len();
+        return Err(StepError::WrongFrameCount { expected: model.frames(), got }.into());
+    }
     rollout_moving(model, start, same, 0, options)
 }
 
@@ -188,60 +154,100 @@ pub fn rollout_moving(
 ) -> Result<Trajectory, RolloutError> {
     let mut poses = vec![Pose::identity(); model.frames()];
     frames_at(0, &mut poses);
-    check_inputs(model, start, &poses, 0.0)?;
     let policy = Policy::new(model)?;
     let mut ws = policy.workspace();
     let mut out = policy.output();
-    let cap = options.max_steps.unwrap_or(model.max_steps);
     let mut traj = Trajectory::default();
-    let mut p = *start;
+    let on_row = |p: &Vector3<f64>, phi: f64, o: &StepOutput| traj.push(*p, phi, o);
+    let run = Run { start: *start, min_steps, options: *options };
+    drive(&policy, (&mut ws, &mut out), &mut poses, frames_at, &run, on_row)?;
+    Ok(traj)
+}
+
+/// What [`drive`] runs: the start, the least number of steps (see [`rollout_moving`]) and the
+/// options.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Run {
+    /// Start position (world).
+    pub start: Vector3<f64>,
+    /// Keep stepping with phi held at 1 until this many steps have run.
+    pub min_steps: usize,
+    /// Step cap and settle phase.
+    pub options: RolloutOptions,
+}
+
+/// The one step loop (eq. 19), allocation-free, behind [`rollout`] and [`rollout_moving`]:
+/// from `run.start` with phi = 0, step with the poses `frames_at(tick, poses)` writes for each
+/// tick after 0 (`poses` holds tick 0's when called), move by each displacement, until phi >= 1
+/// or the step cap; then the `min_steps` hold and the settle phase; then one final evaluation
+/// at the end state, so every row has weights and variances. `on_row` sees each row: the
+/// position and phi a step started from and its output. Every tick's input is checked as the
+/// step checks it, plus planarity for a 2D model.
+pub fn drive(
+    policy: &Policy,
+    (ws, out): (&mut Workspace, &mut StepOutput),
+    poses: &mut [Pose],
+    mut frames_at: impl FnMut(usize, &mut [Pose]),
+    run: &Run,
+    mut on_row: impl FnMut(&Vector3<f64>, f64, &StepOutput),
+) -> Result<RolloutSummary, RolloutError> {
+    let options = &run.options;
+    let cap = options.max_steps.unwrap_or(policy.max_steps());
+    let mut p = run.start;
     let mut phi = 0.0;
     let mut steps = 0;
-    // Poses for the tick of the next row; tick 0's are already in place.
-    let mut at_tick = |tick: usize, poses: &mut [Pose]| -> Result<(), RolloutError> {
+    let mut tick = 0;
+    // One row: the poses of this tick, checked, then the step from (p, phi); returns the
+    // step's displacement and new phi.
+    let mut row = |p: &Vector3<f64>, phi: f64| -> Result<(Vector3<f64>, f64), RolloutError> {
         if tick > 0 {
             frames_at(tick, poses);
-            check_poses(model, poses)?;
         }
-        Ok(())
+        let input = StepInput { position: *p, frames: poses, phi };
+        policy.check_input(&input)?;
+        check_planar(policy.dim(), p, poses)?;
+        policy.step(ws, &input, out)?;
+        on_row(p, phi, out);
+        tick += 1;
+        Ok((out.displacement(), out.phi()))
     };
     while phi < 1.0 && steps < cap {
-        at_tick(traj.positions.len(), &mut poses)?;
-        policy.step(&mut ws, &StepInput { position: p, frames: &poses, phi }, &mut out)?;
-        traj.push(p, phi, &out);
-        p += out.displacement();
-        phi = out.phi();
+        let (d, next) = row(&p, phi)?;
+        p += d;
+        phi = next;
         steps += 1;
     }
-    while steps < min_steps.min(cap) {
+    let finished = phi >= 1.0;
+    while steps < run.min_steps.min(cap) {
         phi = 1.0;
-        at_tick(traj.positions.len(), &mut poses)?;
-        policy.step(&mut ws, &StepInput { position: p, frames: &poses, phi }, &mut out)?;
-        traj.push(p, phi, &out);
-        p += out.displacement();
+        p += row(&p, phi)?.0;
         steps += 1;
     }
     if let Some(settle) = options.settle {
         phi = 1.0;
         for _ in 0..settle.max_steps {
-            at_tick(traj.positions.len(), &mut poses)?;
-            policy.step(&mut ws, &StepInput { position: p, frames: &poses, phi }, &mut out)?;
-            traj.push(p, phi, &out);
-            p += out.displacement();
-            if out.displacement().norm() < settle.tolerance {
+            let d = row(&p, phi)?.0;
+            p += d;
+            steps += 1;
+            if d.norm() < settle.tolerance {
                 break;
             }
         }
     }
-    // The final state: evaluate once more so every row has weights and variances.
-    at_tick(traj.positions.len(), &mut poses)?;
-    policy.step(&mut ws, &StepInput { position: p, frames: &poses, phi }, &mut out)?;
-    traj.push(p, phi, &out);
-    Ok(traj)
+    row(&p, phi)?;
+    Ok(RolloutSummary { steps, position: p, phi, finished })
 }
 
-/// The frame checks of [`check_inputs`] alone (for poses that change between ticks).
-fn check_poses(model: &Model, frames: &[Pose]) -> Result<(), RolloutError> {
-    let origin = Vector3::zeros();
-    check_inputs(model, &origin, frames, 0.0)
+/// A 2D model's start and frames must lie in the plane (z = 0, yaw-only rotations).
+fn check_planar(dim: usize, position: &Vector3<f64>, frames: &[Pose]) -> Result<(), RolloutError> {
+    if dim != 2 {
+        return Ok(());
+    }
+    if position.z != 0.0 {
+        return Err(RolloutError::NotPlanarStart { z: position.z });
+    }
+    match frames.iter().position(|f| !f.is_planar(1e-9)) {
+        Some(frame) => Err(RolloutError::NotPlanarFrame { frame }),
+        None => Ok(()),
+    }
 }

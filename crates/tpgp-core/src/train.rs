@@ -16,7 +16,7 @@ use crate::classifier::{Classifier, ClassifierConfig, ClassifierError, Relevance
 use crate::demo::{DemoError, Demonstration, validate_set};
 use crate::gp::{GpError, SparseGp, SparseGpConfig};
 use crate::mean::{LinearMean, MeanConfig, MeanError};
-use crate::model::{Auxiliary, Gains, LocalPolicy, Model};
+use crate::model::{Auxiliary, LocalPolicy, Model, StepGains, Timing, median};
 use crate::tuning::{TuneConfig, TuneReport, tune_gains};
 
 /// How the demonstrations are shared between the local policies and the classifier.
@@ -39,32 +39,6 @@ pub enum Split {
     },
 }
 
-/// Gains of the rollout; `c_phi` follows from the phi grid.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
-pub struct GainsConfig {
-    /// Variance-minimisation gain p_v (eq. 10).
-    pub p_v: f64,
-    /// Progress-correction gain p_phi (eq. 11).
-    pub p_phi: f64,
-    /// Number of most correlated training points for phi_corr.
-    pub k_corr: usize,
-    /// Confidence-weighted blending exponent ([`Gains::confidence`]); 0 is the paper's. The
-    /// default 1 was chosen with the phase attractor and bounded votes on: over seeds 1-6 and
-    /// checked on 8-13 it lowers held-out Fréchet on every task at the same success
-    /// (docs/generalisation.md).
-    pub confidence: f64,
-    /// Each frame's progress correction bounded below so phi never decreases
-    /// ([`Gains::monotone_phi`]); false is the paper's.
-    pub monotone_phi: bool,
-}
-
-impl Default for GainsConfig {
-    fn default() -> Self {
-        Self { p_v: 2.0, p_phi: 10.0, k_corr: 10, confidence: 1.0, monotone_phi: true }
-    }
-}
-
 /// Everything that controls training.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
@@ -81,8 +55,12 @@ pub struct TrainConfig {
     pub classifier: ClassifierConfig,
     /// Data split between local policies and classifier.
     pub split: Split,
-    /// Rollout gains stored in the model.
-    pub gains: GainsConfig,
+    /// The step gains stored in the model. The default confidence 1 was chosen with the phase
+    /// attractor and bounded votes on: over seeds 1-6 and checked on 8-13 it lowers held-out
+    /// Fréchet on every task at the same success (docs/generalisation.md); the attractor's
+    /// gains (pull 0.07, feedforward 0.4, no relevance floor) were chosen over seeds 1-6 and a
+    /// far-configuration failure seen on seeds 14-19.
+    pub gains: StepGains,
     /// Rollout step cap as a multiple of the phi grid length.
     pub max_steps_factor: f64,
     /// Samples slower than this share of the demonstration's median speed carry no direction
@@ -128,7 +106,7 @@ impl Default for TrainConfig {
             gp: SparseGpConfig { inducing: 100, ..SparseGpConfig::default() },
             classifier: ClassifierConfig::default(),
             split: Split::CrossFit { folds: 5 },
-            gains: GainsConfig::default(),
+            gains: StepGains::default(),
             max_steps_factor: 3.0,
             dwell_speed_share: 0.2,
             speed_weighting: 0.0,
@@ -156,7 +134,7 @@ impl TrainConfig {
             speed_weighting: 0.0,
             tune: None,
             attractor: None,
-            gains: GainsConfig { confidence: 0.0, monotone_phi: false, ..GainsConfig::default() },
+            gains: StepGains::paper(),
             ..Self::default()
         }
     }
@@ -421,6 +399,16 @@ fn denormalise(lp: &mut LocalPolicy, dim: usize, scale: f64) {
     }
 }
 
+/// The demonstrations' timing: the median interval between consecutive stamps over all of
+/// them, and each one's duration.
+fn timing(demos: &[Demonstration]) -> Timing {
+    let intervals: Vec<f64> =
+        demos.iter().flat_map(|d| d.times().windows(2).map(|w| w[1] - w[0])).collect();
+    let durations =
+        demos.iter().map(|d| d.times().last().copied().unwrap_or(0.0) - d.times()[0]).collect();
+    Timing { sample_period: median(&intervals), durations }
+}
+
 /// Default frame names `frame1`, `frame2`, ... for `n` frames.
 pub fn default_frame_names(n: usize) -> Vec<String> {
     (1..=n).map(|i| format!("frame{i}")).collect()
@@ -438,10 +426,18 @@ fn check_config(c: &TrainConfig) -> Result<(), TrainError> {
         ("gains.p_v", g.p_v),
         ("gains.p_phi", g.p_phi),
         ("gains.confidence", g.confidence),
+        ("gains.pull", g.pull),
         ("speed_weighting", c.speed_weighting),
     ] {
         if !(v.is_finite() && v >= 0.0) {
             return Err(TrainError::Config(format!("{name} must be finite and >= 0, got {v}")));
+        }
+    }
+    for (name, v) in
+        [("gains.feedforward", g.feedforward), ("gains.relevance_floor", g.relevance_floor)]
+    {
+        if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
+            return Err(TrainError::Config(format!("{name} must be in 0..=1, got {v}")));
         }
     }
     if g.k_corr == 0 {
@@ -662,20 +658,14 @@ pub fn train_with_progress(
         }
         None => None,
     };
-    let c_phi = 1.0 / (config.phi_grid - 1) as f64;
     let model = Model {
         dim,
         frame_names: frame_names.to_vec(),
         local_policies,
         classifier,
-        gains: Gains {
-            p_v: gains.p_v,
-            p_phi: gains.p_phi,
-            k_corr: gains.k_corr,
-            confidence: gains.confidence,
-            monotone_phi: gains.monotone_phi,
-            c_phi,
-        },
+        gains,
+        phi_grid: config.phi_grid,
+        timing: timing(demos),
         max_steps: (config.max_steps_factor * config.phi_grid as f64).ceil() as usize,
         auxiliary,
         attractor,

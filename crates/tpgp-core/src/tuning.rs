@@ -26,8 +26,9 @@ use serde::{Deserialize, Serialize};
 use crate::align::{self, Alignment};
 use crate::demo::Demonstration;
 use crate::metrics::{final_error, frechet, ordered_success};
+use crate::model::StepGains;
 use crate::rollout::{RolloutOptions, rollout};
-use crate::train::{GainsConfig, TrainConfig, TrainError, train};
+use crate::train::{TrainConfig, TrainError, train};
 
 /// Settings of the validation search.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -67,7 +68,7 @@ impl Default for TuneConfig {
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct TuneReport {
     /// The chosen gains (stored in the model).
-    pub gains: GainsConfig,
+    pub gains: StepGains,
     /// Mean validation loss of the configured gains.
     pub configured_loss: f64,
     /// Mean validation loss of the chosen gains.
@@ -152,12 +153,12 @@ fn loss(
 }
 
 /// The candidate gains of `t`, the configured ones first (they win ties).
-fn candidates(configured: &GainsConfig, t: &TuneConfig) -> Vec<GainsConfig> {
+fn candidates(configured: &StepGains, t: &TuneConfig) -> Vec<StepGains> {
     let mut out = vec![*configured];
     for &p_v in &t.p_v {
         for &p_phi in &t.p_phi {
             for &k_corr in &t.k_corr {
-                let g = GainsConfig { p_v, p_phi, k_corr, ..*configured };
+                let g = StepGains { p_v, p_phi, k_corr, ..*configured };
                 if g != *configured {
                     out.push(g);
                 }
@@ -246,13 +247,13 @@ mod tests {
     #[test]
     fn candidates_put_the_configured_gains_first_once() {
         let t = TuneConfig::default();
-        let configured = GainsConfig::default();
+        let configured = StepGains::default();
         let c = candidates(&configured, &t);
         assert_eq!(c[0], configured);
         assert_eq!(c.iter().filter(|g| **g == configured).count(), 1);
         // The default gains lie on the default grid, so the grid is not enlarged.
         assert_eq!(c.len(), t.p_v.len() * t.p_phi.len() * t.k_corr.len());
-        let off = GainsConfig { p_v: 3.0, ..configured };
+        let off = StepGains { p_v: 3.0, ..configured };
         assert_eq!(candidates(&off, &t).len(), c.len() + 1);
     }
 

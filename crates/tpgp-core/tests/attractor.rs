@@ -10,9 +10,10 @@ use tpgp_core::attractor::{Attractor, AttractorConfig, AttractorError, KnotGauss
 use tpgp_core::baseline::gaussian::{Gaussian, product};
 use tpgp_core::evaluation::score;
 use tpgp_core::model::Model;
-use tpgp_core::policy::{Policy, StepInput, random_frames, random_model};
+use tpgp_core::policy::{Policy, StepInput};
 use tpgp_core::rollout::{RolloutOptions, rollout};
 use tpgp_core::synth::{Task, generate};
+use tpgp_core::testing::{random_frames, random_model};
 use tpgp_core::train::{TrainConfig, train};
 
 /// A random attractor with SPD covariances at every knot but the last of frame 0.
@@ -31,7 +32,7 @@ fn random_attractor(dim: usize, frames: usize, knots: usize, seed: u64) -> Attra
             g
         })
         .collect();
-    Attractor { dim, knots, gain: 0.1, relevance_floor: 0.0, feedforward: 0.0, frames }
+    Attractor { dim, knots, frames }
 }
 
 /// The frame's Gaussian in the world at `phi` computed independently: interpolated natural
@@ -67,14 +68,13 @@ fn target_is_the_relevance_weighted_product_of_the_frames_world_gaussians() {
     for (dim, frames, floor) in
         [(2, 2, 0.0), (2, 3, 0.0), (3, 2, 0.0), (3, 3, 0.0), (2, 3, 0.3), (3, 3, 0.3)]
     {
-        let mut a = random_attractor(dim, frames, 5, 40 + dim as u64);
-        a.relevance_floor = floor;
+        let a = random_attractor(dim, frames, 5, 40 + dim as u64);
         let poses = random_frames(dim, frames, 3);
         let rel: Vec<f64> = (0..frames).map(|f| 0.2 + 0.5 * f as f64).collect();
         let rel: Vec<f64> =
             if floor > 0.0 { [0.0].iter().chain(&rel[1..]).copied().collect() } else { rel };
         for phi in [0.0, 0.1, 0.25, 0.6, 0.97, 1.0] {
-            let got = a.target(&poses, phi, &rel).unwrap().expect("target");
+            let got = a.target(&poses, phi, &rel, floor).unwrap().expect("target");
             let factors: Vec<Gaussian> = (0..frames)
                 .filter_map(|f| world_gaussian(&a, f, &poses[f], phi, rel[f].max(floor)))
                 .collect();
@@ -108,12 +108,7 @@ fn fit_gives_each_knots_sample_moments() {
         }
     }
     let ridge = 1e-3;
-    let a = Attractor::fit(
-        &[&x],
-        dim,
-        &AttractorConfig { knots, gain: 0.1, ridge, ..AttractorConfig::default() },
-    )
-    .unwrap();
+    let a = Attractor::fit(&[&x], dim, &AttractorConfig { knots, ridge }).unwrap();
     let rows: Vec<&[f64]> = x.chunks_exact(dim + 1).collect();
     let all = DMatrix::from_fn(rows.len(), dim, |r, c| rows[r][c]);
     let centred = &all - DMatrix::from_fn(rows.len(), dim, |_, c| all.column(c).mean());
@@ -160,8 +155,8 @@ fn target_moves_with_the_frames() {
         .collect();
     let rel = [0.5, 0.3, 0.2];
     for phi in [0.0, 0.33, 0.8] {
-        let before = a.target(&poses, phi, &rel).unwrap().unwrap();
-        let after = a.target(&moved, phi, &rel).unwrap().unwrap();
+        let before = a.target(&poses, phi, &rel, 0.0).unwrap().unwrap();
+        let after = a.target(&moved, phi, &rel, 0.0).unwrap().unwrap();
         assert!((motion.point_to_world(&before) - after).norm() < 1e-9, "phi {phi}");
     }
 }
@@ -176,68 +171,63 @@ fn malformed_attractors_are_refused_with_the_reason() {
         m
     };
     let nan = with(&|a| a.frames[1].mean[3] = f64::NAN);
-    assert!(nan.validate().unwrap_err().contains("not finite"));
+    assert!(nan.validate().unwrap_err().to_string().contains("not finite"));
     assert!(Policy::new(&nan).unwrap_err().to_string().contains("attractor"));
     let singular = with(&|a| {
         let k = a.frames[0].informative.iter().position(|i| *i).unwrap();
         a.frames[0].cov[k * 4..k * 4 + 4].copy_from_slice(&[1.0, 2.0, 2.0, 1.0]);
     });
-    assert!(singular.validate().unwrap_err().contains("positive definite"));
+    assert!(singular.validate().unwrap_err().to_string().contains("positive definite"));
     let short = with(&|a| {
         a.frames[0].cov.pop();
     });
-    assert!(short.validate().unwrap_err().contains("covariance entries"));
-    let gain = with(&|a| a.gain = -1.0);
-    assert!(Policy::new(&gain).unwrap_err().to_string().contains("gain"));
-    for floor in [-0.1, 1.5, f64::NAN] {
-        let bad = with(&|a| a.relevance_floor = floor);
-        let e = Policy::new(&bad).unwrap_err().to_string();
-        assert!(e.contains("relevance_floor") && e.contains("0..=1"), "{e}");
-        let cfg = AttractorConfig { relevance_floor: floor, ..AttractorConfig::default() };
-        assert!(Attractor::fit(&[&[0.0, 1.0, 0.5]], 2, &cfg).is_err());
-        let bad = with(&|a| a.feedforward = floor);
-        let e = Policy::new(&bad).unwrap_err().to_string();
-        assert!(e.contains("feedforward") && e.contains("0..=1"), "{e}");
-        let cfg = AttractorConfig { feedforward: floor, ..AttractorConfig::default() };
-        let e = Attractor::fit(&[&[0.0, 1.0, 0.5]], 2, &cfg).unwrap_err().to_string();
-        assert!(e.contains("feedforward"), "{e}");
+    assert!(short.validate().unwrap_err().to_string().contains("covariance entries"));
+    // The attractor's gains are step gains now: the model's one validator checks them.
+    for (what, bad) in [("gains.pull", -1.0), ("gains.relevance_floor", 1.5)] {
+        let mut m = model.clone();
+        match what {
+            "gains.pull" => m.gains.pull = bad,
+            _ => m.gains.relevance_floor = bad,
+        }
+        let e = Policy::new(&m).unwrap_err().to_string();
+        assert!(e.contains(what), "{e}");
+    }
+    for bad in [-0.1, 1.5, f64::NAN] {
+        let mut m = model.clone();
+        m.gains.feedforward = bad;
+        let e = Policy::new(&m).unwrap_err().to_string();
+        assert!(e.contains("gains.feedforward") && e.contains("0..=1"), "{e}");
+        let mut config = TrainConfig::default();
+        config.gains.feedforward = bad;
+        let set = generate(Task::TwoFrame, 2, 0, 1).unwrap();
+        let e = train(&set.train, &set.frame_names, &config).unwrap_err().to_string();
+        assert!(e.contains("gains.feedforward"), "{e}");
     }
     let frames = with(&|a| {
         a.frames.pop();
     });
-    assert!(frames.validate().unwrap_err().contains("1 frames"));
+    assert!(frames.validate().unwrap_err().to_string().contains("1 frames"));
     // A 3D attractor in a 2D model: refused by the file check and the policy alike.
     let dim3 = random_model(3, 2, 20, 400, 3).attractor.unwrap();
     let mut mixed = model.clone();
     mixed.attractor = Some(dim3);
-    assert!(mixed.validate().unwrap_err().contains("attractor is 3D, the model 2D"));
+    assert!(mixed.validate().unwrap_err().to_string().contains("attractor is 3D, the model 2D"));
     assert!(Policy::new(&mixed).unwrap_err().to_string().contains("attractor is 3D"));
     let a = model.attractor.as_ref().unwrap();
     let poses = random_frames(2, 2, 3);
-    assert!(a.target(&poses, 0.5, &[1.0]).unwrap_err().to_string().contains("relevance"));
-    assert!(a.target(&poses, f64::NAN, &[0.5, 0.5]).is_err());
+    assert!(a.target(&poses, 0.5, &[1.0], 0.0).unwrap_err().to_string().contains("relevance"));
+    assert!(a.target(&poses, f64::NAN, &[0.5, 0.5], 0.0).is_err());
     // Without a floor a frame with no relevance says nothing: the target is the other frame's
     // knot mean (the floor is checked on random Gaussians in the first test).
-    assert!(a.relevance_floor > 0.0, "random models carry a floor");
-    let mut a = a.clone();
-    a.relevance_floor = 0.0;
-    let alone = a.target(&poses, 0.0, &[0.0, 1.0]).unwrap().unwrap();
+    let alone = a.target(&poses, 0.0, &[0.0, 1.0], 0.0).unwrap().unwrap();
     let k = &a.frames[1];
     let local = Vector3::new(k.mean[0], k.mean[1], 0.0);
     assert!((alone - poses[1].point_to_world(&local)).norm() < 1e-9);
     let bad_fit = Attractor::fit(&[&[0.0, 1.0, f64::INFINITY]], 2, &AttractorConfig::default());
     assert_eq!(bad_fit.unwrap_err(), AttractorError::NonFinite("a training input"));
-    // It survives a model file, and a file written before the floor and the feedforward
-    // existed loads without either (the pull alone, as it was written).
+    // It survives a model file.
     let back = Model::from_json(&model.to_json(), std::path::Path::new("m.json")).unwrap();
     assert_eq!(back, model);
-    let mut json: serde_json::Value = serde_json::from_str(&model.to_json()).unwrap();
-    let attractor = json["model"]["attractor"].as_object_mut().unwrap();
-    assert!(attractor.remove("relevance_floor").is_some());
-    assert!(attractor.remove("feedforward").is_some());
-    let old = Model::from_json(&json.to_string(), std::path::Path::new("old.json")).unwrap();
-    let old = old.attractor.unwrap();
-    assert_eq!((old.relevance_floor, old.feedforward), (0.0, 0.0));
 }
 
 #[test]
@@ -250,7 +240,8 @@ fn the_step_is_the_gps_step_turned_by_the_targets_motion_plus_the_pull() {
     for (dim, seed) in [(2, 31), (3, 32)] {
         let model = random_model(dim, 3, 30, 600, seed);
         let a = model.attractor.clone().unwrap();
-        assert!(a.feedforward > 0.0 && a.gain > 0.0, "the default attractor has both");
+        let g = model.gains;
+        assert!(g.feedforward > 0.0 && g.pull > 0.0, "the default attractor has both");
         let mut off = model.clone();
         off.attractor = None;
         let (with, without) = (Policy::new(&model).unwrap(), Policy::new(&off).unwrap());
@@ -268,13 +259,13 @@ fn the_step_is_the_gps_step_turned_by_the_targets_motion_plus_the_pull() {
             without.step(&mut ws, &input, &mut out_off).unwrap();
             assert_eq!((out.phi(), out.alpha()), (out_off.phi(), out_off.alpha()));
             let alpha = out.alpha().to_vec();
-            let now = a.target(&frames, input.phi, &alpha).unwrap();
-            let next = a.target(&frames, out.phi(), &alpha).unwrap();
+            let now = a.target(&frames, input.phi, &alpha, g.relevance_floor).unwrap();
+            let next = a.target(&frames, out.phi(), &alpha, g.relevance_floor).unwrap();
             let (Some(now), Some(next)) = (now, next) else { continue };
             let (d, m) = (out_off.displacement(), next - now);
-            let turn = a.feedforward * (m - (m.dot(&d) / d.dot(&d)) * d);
+            let turn = g.feedforward * (m - (m.dot(&d) / d.dot(&d)) * d);
             assert!(turn.dot(&d).abs() < 1e-9 * (1.0 + turn.norm() * d.norm()));
-            let expected = d + turn + a.gain * (now - position);
+            let expected = d + turn + g.pull * (now - position);
             let scale = 1.0 + expected.norm();
             for i in 0..dim {
                 let (got, want) = (out.displacement()[i], expected[i]);
@@ -291,10 +282,9 @@ fn an_attractor_without_gain_or_feedforward_changes_nothing() {
     let model = random_model(3, 2, 30, 600, 12);
     let mut off = model.clone();
     off.attractor = None;
-    let with = |gain: f64, feedforward: f64| {
+    let with = |pull: f64, feedforward: f64| {
         let mut m = model.clone();
-        let a = m.attractor.as_mut().unwrap();
-        (a.gain, a.feedforward) = (gain, feedforward);
+        (m.gains.pull, m.gains.feedforward) = (pull, feedforward);
         m
     };
     let frames = random_frames(3, 2, 12);
@@ -338,8 +328,8 @@ fn the_feedforward_brings_held_out_rollouts_closer_to_the_demonstrated_shape() {
     // goal must still be reached.
     let set = generate(Task::TwoFrame, 10, 20, 7).unwrap();
     let shape = |feedforward: f64| {
-        let attractor = AttractorConfig { feedforward, ..AttractorConfig::default() };
-        let config = TrainConfig { attractor: Some(attractor), ..TrainConfig::default() };
+        let mut config = TrainConfig::default();
+        config.gains.feedforward = feedforward;
         let (model, _) = train(&set.train, &set.frame_names, &config).unwrap();
         let (mut frechet, mut reached) = (0.0, 0);
         for d in &set.test {
@@ -352,7 +342,7 @@ fn the_feedforward_brings_held_out_rollouts_closer_to_the_demonstrated_shape() {
         }
         (frechet / set.test.len() as f64, reached)
     };
-    let default = AttractorConfig::default().feedforward;
+    let default = TrainConfig::default().gains.feedforward;
     let ((with, reached_with), (without, reached_without)) = (shape(default), shape(0.0));
     eprintln!(
         "Frechet with {with:.3} ({reached_with} reached), without {without:.3} ({reached_without})"

@@ -7,8 +7,9 @@ use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use tpgp_core::model::Model;
-use tpgp_core::policy::{Policy, StepInput, step_naive};
+use tpgp_core::policy::{Policy, StepInput};
 use tpgp_core::synth::{Task, generate};
+use tpgp_core::testing::step_naive;
 use tpgp_core::train::{TrainConfig, train};
 
 fn trained(task: Task, confidence: f64) -> Model {

@@ -7,8 +7,9 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use tpgp_core::mean::MeanConfig;
 use tpgp_core::model::Model;
-use tpgp_core::policy::{Policy, StepInput, step_naive};
+use tpgp_core::policy::{Policy, StepInput};
 use tpgp_core::synth::{Task, generate};
+use tpgp_core::testing::step_naive;
 use tpgp_core::train::{TrainConfig, train};
 
 fn trained(task: Task) -> Model {
@@ -64,7 +65,7 @@ fn the_model_file_keeps_the_mean_and_rejects_a_broken_one() {
     if let Some(m) = broken.local_policies[0].mean.as_mut() {
         m.weights[3] = f64::NAN;
     }
-    assert!(broken.validate().unwrap_err().contains("mean"));
+    assert!(broken.validate().unwrap_err().to_string().contains("mean"));
     assert!(Policy::new(&broken).is_err());
     // Without a mean nothing is written: files stay what they were before means existed.
     let plain = Model {

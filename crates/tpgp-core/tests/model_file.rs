@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use tpgp_core::model::{Model, ModelError};
+use tpgp_core::model::{FORMAT_VERSION, Model, ModelError};
 use tpgp_core::synth::{Task, generate};
 use tpgp_core::train::{TrainConfig, train};
 
@@ -43,10 +43,12 @@ fn rejects_bad_files() {
     let truncated = &json[..json.len() / 2];
     assert!(matches!(Model::from_json(truncated, p), Err(ModelError::Parse { .. })));
     assert!(matches!(Model::from_json("not json", p), Err(ModelError::Parse { .. })));
-    let newer = json.replacen("\"version\":1", "\"version\":99", 1);
+    let current = format!("\"version\":{FORMAT_VERSION}");
+    let newer = json.replacen(&current, "\"version\":99", 1);
     let err = Model::from_json(&newer, p).unwrap_err();
     assert!(matches!(err, ModelError::UnsupportedVersion { found: 99, .. }), "{err}");
-    assert!(err.to_string().contains("format version 99, this tpgp reads version 1"), "{err}");
+    let want = format!("format version 99, this tpgp reads version {FORMAT_VERSION}");
+    assert!(err.to_string().contains(&want), "{err}");
     let other = json.replacen("\"tpgp-model\"", "\"something-else\"", 1);
     assert!(matches!(Model::from_json(&other, p), Err(ModelError::WrongFormat { .. })));
     // Structurally valid JSON with inconsistent sizes must not reach the policy.

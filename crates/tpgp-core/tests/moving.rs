@@ -5,6 +5,7 @@
 use tpgp_core::Pose;
 use tpgp_core::evaluation::{score_moving, tpgp_moving};
 use tpgp_core::model::Model;
+use tpgp_core::policy::StepError;
 use tpgp_core::rollout::{RolloutError, RolloutOptions, rollout, rollout_moving};
 use tpgp_core::synth::{Task, TaskSet, generate, generate_moving};
 use tpgp_core::train::{TrainConfig, train};
@@ -28,8 +29,7 @@ fn following_the_frame_reaches_it_and_ignoring_the_motion_misses_it() {
             .positions;
         let missed = (frozen[frozen.len() - 1] - rest).norm();
         assert!(missed > 2.0, "configuration {j}: frozen rollout ends {missed} from the goal");
-        let frozen_times: Vec<f64> =
-            (0..frozen.len()).map(|k| k as f64 * model.gains.c_phi).collect();
+        let frozen_times: Vec<f64> = (0..frozen.len()).map(|k| k as f64 * model.c_phi()).collect();
         frozen_hits += usize::from(score_moving(&set, c, &frozen, &frozen_times).success);
         // Tick by tick: it gets there.
         let (traj, times) = tpgp_moving(&model, c).unwrap();
@@ -39,7 +39,7 @@ fn following_the_frame_reaches_it_and_ignoring_the_motion_misses_it() {
         assert!(score_moving(&set, c, &traj.positions, &times).success, "configuration {j}");
         // The clock: row k at time k c_phi, running at least the nominal skill.
         assert_eq!(times.len(), traj.positions.len());
-        assert!(times.iter().enumerate().all(|(k, t)| *t == k as f64 * model.gains.c_phi));
+        assert!(times.iter().enumerate().all(|(k, t)| *t == k as f64 * model.c_phi()));
         assert!(times[times.len() - 1] >= 1.0 - 1e-9);
     }
     // The frozen rollout may still pass the moving goal by chance where the frame slides across
@@ -105,11 +105,14 @@ fn a_bad_pose_mid_rollout_is_an_error_not_a_panic() {
         }
     };
     let e = rollout_moving(&model, &d.positions()[0], bad, 0, &RolloutOptions::default());
-    assert!(matches!(e, Err(RolloutError::NonFinite { what: "frame pose", .. })), "{e:?}");
+    assert!(
+        matches!(e, Err(RolloutError::Step(StepError::NonFiniteFrame { frame: 1, what: "y", .. }))),
+        "{e:?}"
+    );
     let tilted = |_: usize, poses: &mut [Pose]| {
         poses.copy_from_slice(d.frames());
         poses[0].translation.z = 1.0;
     };
     let e = rollout_moving(&model, &d.positions()[0], tilted, 0, &RolloutOptions::default());
-    assert!(matches!(e, Err(RolloutError::NotPlanar(_))), "{e:?}");
+    assert!(matches!(e, Err(RolloutError::NotPlanarFrame { frame: 0 })), "{e:?}");
 }

@@ -4,11 +4,11 @@ use nalgebra::{UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use tpgp_core::Pose;
+use tpgp_core::model::InvalidModel;
 use tpgp_core::model::Model;
-use tpgp_core::policy::{
-    Policy, PolicyError, StepError, StepInput, random_frames, random_model,
-    random_training_positions, step_naive,
-};
+use tpgp_core::policy::{Policy, StepError, StepInput};
+use tpgp_core::rollout::{RolloutOptions, Run, drive};
+use tpgp_core::testing::{random_frames, random_model, random_training_positions, step_naive};
 
 /// A random state around the training data: a training position and phi plus noise, with
 /// the frames moved a little from where the training data was seen (or far, sometimes).
@@ -336,40 +336,47 @@ fn invalid_models_are_rejected() {
     assert!(Policy::new(&good).is_ok());
     let mut m = good.clone();
     m.local_policies[1].gp.lengthscales[0] = -1.0;
-    assert!(matches!(Policy::new(&m), Err(PolicyError::NonPositiveLengthscale { frame: 1, .. })));
+    assert!(matches!(
+        Policy::new(&m),
+        Err(InvalidModel::FrameNotPositive { frame: 1, what: "gp.lengthscales", .. })
+    ));
     let mut m = good.clone();
     m.local_policies[0].gp.weights[3] = f64::NAN;
     let err = Policy::new(&m).unwrap_err();
-    assert!(matches!(err, PolicyError::NonFinite { frame: 0, index: 3, .. }), "{err}");
+    assert!(matches!(err, InvalidModel::FrameNonFinite { frame: 0, index: 3, .. }), "{err}");
     let mut m = good.clone();
     m.local_policies.pop();
-    assert!(matches!(Policy::new(&m), Err(PolicyError::FrameCount { .. })));
+    assert!(matches!(Policy::new(&m), Err(InvalidModel::FrameCount { .. })));
     let mut m = good.clone();
     m.gains.k_corr = 0;
-    assert!(matches!(Policy::new(&m), Err(PolicyError::ZeroKCorr)));
+    assert!(matches!(Policy::new(&m), Err(InvalidModel::ZeroKCorr)));
     for bad in [-0.5, f64::NAN, f64::INFINITY] {
         let mut m = good.clone();
         m.gains.confidence = bad;
-        assert!(matches!(Policy::new(&m), Err(PolicyError::BadConfidence { .. })), "{bad}");
+        let err = Policy::new(&m).unwrap_err();
+        assert!(matches!(err, InvalidModel::Setting { what: "gains.confidence", .. }), "{bad}");
     }
     let mut m = good.clone();
     m.local_policies[1].inputs.truncate(30);
-    assert!(matches!(Policy::new(&m), Err(PolicyError::TrainPoints { frame: 1, .. })));
+    assert!(matches!(
+        Policy::new(&m),
+        Err(InvalidModel::FrameShape { frame: 1, what: "inputs", .. })
+    ));
     let mut m = good.clone();
     m.local_policies[0].gp.var_matrix.pop();
-    assert!(matches!(Policy::new(&m), Err(PolicyError::Shape { .. })));
+    assert!(matches!(Policy::new(&m), Err(InvalidModel::FrameShape { .. })));
     let mut m = good.clone();
     m.dim = 4;
-    assert!(matches!(Policy::new(&m), Err(PolicyError::UnsupportedDim { dim: 4 })));
+    assert!(matches!(Policy::new(&m), Err(InvalidModel::Dim { dim: 4 })));
     let mut m = good.clone();
     m.local_policies[0].gp.var_matrix[1] += 1.0;
     assert!(matches!(
         Policy::new(&m),
-        Err(PolicyError::AsymmetricVarMatrix { frame: 0, row: 0, col: 1, .. })
+        Err(InvalidModel::AsymmetricVarMatrix { frame: 0, row: 0, col: 1, .. })
     ));
     let mut m = good;
     m.auxiliary.gripper = Some(vec![0.0; 3]);
-    assert!(matches!(Policy::new(&m), Err(PolicyError::Shape { .. })));
+    assert!(matches!(Policy::new(&m), Err(InvalidModel::Shape { .. })));
 }
 
 #[test]
@@ -381,23 +388,34 @@ fn rollout_is_the_step_loop() {
     let mut ws = policy.workspace();
     let mut out = policy.output();
     let mut seen = Vec::new();
-    let summary = policy
-        .rollout_into(&mut ws, &mut out, start, &frames, 5000, |p, o| seen.push((*p, o.phi())))
-        .unwrap();
+    let mut poses = frames.clone();
+    let capped = |max_steps| Run {
+        start,
+        min_steps: 0,
+        options: RolloutOptions { max_steps: Some(max_steps), settle: None },
+    };
+    let on_row = |p: &Vector3<f64>, phi: f64, o: &tpgp_core::policy::StepOutput| {
+        seen.push((*p, phi, o.phi()))
+    };
+    let summary =
+        drive(&policy, (&mut ws, &mut out), &mut poses, |_, _| {}, &capped(5000), on_row).unwrap();
     assert!(summary.finished && summary.phi >= 1.0);
-    assert_eq!(seen.len(), summary.steps);
+    // One row per step, and the final evaluation.
+    assert_eq!(seen.len(), summary.steps + 1);
     // The same by hand, with the reference step.
     let (mut p, mut phi) = (start, 0.0);
-    for (i, (sp, sphi)) in seen.iter().enumerate() {
-        assert!((p - sp).norm() <= 1e-10, "step {i}");
+    for (i, (sp, sphi, next)) in seen.iter().enumerate() {
+        assert!((p - sp).norm() <= 1e-10 && (phi - sphi).abs() <= 1e-10, "step {i}");
         let s = step_naive(&model, &StepInput { position: p, frames: &frames, phi }).unwrap();
-        assert!((s.phi - sphi).abs() <= 1e-10);
+        assert!((s.phi - next).abs() <= 1e-10);
         p += s.displacement;
         phi = s.phi;
     }
-    let capped = policy.rollout_into(&mut ws, &mut out, start, &frames, 7, |_, _| {}).unwrap();
-    assert_eq!(capped.steps, 7);
-    assert!(!capped.finished);
+    let short = capped(7);
+    let summary =
+        drive(&policy, (&mut ws, &mut out), &mut poses, |_, _| {}, &short, |_, _, _| {}).unwrap();
+    assert_eq!(summary.steps, 7);
+    assert!(!summary.finished);
 }
 
 #[test]
@@ -438,7 +456,7 @@ fn monotone_progress_bounds_each_frames_vote_and_the_paper_does_not() {
                 }
                 sum += out.alpha()[m] * if monotone { vote.max(-1.0) } else { vote };
             }
-            assert_close("eq. 18", out.phi(), phi + g.c_phi * (1.0 + sum));
+            assert_close("eq. 18", out.phi(), phi + model.c_phi() * (1.0 + sum));
             if monotone {
                 // Every vote -1 gives an increment c_phi (1 - sum alpha), zero up to rounding.
                 assert!(out.phi() >= phi - 1e-15, "phi went back from {phi} to {}", out.phi());

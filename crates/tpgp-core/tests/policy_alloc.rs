@@ -8,9 +8,9 @@ use std::cell::Cell;
 
 use nalgebra::Vector3;
 use tpgp_core::Pose;
-use tpgp_core::policy::{
-    Policy, StepInput, random_frames, random_model, random_training_positions,
-};
+use tpgp_core::policy::{Policy, StepInput, StepOutput};
+use tpgp_core::rollout::{RolloutOptions, Run, drive};
+use tpgp_core::testing::{random_frames, random_model, random_training_positions};
 
 struct Counting;
 
@@ -86,6 +86,7 @@ fn check(dim: usize, frames: usize, inducing: usize, n: usize, confidence: f64) 
             .step(&mut ws, &StepInput { position: *p, frames: poses, phi: *phi }, &mut out)
             .unwrap();
     }
+    let mut poses = states[0].1.clone();
     let before = allocs();
     let mut checksum = 0.0;
     for (p, poses, phi) in &states {
@@ -98,10 +99,10 @@ fn check(dim: usize, frames: usize, inducing: usize, n: usize, confidence: f64) 
     let bad =
         StepInput { position: Vector3::new(f64::NAN, 0.0, 0.0), frames: &states[0].1, phi: 0.0 };
     assert!(policy.step(&mut ws, &bad, &mut out).is_err());
-    let frames_fixed = &states[0].1;
-    let summary = policy
-        .rollout_into(&mut ws, &mut out, states[0].0, frames_fixed, 500, |_, o| checksum += o.phi())
-        .unwrap();
+    let options = RolloutOptions { max_steps: Some(500), ..RolloutOptions::default() };
+    let run = Run { start: states[0].0, min_steps: 0, options };
+    let on_row = |_: &Vector3<f64>, _: f64, o: &StepOutput| checksum += o.phi();
+    let summary = drive(&policy, (&mut ws, &mut out), &mut poses, |_, _| {}, &run, on_row).unwrap();
     let after = allocs();
     assert!(checksum.is_finite() && summary.steps > 0);
     assert_eq!(after - before, 0, "dim {dim}: {} allocations in 10,000 steps", after - before);

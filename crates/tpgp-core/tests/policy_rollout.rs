@@ -7,9 +7,10 @@ use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use tpgp_core::model::Model;
-use tpgp_core::policy::{Policy, StepInput, StepOutput, Workspace, step_naive};
+use tpgp_core::policy::{Policy, StepInput, StepOutput, Workspace};
 use tpgp_core::rollout::{RolloutOptions, rollout};
 use tpgp_core::synth::{Task, generate};
+use tpgp_core::testing::step_naive;
 use tpgp_core::train::{TrainConfig, train};
 
 /// Relative agreement with the reference for the well-conditioned outputs (mean, alpha, phi).
@@ -162,16 +163,17 @@ fn check(task: Task) {
                 check_step(&model, &policy, &mut ws, &mut out, &input);
             }
         }
-        // The offline rollout and the stepping policy: the same path, bit for bit.
+        // The offline rollout and a controller's loop of steps: the same path, bit for bit.
         let start = demo.positions()[0];
         let reference = rollout(&model, &start, demo.frames(), &RolloutOptions::default()).unwrap();
-        let mut path: Vec<Vector3<f64>> = Vec::new();
-        let summary = policy
-            .rollout_into(&mut ws, &mut out, start, demo.frames(), model.max_steps, |p, _| {
-                path.push(*p)
-            })
-            .unwrap();
-        path.push(summary.position);
+        let (mut path, mut p, mut phi) = (vec![start], start, 0.0);
+        while phi < 1.0 && path.len() <= model.max_steps {
+            let input = StepInput { position: p, frames: demo.frames(), phi };
+            policy.step(&mut ws, &input, &mut out).unwrap();
+            p += out.displacement();
+            phi = out.phi();
+            path.push(p);
+        }
         assert_eq!(path.len(), reference.positions.len());
         assert_eq!(path, reference.positions);
     }

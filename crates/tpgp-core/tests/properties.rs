@@ -10,8 +10,9 @@ use tpgp_core::classifier::Classifier;
 use tpgp_core::demo::Demonstration;
 use tpgp_core::geometry::Pose;
 use tpgp_core::model::Model;
-use tpgp_core::policy::{Policy, StepError, StepInput, random_model};
+use tpgp_core::policy::{Policy, StepError, StepInput};
 use tpgp_core::synth::{Task, generate};
+use tpgp_core::testing::random_model;
 use tpgp_core::train::{TrainConfig, train};
 
 fn vec3(range: f64, dim: usize) -> impl Strategy<Value = Vector3<f64>> {

@@ -1,7 +1,8 @@
 //! Gains chosen by leave-demonstrations-out validation (`TrainConfig::tune`).
 
+use tpgp_core::model::StepGains;
 use tpgp_core::synth::{Task, TaskSet, generate};
-use tpgp_core::train::{GainsConfig, TrainConfig, train};
+use tpgp_core::train::{TrainConfig, train};
 use tpgp_core::tuning::TuneConfig;
 
 fn quick() -> TrainConfig {
@@ -30,7 +31,7 @@ fn off_by_default_and_absent_from_old_config_files() {
 fn a_grid_of_the_configured_gains_gives_the_untuned_model() {
     let s = set();
     let plain = train(&s.train, &s.frame_names, &quick()).unwrap().0;
-    let g = GainsConfig::default();
+    let g = StepGains::default();
     let t = TuneConfig {
         p_v: vec![g.p_v],
         p_phi: vec![g.p_phi],
@@ -55,8 +56,8 @@ fn a_grid_of_the_configured_gains_gives_the_untuned_model() {
 fn validation_rejects_wrecking_gains() {
     let s = set();
     let wreck =
-        GainsConfig { p_v: 50.0, p_phi: 0.0, k_corr: 1, confidence: 0.0, monotone_phi: true };
-    let good = GainsConfig::default();
+        StepGains { p_v: 50.0, p_phi: 0.0, k_corr: 1, confidence: 0.0, ..StepGains::default() };
+    let good = StepGains::default();
     let t = TuneConfig {
         p_v: vec![good.p_v, wreck.p_v],
         p_phi: vec![good.p_phi, wreck.p_phi],

@@ -9,7 +9,7 @@ use crate::attractor::{Attractor, AttractorConfig};
 use crate::classifier::Classifier;
 use crate::geometry::Pose;
 use crate::gp::SparseGp;
-use crate::model::{Auxiliary, Gains, LocalPolicy, Model};
+use crate::model::{Auxiliary, LocalPolicy, Model, StepGains, Timing};
 
 /// Samples per synthetic demonstration.
 const DEMO_LEN: usize = 1000;
@@ -164,27 +164,31 @@ pub fn random_model(
         })
         .collect();
     let gripper = samples.iter().map(|(_, phi)| if *phi < 0.5 { 0.0 } else { 1.0 }).collect();
-    // The default training adds an attractor, so the benchmarked step carries one too, with
-    // the (optional) relevance floor on so that the step's tests against the naive one cover
-    // it. The fit fails only for a dimension other than 2 or 3, a model no policy accepts
+    // The default training adds an attractor, so the benchmarked step carries one too. The fit
+    // fails only for a dimension other than 2 or 3, a model no policy accepts
     // anyway; that 2D and 3D models carry one is tested (tests/attractor.rs), so none is
     // benchmarked without.
     let inputs: Vec<&[f64]> = local_policies.iter().map(|lp| lp.inputs.as_slice()).collect();
-    let config = AttractorConfig { relevance_floor: 0.05, ..AttractorConfig::default() };
-    let attractor = Attractor::fit(&inputs, dim, &config).ok();
+    let attractor = Attractor::fit(&inputs, dim, &AttractorConfig::default()).ok();
+    let phi_grid = DEMO_LEN.min(train_points.max(2));
     Model {
         dim,
         frame_names: (0..frames).map(|m| format!("frame{m}")).collect(),
         local_policies,
         classifier,
-        gains: Gains {
+        gains: StepGains {
             p_v: 0.002,
             p_phi: 0.5,
             k_corr: 10,
             confidence: 0.0,
             monotone_phi: true,
-            c_phi: 1.0 / (DEMO_LEN.min(train_points.max(2)) - 1) as f64,
+            // The default training's attractor gains, and the (optional) relevance floor on
+            // so that the step's tests against the naive one cover it.
+            relevance_floor: 0.05,
+            ..StepGains::default()
         },
+        phi_grid,
+        timing: Timing { sample_period: 0.01, durations: vec![0.01 * (phi_grid - 1) as f64] },
         max_steps: 2 * DEMO_LEN,
         auxiliary: Auxiliary { orientations: Some(orientations), gripper: Some(gripper) },
         attractor,

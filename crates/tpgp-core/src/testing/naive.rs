@@ -1,14 +1,14 @@
 //! A straightforward step straight from the [`Model`]: no precomputation, a full scan of all N
-//! training points for phi_corr. It is the reference the tests compare [`super::Policy::step`]
-//! with, and the baseline of `tpgp bench step`.
+//! training points for phi_corr. It is the reference the tests compare
+//! [`crate::policy::Policy::step`] with, and the baseline of `tpgp bench step`.
 
 // Index loops on purpose: this reads like the formulas it checks.
 #![allow(clippy::needless_range_loop)]
 
 use nalgebra::{DMatrix, DVector, Vector3};
 
-use super::{StepError, StepInput};
 use crate::model::Model;
+use crate::policy::{StepError, StepInput};
 
 /// Everything [`step_naive`] computes.
 #[derive(Debug, Clone, PartialEq)]
@@ -38,9 +38,9 @@ pub struct NaiveStep {
 }
 
 /// One step computed the obvious way, following the seven parts of the
-/// [module documentation](super) literally.
+/// [policy's documentation](crate::policy) literally.
 ///
-/// `model` must be one [`super::Policy::new`] accepts (this helper does not validate it and
+/// `model` must be one [`crate::policy::Policy::new`] accepts (this helper does not validate it and
 /// may panic otherwise); input is checked for finiteness and frame count.
 pub fn step_naive(model: &Model, input: &StepInput<'_>) -> Result<NaiveStep, StepError> {
     let dim = model.dim;
@@ -56,6 +56,7 @@ pub fn step_naive(model: &Model, input: &StepInput<'_>) -> Result<NaiveStep, Ste
     }
     let phi = input.phi;
     let g = model.gains;
+    let c_phi = model.c_phi();
     let mut alpha = vec![0.0; frames];
     model.classifier.weights(phi, &mut alpha);
 
@@ -205,22 +206,23 @@ pub fn step_naive(model: &Model, input: &StepInput<'_>) -> Result<NaiveStep, Ste
         out.displacement += alpha[m] * world_d[m];
         let raw = g.p_phi * (out.phi_corr[m] - phi);
         let vote = if g.monotone_phi && raw < -1.0 { -1.0 } else { raw };
-        dphi_sum += alpha[m] * g.c_phi * vote;
+        dphi_sum += alpha[m] * c_phi * vote;
     }
-    out.phi = phi + (g.c_phi + dphi_sum);
+    out.phi = phi + (c_phi + dphi_sum);
     if let Some(a) = &model.attractor {
-        if let Some(target) = attractor_target(a, input.frames, phi, &alpha) {
-            if a.feedforward > 0.0 {
-                if let Some(next) = attractor_target(a, input.frames, out.phi, &alpha) {
+        let floor = g.relevance_floor;
+        if let Some(target) = attractor_target(a, input.frames, phi, &alpha, floor) {
+            if g.feedforward > 0.0 {
+                if let Some(next) = attractor_target(a, input.frames, out.phi, &alpha, floor) {
                     // The target's motion less its projection on the GPs' step.
                     let (m, d) = (next - target, out.displacement);
                     let dd = d.dot(&d);
                     if dd > 0.0 {
-                        out.displacement += a.feedforward * (m - (m.dot(&d) / dd) * d);
+                        out.displacement += g.feedforward * (m - (m.dot(&d) / dd) * d);
                     }
                 }
             }
-            out.displacement += a.gain * (target - input.position);
+            out.displacement += g.pull * (target - input.position);
         }
     }
     if dim == 2 {
@@ -248,6 +250,7 @@ fn attractor_target(
     frames: &[crate::Pose],
     phi: f64,
     alpha: &[f64],
+    relevance_floor: f64,
 ) -> Option<Vector3<f64>> {
     let dim = a.dim;
     let (b, w0, w1) = crate::mean::hats(a.knots, phi);
@@ -255,7 +258,7 @@ fn attractor_target(
     let mut eta = DVector::<f64>::zeros(dim);
     for ((g, pose), rel) in a.frames.iter().zip(frames).zip(alpha) {
         for (k, w) in [(b, w0), (b + 1, w1)] {
-            let w = w * rel.max(a.relevance_floor);
+            let w = w * rel.max(relevance_floor);
             if !g.informative[k] {
                 continue;
             }

@@ -1,0 +1,294 @@
+//! One step of the combined skill: the input and output of a tick, and [`Policy::step`].
+
+use nalgebra::Vector3;
+
+use super::simd::FrameStep;
+use super::{MAX_INPUT, Policy, StepError, Workspace};
+use crate::attractor::AttractorGains;
+use crate::classifier::normalise_log_weights;
+use crate::geometry::Pose;
+
+/// Below this the variance gradient names no direction (far from data it underflows).
+const MIN_GRADIENT: f64 = 1e-300;
+
+/// Input of one step.
+#[derive(Debug, Clone, Copy)]
+pub struct StepInput<'a> {
+    /// Current position in the world frame (z ignored for a 2D model).
+    pub position: Vector3<f64>,
+    /// Current pose of every task frame, in the model's frame order (they may move between
+    /// steps).
+    pub frames: &'a [Pose],
+    /// Current progress phi; the step returns the next one in [`StepOutput::phi`].
+    pub phi: f64,
+}
+
+/// Result of one step; create it with [`Policy::output`] and reuse it (fixed capacity).
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepOutput {
+    pub(super) displacement: Vector3<f64>,
+    pub(super) phi: f64,
+    pub(super) alpha: Vec<f64>,
+    pub(super) variance: Vec<f64>,
+    pub(super) phi_corr: Vec<f64>,
+    pub(super) nearest: usize,
+    pub(super) orientation: Option<[f64; 4]>,
+    pub(super) gripper: Option<f64>,
+}
+
+impl StepOutput {
+    /// Displacement for this tick in the world frame (eq. 17; z = 0 for a 2D model).
+    pub fn displacement(&self) -> Vector3<f64> {
+        self.displacement
+    }
+    /// The new progress phi (eq. 18); pass it to the next step.
+    pub fn phi(&self) -> f64 {
+        self.phi
+    }
+    /// Relevance weight of each frame at the input phi.
+    pub fn alpha(&self) -> &[f64] {
+        &self.alpha
+    }
+    /// Predictive (latent) variance of each frame's local policy, physical units.
+    pub fn variance(&self) -> &[f64] {
+        &self.variance
+    }
+    /// phi_corr of each frame: mean phi of the most correlated training points.
+    pub fn phi_corr(&self) -> &[f64] {
+        &self.phi_corr
+    }
+    /// Training index of the sample nearest to the state in the most relevant frame.
+    pub fn nearest_training_point(&self) -> usize {
+        self.nearest
+    }
+    /// Orientation `[qx, qy, qz, qw]` of that sample, when the model has orientations.
+    pub fn orientation(&self) -> Option<[f64; 4]> {
+        self.orientation
+    }
+    /// Gripper value of that sample, when the model has a gripper channel.
+    pub fn gripper(&self) -> Option<f64> {
+        self.gripper
+    }
+}
+
+impl Policy {
+    /// Check a step's input: finite values and one pose per frame. A rollout runs the same
+    /// check.
+    pub fn check_input(&self, input: &StepInput<'_>) -> Result<(), StepError> {
+        for (axis, &value) in input.position.iter().enumerate() {
+            if !value.is_finite() {
+                return Err(StepError::NonFinitePosition { axis, value });
+            }
+        }
+        if !input.phi.is_finite() {
+            return Err(StepError::NonFinitePhi { value: input.phi });
+        }
+        if input.frames.len() != self.frames.len() {
+            return Err(StepError::WrongFrameCount {
+                expected: self.frames.len(),
+                got: input.frames.len(),
+            });
+        }
+        for (frame, pose) in input.frames.iter().enumerate() {
+            let t = pose.translation;
+            let q = pose.rotation.quaternion();
+            let parts = [
+                ("x", t.x),
+                ("y", t.y),
+                ("z", t.z),
+                ("qx", q.i),
+                ("qy", q.j),
+                ("qz", q.k),
+                ("qw", q.w),
+            ];
+            if let Some(&(what, value)) = parts.iter().find(|(_, v)| !v.is_finite()) {
+                return Err(StepError::NonFiniteFrame { frame, what, value });
+            }
+        }
+        Ok(())
+    }
+
+    /// The classifier's relevance weights at phi ([`crate::classifier::Classifier::weights`],
+    /// allocation-free with the workspace's kernel buffer).
+    fn relevance(&self, phi: f64, kernel: &mut [f64], alpha: &mut [f64]) {
+        self.classifier.weights_into(phi, kernel, alpha);
+    }
+
+    /// One control tick: see the [module documentation](self) for the seven parts.
+    ///
+    /// Never allocates, locks or panics; the work is bounded by the model's sizes. Invalid
+    /// input (non-finite values, wrong number of frame poses, a workspace or output from a
+    /// policy of other sizes) returns an error and leaves the workspace usable.
+    pub fn step(
+        &self,
+        ws: &mut Workspace,
+        input: &StepInput<'_>,
+        out: &mut StepOutput,
+    ) -> Result<(), StepError> {
+        self.check_scratch(ws, out)?;
+        self.check_input(input)?;
+        let dim = self.dim;
+        let phi = input.phi;
+        let g = &self.gains;
+        self.relevance(phi, &mut ws.relevance_kernel, &mut out.alpha);
+
+        for (m, (fp, pose)) in self.frames.iter().zip(input.frames).enumerate() {
+            let local = pose.point_to_local(&input.position);
+            let mut x = [0.0; MAX_INPUT];
+            x[..dim].copy_from_slice(&local.as_slice()[..dim]);
+            x[dim] = phi;
+            let mut xs = [0.0; MAX_INPUT];
+            for ((s, v), l) in xs.iter_mut().zip(&x).zip(&fp.lengthscales) {
+                *s = v / l;
+            }
+            let xs = &xs[..dim + 1];
+
+            let (mut pred, found) = self.arch.dispatch(FrameStep {
+                fp,
+                dim,
+                xs,
+                kernel: &mut ws.kernel,
+                qk: &mut ws.qk,
+                heap: &mut ws.heap,
+            });
+            if let Some(mean) = &fp.mean {
+                mean.add_to(&x[..dim], phi, &mut pred.mean);
+            }
+            let v = variance_correction(dim, g.p_v, pred.variance, &pred.grad);
+            let mut local_d = Vector3::zeros();
+            for i in 0..dim {
+                local_d[i] = pred.mean[i] + v[i];
+            }
+            ws.frame_displacement[m] = pose.vector_to_world(&local_d);
+            out.variance[m] = pred.variance;
+
+            let mut sum = 0.0;
+            for nb in &ws.heap[..found] {
+                sum += nb.value;
+            }
+            let phi_corr = sum / found.max(1) as f64;
+            out.phi_corr[m] = phi_corr;
+            ws.nearest[m] = ws.heap.first().map_or(0, |nb| nb.index);
+        }
+        if g.confidence > 0.0 {
+            for ((a, fp), v) in out.alpha.iter_mut().zip(&self.frames).zip(&out.variance) {
+                *a = confidence_log_weight(*a, fp.prior_variance(), *v, g.confidence);
+            }
+            normalise_log_weights(&mut out.alpha);
+        }
+        let mut displacement = Vector3::zeros();
+        let mut dphi_sum = 0.0;
+        for m in 0..self.frames.len() {
+            displacement += out.alpha[m] * ws.frame_displacement[m];
+            let mut lag = out.phi_corr[m] - phi;
+            if g.monotone_phi && g.p_phi * lag < -1.0 {
+                // The vote p_phi lag raised to -1 (StepGains::monotone_phi); written on the lag
+                // so that an unbounded vote keeps the paper's arithmetic bit for bit.
+                lag = -1.0 / g.p_phi;
+            }
+            dphi_sum += out.alpha[m] * g.p_phi * self.c_phi * lag;
+        }
+        let new_phi = phi + (self.c_phi + dphi_sum);
+        if let Some(a) = &self.attractor {
+            let gains = AttractorGains {
+                pull: g.pull,
+                feedforward: g.feedforward,
+                relevance_floor: g.relevance_floor,
+            };
+            let (frames, phis, p) = (input.frames, (phi, new_phi), &input.position);
+            displacement = a.apply(&gains, frames, phis, &out.alpha, p, &displacement);
+        }
+        if dim == 2 {
+            displacement.z = 0.0;
+        }
+
+        // Auxiliary channels from the most relevant frame (first on ties).
+        let mut best = 0;
+        for (m, a) in out.alpha.iter().enumerate() {
+            if *a > out.alpha[best] {
+                best = m;
+            }
+        }
+        let nearest = ws.nearest.get(best).copied().unwrap_or(0);
+        out.nearest = nearest;
+        out.orientation = self.orientations.as_ref().and_then(|o| o.get(nearest).copied());
+        out.gripper = self.gripper.as_ref().and_then(|gr| gr.get(nearest).copied());
+
+        if let Some(&value) = displacement.iter().find(|v| !v.is_finite()) {
+            return Err(StepError::NonFiniteResult { what: "displacement", value });
+        }
+        if !new_phi.is_finite() {
+            return Err(StepError::NonFiniteResult { what: "phi", value: new_phi });
+        }
+        out.displacement = displacement;
+        out.phi = new_phi;
+        Ok(())
+    }
+
+    /// The `out.len()` training points of `frame` most correlated with the local GP input
+    /// `x` = (frame-local position, phi): nearest in lengthscale-scaled distance, ascending,
+    /// ties to the lower index. Writes their training indices and returns how many there are
+    /// (fewer than `out.len()` only when N is smaller). Allocation-free; uses `ws` for
+    /// scratch, at most k_corr neighbours per call.
+    pub fn nearest_training_points(
+        &self,
+        ws: &mut Workspace,
+        frame: usize,
+        x: &[f64],
+        out: &mut [usize],
+    ) -> Result<usize, StepError> {
+        let expected = self.sizes();
+        let got = (ws.nearest.len(), ws.kernel.len().min(ws.qk.len()), ws.heap.len());
+        if got != expected {
+            return Err(StepError::Mismatch { what: "workspace", got, expected });
+        }
+        let Some(fp) = self.frames.get(frame) else {
+            return Err(StepError::NoSuchFrame { frame, frames: self.frames.len() });
+        };
+        if x.len() != self.dim + 1 {
+            return Err(StepError::InputLength { expected: self.dim + 1, got: x.len() });
+        }
+        let mut xs = [0.0; MAX_INPUT];
+        for (axis, ((s, v), l)) in xs.iter_mut().zip(x).zip(&fp.lengthscales).enumerate() {
+            if !v.is_finite() {
+                return Err(StepError::NonFinitePosition { axis, value: *v });
+            }
+            *s = v / l;
+        }
+        let k = out.len().min(ws.heap.len());
+        let (tree, xs, heap) = (&fp.tree, &xs[..self.dim + 1], &mut ws.heap[..k]);
+        let found = self.arch.dispatch(|| tree.nearest(xs, heap));
+        for (o, nb) in out.iter_mut().zip(&ws.heap[..found]) {
+            *o = nb.index;
+        }
+        Ok(found)
+    }
+}
+
+/// `ln(alpha) + beta ln(prior / variance)`: a relevance weight times its frame's relative
+/// precision to the power beta, in logs. The variance is floored at 1e-12 of the prior so a
+/// GP that interpolates exactly cannot claim infinite certainty.
+pub(crate) fn confidence_log_weight(alpha: f64, prior: f64, variance: f64, beta: f64) -> f64 {
+    alpha.ln() + beta * (prior / variance.max(prior * 1e-12)).ln()
+}
+
+/// v = -p_v sqrt(var) g / |g| (eq. 10 with the true gradient), zero when |g| is negligible.
+#[inline]
+fn variance_correction(dim: usize, p_v: f64, variance: f64, grad: &[f64; 3]) -> [f64; 3] {
+    let c = grad.iter().take(dim).fold(0.0f64, |c, g| c.max(g.abs()));
+    let mut v = [0.0; 3];
+    if !c.is_finite() || c <= MIN_GRADIENT {
+        return v;
+    }
+    let mut h = [0.0; 3];
+    let mut norm2 = 0.0;
+    for (hi, gi) in h.iter_mut().zip(grad).take(dim) {
+        *hi = gi / c;
+        norm2 += *hi * *hi;
+    }
+    let (sigma, norm) = (variance.sqrt(), norm2.sqrt());
+    for (vi, hi) in v.iter_mut().zip(&h).take(dim) {
+        *vi = -p_v * sigma * hi / norm;
+    }
+    v
+}

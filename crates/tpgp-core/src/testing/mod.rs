@@ -1,0 +1,9 @@
+//! Test support, behind the `testing` feature: models with random but valid parameters and
+//! the straightforward reference step the real-time one is checked against. Benchmarks and
+//! tests use them; a controller never does.
+
+mod naive;
+mod random;
+
+pub use naive::{NaiveStep, step_naive};
+pub use random::{random_frames, random_model, random_training_positions};
