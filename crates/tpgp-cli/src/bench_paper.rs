@@ -85,7 +85,7 @@ enum Variant {
 enum Switch {
     /// An explicit mean function for each local GP (`TrainConfig::mean`).
     Mean,
-    /// Without confidence-weighted blending (`Gains::confidence` 0, the paper's blending).
+    /// Without confidence-weighted blending (`StepGains::confidence` 0, the paper's blending).
     NoConfidence,
     /// Gains chosen by leave-demonstrations-out validation (`TrainConfig::tune`).
     Tuned,
@@ -95,7 +95,7 @@ enum Switch {
     NoAttractor,
     /// The attractor without its feedforward (the pull alone).
     NoFeedforward,
-    /// Progress votes as in the paper (`Gains::monotone_phi` off).
+    /// Progress votes as in the paper (`StepGains::monotone_phi` off).
     NoMonotone,
 }
 
@@ -960,7 +960,7 @@ pub fn run(args: &BenchPaperArgs) -> anyhow::Result<()> {
     // Paper-faithful TPGP, the default and TPGMM-LQR side by side on every task.
     let t = Instant::now();
     md += "## Generalisation: paper-faithful TPGP, default TPGP and TPGMM-LQR\n\n";
-    md += "`TPGP (paper)` is `TrainConfig::paper()` (zero-mean local GPs, disjoint split, no attractor, eq. 18 as written); `TPGP` the default configuration (cross-fitted classifier, the phase attractor `crate::attractor` with its feedforward, progress votes bounded so phi never decreases, `Gains::monotone_phi`, and confidence-weighted blending, `Gains::confidence` 1). Success on training, held-out and each out-of-distribution set (**moving**: a frame that moves during the rollout, see above), then the distances. The switches tried to improve the default (explicit mean function, confidence-weighted blending, speed-weighted classifier, validation-tuned gains, the phase attractor, bounded progress votes) are measured over six other seeds in `docs/generalisation.md`; of those the attractor (with its feedforward), the bounded votes and confidence blending are on by default; the next section changes each alone.\n\n";
+    md += "`TPGP (paper)` is `TrainConfig::paper()` (zero-mean local GPs, disjoint split, no attractor, eq. 18 as written); `TPGP` the default configuration (cross-fitted classifier, the phase attractor `crate::attractor` with its feedforward, progress votes bounded so phi never decreases, `StepGains::monotone_phi`, and confidence-weighted blending, `StepGains::confidence` 1). Success on training, held-out and each out-of-distribution set (**moving**: a frame that moves during the rollout, see above), then the distances. The switches tried to improve the default (explicit mean function, confidence-weighted blending, speed-weighted classifier, validation-tuned gains, the phase attractor, bounded progress votes) are measured over six other seeds in `docs/generalisation.md`; of those the attractor (with its feedforward), the bounded votes and confidence blending are on by default; the next section changes each alone.\n\n";
     md += "| task | method | success train | test |";
     for shift in Shift::ALL {
         let _ = write!(md, " {shift} |");

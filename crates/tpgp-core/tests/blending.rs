@@ -102,8 +102,10 @@ fn zero_confidence_is_the_paper_blending_and_files_keep_the_exponent() {
         model.classifier.weights(phi, &mut classifier);
         assert_eq!(out.alpha(), &classifier[..], "beta = 0 must not touch the weights");
     }
+    // Version 2 files write every gain (version 1 files without it load as 0, the paper's
+    // blending: tests/golden.rs).
     let json = model.to_json();
-    assert!(!json.contains("confidence"), "a zero exponent is left out of the file");
+    assert!(json.contains("\"confidence\":0.0"), "the exponent is in the file");
     let mut on = model.clone();
     on.gains.confidence = 0.75;
     let back = Model::from_json(&on.to_json(), std::path::Path::new("m.json")).unwrap();

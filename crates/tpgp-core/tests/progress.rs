@@ -1,6 +1,6 @@
 //! The progress rule on a trained model: with frames farther apart than in any demonstration,
 //! the paper's eq. 18 can hold phi back for good (the rollout stops between two goals), the
-//! bounded votes of `Gains::monotone_phi` (the default) let it finish.
+//! bounded votes of `StepGains::monotone_phi` (the default) let it finish.
 
 use tpgp_core::evaluation::score;
 use tpgp_core::rollout::{RolloutOptions, rollout};
