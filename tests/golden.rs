@@ -129,7 +129,7 @@ fn saving_round_trips_and_is_atomic_under_concurrent_writers() {
         for _ in 0..8 {
             s.spawn(|| {
                 for _ in 0..10 {
-                    model.save(&path).expect("save");
+                    model.save(&path, &[]).expect("save");
                 }
             });
         }
@@ -142,7 +142,7 @@ fn saving_round_trips_and_is_atomic_under_concurrent_writers() {
     assert_eq!(names, ["m.json"], "temporary files left behind");
     // A failed save (no such directory) leaves nothing and reports the path.
     let missing = dir.path().join("no/such/m.json");
-    let e = model.save(&missing).expect_err("cannot save there").to_string();
+    let e = model.save(&missing, &[]).expect_err("cannot save there").to_string();
     assert!(e.contains("no/such/m.json"), "{e}");
 }
 

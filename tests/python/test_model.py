@@ -219,3 +219,24 @@ def test_json_and_pickle(trained, two_frame_set, tmp_path):
         np.testing.assert_array_equal(m.rollout(d.positions[0], d.frames).positions, ref)
     with pytest.raises(tpgp.TpgpError, match="not a valid tpgp model file"):
         tpgp.Model.from_json("{")
+
+
+def test_save_never_replaces_a_fifo_and_keeps_permissions(trained, tmp_path):
+    """Saving goes through the file layer: a FIFO is refused, a link is written through, and a
+    replaced file keeps its mode (issue 20)."""
+    import os
+    import stat
+
+    fifo = tmp_path / "pipe.json"
+    os.mkfifo(fifo)
+    with pytest.raises(tpgp.TpgpError, match="is a FIFO, not a regular file"):
+        trained.save(fifo)
+    assert stat.S_ISFIFO(os.lstat(fifo).st_mode)
+    real = tmp_path / "real.json"
+    real.write_text("old")
+    os.chmod(real, 0o600)
+    link = tmp_path / "link.json"
+    link.symlink_to(real)
+    trained.save(link)
+    assert link.is_symlink() and real.read_text() == trained.to_json()
+    assert stat.S_IMODE(os.stat(real).st_mode) == 0o600

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 use plotters::style::RGBColor;
-use tpgp_core::model::write_atomic;
+use tpgp_core::file::write_atomic;
 use tpgp_lab::paper::{self, Figure, OtherPath, Panel, PaperOptions};
 
 use crate::plot::{self, paths_scene, plane_points, relevance_scene, write_panels};
@@ -102,11 +102,9 @@ pub fn run(args: &BenchPaperArgs) -> anyhow::Result<()> {
         draw(&args.out, figure)?;
     }
     let json_path = args.out.join("results.json");
-    write_atomic(&json_path, report.json.as_bytes())
-        .with_context(|| format!("{}: cannot write", json_path.display()))?;
+    write_atomic(&json_path, report.json.as_bytes(), &[])?;
     let out = args.out.join("results.md");
-    write_atomic(&out, report.markdown.as_bytes())
-        .with_context(|| format!("{}: cannot write", out.display()))?;
+    write_atomic(&out, report.markdown.as_bytes(), &[])?;
     println!("wrote {} and {} ({:.1} s)", out.display(), json_path.display(), report.seconds);
     Ok(())
 }

@@ -3,7 +3,6 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use anyhow::Context;
 use serde_json::json;
 use tpgp_core::Pose;
 use tpgp_core::mcap::{FoxgloveRollout, write_rollout_foxglove};
@@ -152,6 +151,5 @@ pub fn write_trajectory(
             return Ok(());
         }
     };
-    tpgp_core::model::write_atomic(path, text.as_bytes())
-        .with_context(|| format!("{}: cannot write", path.display()))
+    Ok(tpgp_core::file::write_atomic(path, text.as_bytes(), &[])?)
 }

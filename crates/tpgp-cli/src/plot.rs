@@ -16,8 +16,9 @@ use plotters::prelude::*;
 use plotters::style::FontStyle;
 use tpgp_core::Pose;
 use tpgp_core::align::{AlignConfig, align, resample_uniform};
+use tpgp_core::file::write_atomic;
 use tpgp_core::mcap::{Recording, read_demonstrations};
-use tpgp_core::model::{Model, write_atomic};
+use tpgp_core::model::Model;
 use tpgp_core::rollout::rollout;
 
 use crate::rollout::{StepLimits, load_model};
@@ -346,7 +347,12 @@ fn default_title(scene: &Scene) -> String {
 
 /// Run `tpgp plot`.
 pub fn run(args: &PlotArgs) -> anyhow::Result<()> {
-    crate::train::check_output(&args.output)?;
+    let inputs: Vec<&Path> = std::iter::once(args.model.as_path())
+        .chain(args.demos.iter().map(PathBuf::as_path))
+        .chain(args.rollout_on.iter().map(PathBuf::as_path))
+        .chain(args.config.as_deref())
+        .collect();
+    crate::train::check_output(&args.output, &inputs)?;
     let format = Format::from_path(&args.output)?;
     let model = load_model(&args.model)?;
     let scene = scene(args, &model)?;
@@ -359,8 +365,7 @@ pub fn run(args: &PlotArgs) -> anyhow::Result<()> {
         if model.dim == 3 && args.kind != Kind::Relevance { t + " (x-y, top view)" } else { t }
     });
     let bytes = render(&scene, &title, format, size)?;
-    write_atomic(&args.output, &bytes)
-        .with_context(|| format!("{}: cannot write", args.output.display()))?;
+    write_atomic(&args.output, &bytes, &inputs)?;
     println!("{} -> {}", title, args.output.display());
     Ok(())
 }
@@ -437,7 +442,7 @@ pub(crate) fn write_panels(
             encode_png(&rgb, size.0, size.1)?
         }
     };
-    write_atomic(path, &bytes).with_context(|| format!("{}: cannot write", path.display()))
+    Ok(write_atomic(path, &bytes, &[])?)
 }
 
 fn draw_panels<DB: DrawingBackend>(

@@ -184,7 +184,9 @@ impl StepLimits {
 /// Run `tpgp rollout`.
 pub fn run(args: &RolloutArgs) -> anyhow::Result<()> {
     let format = Format::from_path(&args.output)?;
-    crate::train::check_output(&args.output)?;
+    let inputs: Vec<&Path> =
+        std::iter::once(args.model.as_path()).chain(args.frames_from.as_deref()).collect();
+    crate::train::check_output(&args.output, &inputs)?;
     if !(args.dt.is_finite() && args.dt > 0.0) {
         usage!("--dt must be a positive number of seconds, got {}", args.dt);
     }

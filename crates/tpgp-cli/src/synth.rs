@@ -80,8 +80,7 @@ pub fn run(args: &SynthArgs, quiet: bool) -> anyhow::Result<()> {
     });
     let task_path = args.output.join("task.json");
     let text = serde_json::to_string_pretty(&task)? + "\n";
-    tpgp_core::model::write_atomic(&task_path, text.as_bytes())
-        .with_context(|| format!("{}: cannot write", task_path.display()))?;
+    tpgp_core::file::write_atomic(&task_path, text.as_bytes(), &[])?;
     println!(
         "{} training and {} test demonstrations of {} ({}D, frames {}) in {}",
         set.train.len(),

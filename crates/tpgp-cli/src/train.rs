@@ -123,10 +123,15 @@ pub fn load_tpgmm_config(path: &Path) -> anyhow::Result<(TpGmmConfig, Reproducti
     Ok((config, reproduction))
 }
 
-/// Refuse an output that cannot be written before spending time on training.
-pub fn check_output(path: &Path) -> anyhow::Result<()> {
+/// Refuse an output that cannot be written before spending time on the work: a directory, a
+/// device or other non-regular file, one of `inputs` ([`tpgp_core::file::check_output`]), or a
+/// file in a directory that does not exist.
+pub fn check_output(path: &Path, inputs: &[&Path]) -> anyhow::Result<()> {
     if path.is_dir() {
         usage!("{}: is a directory; give a file name for the output", path.display());
+    }
+    if let Err(e) = tpgp_core::file::check_output(path, inputs) {
+        usage!("{e}");
     }
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,
@@ -140,6 +145,23 @@ pub fn check_output(path: &Path) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// The inputs of `tpgp train`, which the model must not overwrite.
+fn inputs(args: &TrainArgs) -> Vec<&Path> {
+    args.inputs.iter().map(PathBuf::as_path).chain(args.config.as_deref()).collect()
+}
+
+/// Refuse a model output that is not a `.json` file name or cannot be written safely.
+fn check_model_output(args: &TrainArgs) -> anyhow::Result<()> {
+    let json = args.output.extension().is_some_and(|e| e.eq_ignore_ascii_case("json"));
+    if !json {
+        usage!(
+            "-o {}: a model file is JSON; give a file name ending in .json",
+            args.output.display()
+        );
+    }
+    check_output(&args.output, &inputs(args))
 }
 
 /// Read the inputs as `tpgp train` does: recordings with the requested frames and dimension,
@@ -174,13 +196,13 @@ fn run_tpgmm(args: &TrainArgs, quiet: bool) -> anyhow::Result<()> {
     if let Some(s) = args.seed {
         config.seed = s;
     }
-    check_output(&args.output)?;
+    check_model_output(args)?;
     let (frame_names, demos, read_s) = read_inputs(args, quiet)?;
     let clock = Instant::now();
     let model = TpGmmModel::fit(&demos, &frame_names, &config, reproduction)
         .context("TP-GMM training failed")?;
     let fit_s = clock.elapsed().as_secs_f64();
-    model.save(&args.output)?;
+    model.save(&args.output, &inputs(args))?;
 
     let samples: usize = demos.iter().map(Demonstration::len).sum();
     let gmm = &model.gmm;
@@ -224,7 +246,7 @@ pub fn run(args: &TrainArgs, quiet: bool) -> anyhow::Result<()> {
         config.train.seed = s;
     }
     check_inducing(&config.train, args.max_inducing)?;
-    check_output(&args.output)?;
+    check_model_output(args)?;
     let (frame_names, demos, read_s) = read_inputs(args, quiet)?;
 
     let bar = progress::bar(0, "training", quiet);
@@ -235,7 +257,7 @@ pub fn run(args: &TrainArgs, quiet: bool) -> anyhow::Result<()> {
     });
     bar.finish_and_clear();
     let (model, report, _) = result.context("training failed")?;
-    model.save(&args.output)?;
+    model.save(&args.output, &inputs(args))?;
 
     let samples: usize = demos.iter().map(Demonstration::len).sum();
     println!(

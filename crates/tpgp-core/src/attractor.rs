@@ -45,7 +45,7 @@ use crate::mean::hats;
 
 /// Settings of [`Attractor::fit`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct AttractorConfig {
     /// Number of phi knots (>= 2).
     pub knots: usize,

@@ -16,7 +16,7 @@ use crate::optim::{LbfgsOptions, minimize};
 
 /// Settings of the relevance classifier.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct ClassifierConfig {
     /// Inducing points, on a uniform grid over [0, 1].
     pub inducing: usize,

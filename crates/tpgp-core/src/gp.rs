@@ -115,7 +115,7 @@ pub enum GpError {
 
 /// Settings for fitting one sparse GP.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct SparseGpConfig {
     /// Number of inducing points M (capped at the number of distinct training inputs).
     pub inducing: usize,

@@ -15,6 +15,7 @@ pub mod align;
 pub mod attractor;
 pub mod classifier;
 pub mod demo;
+pub mod file;
 pub mod geometry;
 pub mod gp;
 pub mod mean;

@@ -33,7 +33,7 @@ pub enum MeanError {
 
 /// Settings of [`LinearMean::fit`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct MeanConfig {
     /// Number of phi knots (>= 2).
     pub knots: usize,

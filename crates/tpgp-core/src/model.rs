@@ -1,18 +1,18 @@
 //! The trained model: everything a policy needs, and its versioned file format.
 //!
-//! A model file is JSON: `{"format": "tpgp-model", "version": 1, "model": {...}}`. Every f64
-//! round-trips exactly (serde_json's `float_roundtrip`); matrices are flat row-major arrays whose
-//! shapes follow from the sizes stored beside them and are checked on load, so a loaded model
-//! can never make the policy index out of bounds. Files are written to a temporary file in the
-//! same directory and renamed, so a crash never leaves a half-written model in place.
+//! A model file is JSON in the envelope of [`crate::file`]:
+//! `{"format": "tpgp-model", "version": 1, "model": {...}}`. Every f64 round-trips exactly
+//! (serde_json's `float_roundtrip`); matrices are flat row-major arrays whose shapes follow from
+//! the sizes stored beside them and are checked on load, so a loaded model can never make the
+//! policy index out of bounds. Files are written atomically and safely ([`crate::file`]), so a
+//! crash never leaves a half-written model in place.
 
-use std::io::Write;
-use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
 use crate::classifier::Classifier;
+use crate::file::{self, FileError, Format};
 use crate::gp::SparseGp;
 
 /// One frame's local policy: its sparse GP and the frame-local training inputs it was fitted
@@ -113,75 +113,17 @@ impl Model {
     }
 }
 
+/// The TPGP model file format.
+pub const FORMAT: Format = Format { name: "tpgp-model", version: 1, describe: "tpgp model" };
 /// Name written in every model file.
-pub const FORMAT_NAME: &str = "tpgp-model";
+pub const FORMAT_NAME: &str = FORMAT.name;
 /// Version of the model file format this build writes and reads.
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = FORMAT.version;
 /// Largest [`Model::max_steps`] a model file may hold (training writes a few hundred).
 pub const MAX_STEPS: usize = 1_000_000;
 
-/// Errors reading or writing a model file.
-#[derive(Debug, thiserror::Error)]
-pub enum ModelError {
-    /// The file could not be read or written.
-    #[error("{path}: {source}")]
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// Cause.
-        source: std::io::Error,
-    },
-    /// Not JSON, truncated or with missing fields.
-    #[error("{path}: not a valid tpgp model file ({message})")]
-    Parse {
-        /// The file.
-        path: PathBuf,
-        /// What the parser said.
-        message: String,
-    },
-    /// Another kind of file.
-    #[error("{path}: format is '{found}', expected '{FORMAT_NAME}'")]
-    WrongFormat {
-        /// The file.
-        path: PathBuf,
-        /// Format name found.
-        found: String,
-    },
-    /// A format version this build cannot read.
-    #[error("{path}: model file format version {found}, this tpgp reads version {FORMAT_VERSION}")]
-    UnsupportedVersion {
-        /// The file.
-        path: PathBuf,
-        /// Version found.
-        found: u64,
-    },
-    /// Parsed, but the contents are inconsistent.
-    #[error("{path}: invalid model: {message}")]
-    Invalid {
-        /// The file.
-        path: PathBuf,
-        /// What is wrong.
-        message: String,
-    },
-}
-
-#[derive(Serialize)]
-struct FileOut<'a> {
-    format: &'static str,
-    version: u32,
-    model: &'a Model,
-}
-
-#[derive(Deserialize)]
-struct Header {
-    format: Option<String>,
-    version: Option<u64>,
-}
-
-#[derive(Deserialize)]
-struct FileIn {
-    model: Model,
-}
+/// Errors reading or writing a model file: the file layer's one error.
+pub type ModelError = FileError;
 
 fn expect_len(what: &str, got: usize, expected: usize) -> Result<(), String> {
     if got == expected {
@@ -303,92 +245,24 @@ impl Model {
 
     /// The model file contents as a JSON string.
     pub fn to_json(&self) -> String {
-        let file = FileOut { format: FORMAT_NAME, version: FORMAT_VERSION, model: self };
-        // Serialising plain structs of numbers and strings to a String cannot fail.
-        serde_json::to_string(&file).unwrap_or_default()
+        FORMAT.to_json(self)
     }
 
-    /// Parse model file contents; `path` only names the source in errors.
-    pub fn from_json(text: &str, path: &Path) -> Result<Model, ModelError> {
-        let parse = |e: serde_json::Error| ModelError::Parse {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        };
-        let header: Header = serde_json::from_str(text).map_err(parse)?;
-        match header.format.as_deref() {
-            Some(FORMAT_NAME) => {}
-            Some(other) => {
-                return Err(ModelError::WrongFormat {
-                    path: path.to_path_buf(),
-                    found: other.to_string(),
-                });
-            }
-            None => {
-                return Err(ModelError::WrongFormat {
-                    path: path.to_path_buf(),
-                    found: "(no format field)".into(),
-                });
-            }
-        }
-        match header.version {
-            Some(v) if v == u64::from(FORMAT_VERSION) => {}
-            Some(v) => {
-                return Err(ModelError::UnsupportedVersion { path: path.to_path_buf(), found: v });
-            }
-            None => {
-                return Err(ModelError::Parse {
-                    path: path.to_path_buf(),
-                    message: "missing field `version`".into(),
-                });
-            }
-        }
-        let file: FileIn = serde_json::from_str(text).map_err(parse)?;
-        file.model
-            .validate()
-            .map_err(|message| ModelError::Invalid { path: path.to_path_buf(), message })?;
-        Ok(file.model)
+    /// Parse and validate model file contents; `path` only names the source in errors.
+    pub fn from_json(text: &str, path: &Path) -> Result<Model, FileError> {
+        let model: Model = FORMAT.from_json(text, path)?;
+        model.validate().map_err(|message| FORMAT.invalid(path, message))?;
+        Ok(model)
     }
 
-    /// Write the model atomically: a temporary file beside `path`, synced, then renamed.
-    pub fn save(&self, path: &Path) -> Result<(), ModelError> {
-        write_atomic(path, self.to_json().as_bytes())
-            .map_err(|source| ModelError::Io { path: path.to_path_buf(), source })
+    /// Write the model atomically and safely ([`file::write_atomic`]); `inputs` are the files
+    /// it was made from, which the output must not replace.
+    pub fn save(&self, path: &Path, inputs: &[&Path]) -> Result<(), FileError> {
+        file::write_atomic(path, self.to_json().as_bytes(), inputs)
     }
 
     /// Read and validate a model file.
-    pub fn load(path: &Path) -> Result<Model, ModelError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| ModelError::Io { path: path.to_path_buf(), source })?;
-        Self::from_json(&text, path)
+    pub fn load(path: &Path) -> Result<Model, FileError> {
+        Self::from_json(&file::read_to_string(path)?, path)
     }
-}
-
-/// Write `bytes` to `path` via a temporary file in the same directory and a rename, so readers
-/// see either the old file or the complete new one. The temporary file is removed on failure.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let dir = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    // Unique per process and call, and never opened if it exists: two threads saving the same
-    // path must not write into one temporary file.
-    static COUNTER: AtomicU64 = AtomicU64::new(0);
-    let n = COUNTER.fetch_add(1, Ordering::Relaxed);
-    let tmp = dir.join(format!(".{name}.tmp-{}-{n}", std::process::id()));
-    let result = (|| {
-        let mut f = std::fs::File::options().write(true).create_new(true).open(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)?;
-        // Persist the rename itself; a directory that cannot be opened is not an error.
-        if let Ok(d) = std::fs::File::open(&dir) {
-            let _ = d.sync_all();
-        }
-        Ok(())
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
 }

@@ -24,7 +24,7 @@ use crate::model::{Auxiliary, Gains, LocalPolicy, Model};
 /// were not trained on, without saying how many. [`Split::CrossFit`] uses every demonstration for
 /// both: the local GPs' posteriors are refitted without each fold to predict on that fold.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum Split {
     /// K-fold cross-fitting; the final local policies use all demonstrations.
     CrossFit {
@@ -40,7 +40,7 @@ pub enum Split {
 
 /// Gains of the rollout; `c_phi` follows from the phi grid.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct GainsConfig {
     /// Variance-minimisation gain p_v (eq. 10).
     pub p_v: f64,
@@ -66,7 +66,7 @@ impl Default for GainsConfig {
 
 /// Everything that controls training.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct TrainConfig {
     /// Seed for every random choice (inducing initialisation, fold assignment).
     pub seed: u64,
@@ -159,6 +159,7 @@ impl TrainConfig {
 
 /// Errors from training.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum TrainError {
     /// The demonstrations are unusable.
     #[error(transparent)]
@@ -188,10 +189,33 @@ pub enum TrainError {
     /// The classifier could not be trained.
     #[error("relevance classifier: {0}")]
     Classifier(#[from] ClassifierError),
-    /// Bad configuration or arguments.
-    #[error("{0}")]
-    Config(String),
+    /// A training setting is out of range.
+    #[error("{field} must be {expected}, got {value}")]
+    Setting {
+        /// The key in [`TrainConfig`] (dotted for nested settings).
+        field: &'static str,
+        /// What it must be.
+        expected: String,
+        /// The value given.
+        value: String,
+    },
+    /// Frame names that do not match the demonstrations' frames.
+    #[error(
+        "{} frame names given ({}) but the demonstrations have {frames} frames",
+        names.len(),
+        names.join(", ")
+    )]
+    FrameNames {
+        /// The names given.
+        names: Vec<String>,
+        /// Frames per demonstration.
+        frames: usize,
+    },
 }
+
+/// Most samples per demonstration on the phi grid: the training data and every local GP grow
+/// with it (the default is 100).
+pub const MAX_PHI_GRID: usize = 10_000;
 
 /// What happened during training, for summaries and benchmarks.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -420,11 +444,14 @@ pub fn default_frame_names(n: usize) -> Vec<String> {
 }
 
 fn check_config(c: &TrainConfig) -> Result<(), TrainError> {
+    let bad = |field, expected: &str, value: String| {
+        Err(TrainError::Setting { field, expected: expected.into(), value })
+    };
     if c.phi_grid < 10 {
-        return Err(TrainError::Config(format!(
-            "phi_grid must be at least 10, got {}",
-            c.phi_grid
-        )));
+        return bad("phi_grid", "at least 10", c.phi_grid.to_string());
+    }
+    if c.phi_grid > MAX_PHI_GRID {
+        return bad("phi_grid", &format!("at most {MAX_PHI_GRID}"), c.phi_grid.to_string());
     }
     let g = &c.gains;
     for (name, v) in [
@@ -434,28 +461,37 @@ fn check_config(c: &TrainConfig) -> Result<(), TrainError> {
         ("speed_weighting", c.speed_weighting),
     ] {
         if !(v.is_finite() && v >= 0.0) {
-            return Err(TrainError::Config(format!("{name} must be finite and >= 0, got {v}")));
+            return bad(name, "finite and >= 0", v.to_string());
         }
     }
     if g.k_corr == 0 {
-        return Err(TrainError::Config("gains.k_corr must be at least 1".into()));
+        return bad("gains.k_corr", "at least 1", "0".into());
     }
     if !(c.max_steps_factor.is_finite() && c.max_steps_factor >= 1.0) {
-        return Err(TrainError::Config(format!(
-            "max_steps_factor must be >= 1, got {}",
-            c.max_steps_factor
-        )));
+        return bad("max_steps_factor", ">= 1", c.max_steps_factor.to_string());
+    }
+    // The model file refuses a larger step cap, so training must not write one.
+    let steps = c.max_steps_factor * c.phi_grid as f64;
+    if steps.ceil() > crate::model::MAX_STEPS as f64 {
+        return bad(
+            "max_steps_factor",
+            &format!(
+                "at most {} for phi_grid {} (the step cap of a model is {})",
+                crate::model::MAX_STEPS / c.phi_grid,
+                c.phi_grid,
+                crate::model::MAX_STEPS
+            ),
+            c.max_steps_factor.to_string(),
+        );
     }
     match c.split {
         Split::CrossFit { folds } if folds < 2 => {
-            Err(TrainError::Config(format!("split.cross_fit.folds must be >= 2, got {folds}")))
+            bad("split.cross_fit.folds", ">= 2", folds.to_string())
         }
         Split::Disjoint { classifier_share }
             if !(classifier_share > 0.0 && classifier_share < 1.0) =>
         {
-            Err(TrainError::Config(format!(
-                "split.disjoint.classifier_share must be in (0, 1), got {classifier_share}"
-            )))
+            bad("split.disjoint.classifier_share", "in (0, 1)", classifier_share.to_string())
         }
         _ => Ok(()),
     }
@@ -502,11 +538,7 @@ pub fn train_with_progress(
     let dim = demos[0].dim();
     let frames = demos[0].frames().len();
     if frame_names.len() != frames {
-        return Err(TrainError::Config(format!(
-            "{} frame names given ({}) but the demonstrations have {frames} frames",
-            frame_names.len(),
-            frame_names.join(", ")
-        )));
+        return Err(TrainError::FrameNames { names: frame_names.to_vec(), frames });
     }
     let (centre, data_scale) =
         if config.normalise { data_frame(demos) } else { (Vector3::zeros(), 1.0) };

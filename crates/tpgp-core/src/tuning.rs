@@ -105,7 +105,7 @@ pub enum TuneError {
 
 /// Settings of the validation search.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct TuneConfig {
     /// Number of folds K (clamped to the number of demonstrations); at least 2.
     pub folds: usize,

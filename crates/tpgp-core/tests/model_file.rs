@@ -20,7 +20,7 @@ fn round_trips_bit_exactly() {
     let dir = std::env::temp_dir().join(format!("tpgp-model-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("m.json");
-    model.save(&path).unwrap();
+    model.save(&path, &[]).unwrap();
     let back = Model::load(&path).unwrap();
     // PartialEq on f64 fields compares exact bits (up to NaN, which a valid model never holds).
     assert_eq!(model, back);
@@ -63,6 +63,6 @@ fn rejects_bad_files() {
 #[test]
 fn unwritable_path_is_an_error_and_leaves_nothing() {
     let model = small_model();
-    let err = model.save(Path::new("/nonexistent/dir/model.json")).unwrap_err();
+    let err = model.save(Path::new("/nonexistent/dir/model.json"), &[]).unwrap_err();
     assert!(err.to_string().contains("/nonexistent/dir/model.json"), "{err}");
 }

@@ -150,6 +150,7 @@ impl FromStr for Task {
 
 /// What went wrong building a synthetic demonstration.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
 pub enum SynthError {
     /// The task name is not one of [`Task::ALL`].
     #[error(

@@ -298,7 +298,7 @@ impl PyModel {
     /// Write the model to ``path`` in the CLI's versioned format.
     fn save(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
         let model = Arc::clone(&self.model);
-        py.detach(move || model.save(&path)).or_raise(py)
+        py.detach(move || model.save(&path, &[])).or_raise(py)
     }
 
     /// Spatial dimension (2 or 3).

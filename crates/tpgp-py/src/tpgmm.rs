@@ -106,7 +106,7 @@ impl PyTpGmmModel {
     /// Write the model to ``path`` in the CLI's versioned ``tpgp-tpgmm`` format (atomically).
     fn save(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
         let model = Arc::clone(&self.model);
-        py.detach(move || model.save(&path)).or_raise(py)
+        py.detach(move || model.save(&path, &[])).or_raise(py)
     }
 
     /// The model file's contents as a JSON string (what :meth:`save` writes).

@@ -97,6 +97,9 @@ pub(crate) const ZSTD_MAGIC: [u8; 4] = [0x28, 0xb5, 0x2f, 0xfd];
 /// What went wrong reading or writing MCAP data. Every variant names the file.
 #[derive(Debug, thiserror::Error)]
 pub enum McapError {
+    /// The output could not be written safely ([`crate::file`]).
+    #[error(transparent)]
+    Output(#[from] crate::file::FileError),
     /// The file or directory could not be read or written.
     #[error("{}: {action}: {source}", path.display())]
     Io {

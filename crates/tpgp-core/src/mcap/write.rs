@@ -3,8 +3,7 @@
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
-use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::path::Path;
 
 use nalgebra::{UnitQuaternion, Vector3};
 
@@ -72,61 +71,29 @@ pub struct FoxgloveRollout<'a> {
     pub start_ns: i64,
 }
 
-type FileWriter = ::mcap::Writer<BufWriter<File>>;
+type FileWriter<'a> = ::mcap::Writer<BufWriter<&'a mut File>>;
 
-static TEMP_COUNTER: AtomicU64 = AtomicU64::new(0);
-
-/// Write `path` through a temporary file in the same directory: the body writes the
-/// messages, then the file is finished (summary and footer), flushed, synced and renamed over
-/// `path`. On any error the temporary file is removed and `path` is untouched.
+/// Write `path` with the file layer's atomic write ([`crate::file::write_with`]): the body
+/// writes the messages, then the file is finished (summary and footer) and flushed. On any
+/// error `path` is untouched.
 fn write_atomically(
     path: &Path,
     options: ::mcap::WriteOptions,
-    body: impl FnOnce(&mut FileWriter) -> Result<(), ::mcap::McapError>,
+    body: impl FnOnce(&mut FileWriter<'_>) -> Result<(), ::mcap::McapError>,
 ) -> Result<(), McapError> {
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).ok_or_else(|| {
-        McapError::InvalidInput {
-            path: path.to_path_buf(),
-            what: "output path names no file".into(),
-        }
-    })?;
-    let tmp = dir.join(format!(
-        ".{name}.{}.{}.tmp",
-        std::process::id(),
-        TEMP_COUNTER.fetch_add(1, Ordering::Relaxed)
-    ));
-    let file = File::options().write(true).create_new(true).open(&tmp).map_err(|source| {
-        McapError::Io { path: path.to_path_buf(), action: "cannot create", source }
-    })?;
-    let result = (|| {
+    crate::file::write_with(path, &[], |file| {
         let write_err = |source| McapError::Write { path: path.to_path_buf(), source };
         let mut writer = options.create(BufWriter::new(file)).map_err(write_err)?;
         body(&mut writer).map_err(write_err)?;
         // Drop would swallow a failure here; finish explicitly and check.
         writer.finish().map_err(write_err)?;
-        let io = |action| move |source| McapError::Io { path: path.to_path_buf(), action, source };
-        let file = writer
-            .into_inner()
-            .into_inner()
-            .map_err(|e| e.into_error())
-            .map_err(io("cannot write"))?;
-        file.sync_all().map_err(io("cannot sync"))?;
-        drop(file);
-        std::fs::rename(&tmp, path).map_err(io("cannot rename temporary file onto"))?;
-        // Persist the rename itself; a directory that cannot be opened is not an error.
-        if let Ok(d) = File::open(&dir) {
-            let _ = d.sync_all();
-        }
+        writer.into_inner().into_inner().map_err(|e| McapError::Io {
+            path: path.to_path_buf(),
+            action: "cannot write",
+            source: e.into_error(),
+        })?;
         Ok(())
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
+    })
 }
 
 fn mcap_options(compression: Compression, chunked: bool) -> ::mcap::WriteOptions {

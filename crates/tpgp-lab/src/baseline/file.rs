@@ -1,29 +1,32 @@
 //! The TP-GMM model file, and one loader for both kinds of model file.
 //!
-//! A TP-GMM file is JSON like a TPGP one ([`tpgp_core::model`]), with its own format name:
-//! `{"format": "tpgp-tpgmm", "version": 1, "model": {...}}`. It carries the frame names (so
-//! poses can be given by name), the reproduction method and the fitted [`TpGmm`]. The same
-//! guarantees hold: every f64 round-trips, the version is checked before the contents, the
+//! A TP-GMM file is JSON in the same envelope as a TPGP one ([`tpgp_core::file`]), with its own
+//! format name: `{"format": "tpgp-tpgmm", "version": 1, "model": {...}}`. It carries the frame
+//! names (so poses can be given by name), the reproduction method and the fitted [`TpGmm`]. The
+//! same guarantees hold: every f64 round-trips, the version is checked before the contents, the
 //! contents are validated on load (so a reproduction can never index out of bounds) and the
-//! file is written atomically with [`tpgp_core::model::write_atomic`].
+//! file is written atomically and safely ([`tpgp_core::file::write_atomic`]).
 //!
 //! [`AnyModel::load`] reads the header once and hands the file to the loader of its format,
 //! so every command can take either file.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
+use tpgp_core::file::{self, FileError, Format};
 
 use super::{BaselineError, Reproduction, TpGmm, TpGmmConfig};
 use tpgp_core::demo::Demonstration;
 use tpgp_core::geometry::Pose;
-use tpgp_core::model::{self, Model, ModelError};
+use tpgp_core::model::{self, Model};
 
+/// The TP-GMM model file format.
+pub const FORMAT: Format = Format { name: "tpgp-tpgmm", version: 1, describe: "TP-GMM model" };
 /// Name written in every TP-GMM model file.
-pub const FORMAT_NAME: &str = "tpgp-tpgmm";
+pub const FORMAT_NAME: &str = FORMAT.name;
 /// Version of the TP-GMM file format this build writes and reads.
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = FORMAT.version;
 /// Largest [`TpGmm::steps`] a file may hold: a reproduction keeps a `2 dim x 2 dim` matrix per
 /// step, so a hostile step count must not exhaust memory (training writes a few hundred).
 pub const MAX_STEPS: usize = 100_000;
@@ -38,72 +41,6 @@ pub struct TpGmmModel {
     pub reproduction: Reproduction,
     /// The fitted mixture.
     pub gmm: TpGmm,
-}
-
-/// Errors reading or writing a TP-GMM model file.
-#[derive(Debug, thiserror::Error)]
-pub enum TpGmmFileError {
-    /// The file could not be read or written.
-    #[error("{path}: {source}")]
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// Cause.
-        source: std::io::Error,
-    },
-    /// Not JSON, truncated or with missing fields.
-    #[error("{path}: not a valid TP-GMM model file ({message})")]
-    Parse {
-        /// The file.
-        path: PathBuf,
-        /// What the parser said.
-        message: String,
-    },
-    /// Another kind of file.
-    #[error("{path}: format is '{found}', expected '{FORMAT_NAME}'")]
-    WrongFormat {
-        /// The file.
-        path: PathBuf,
-        /// Format name found.
-        found: String,
-    },
-    /// A format version this build cannot read.
-    #[error(
-        "{path}: TP-GMM model file format version {found}, this tpgp reads version {FORMAT_VERSION}"
-    )]
-    UnsupportedVersion {
-        /// The file.
-        path: PathBuf,
-        /// Version found.
-        found: u64,
-    },
-    /// Parsed, but the contents are inconsistent.
-    #[error("{path}: invalid TP-GMM model: {message}")]
-    Invalid {
-        /// The file.
-        path: PathBuf,
-        /// What is wrong.
-        message: String,
-    },
-}
-
-#[derive(Serialize)]
-struct FileOut<'a> {
-    format: &'static str,
-    version: u32,
-    model: &'a TpGmmModel,
-}
-
-/// The two fields every model file starts with; anything else is ignored at this stage.
-#[derive(Deserialize)]
-struct Header {
-    format: Option<String>,
-    version: Option<u64>,
-}
-
-#[derive(Deserialize)]
-struct FileIn {
-    model: TpGmmModel,
 }
 
 impl TpGmmModel {
@@ -173,84 +110,32 @@ impl TpGmmModel {
 
     /// The model file contents as a JSON string.
     pub fn to_json(&self) -> String {
-        let file = FileOut { format: FORMAT_NAME, version: FORMAT_VERSION, model: self };
-        // Serialising plain structs of numbers and strings to a String cannot fail.
-        serde_json::to_string(&file).unwrap_or_default()
+        FORMAT.to_json(self)
     }
 
-    /// Parse TP-GMM model file contents; `path` only names the source in errors.
-    pub fn from_json(text: &str, path: &Path) -> Result<TpGmmModel, TpGmmFileError> {
-        let p = || path.to_path_buf();
-        let parse =
-            |e: serde_json::Error| TpGmmFileError::Parse { path: p(), message: e.to_string() };
-        let header: Header = serde_json::from_str(text).map_err(parse)?;
-        match header.format.as_deref() {
-            Some(FORMAT_NAME) => {}
-            other => {
-                let found = other.unwrap_or("(no format field)").to_string();
-                return Err(TpGmmFileError::WrongFormat { path: p(), found });
-            }
-        }
-        match header.version {
-            Some(v) if v == u64::from(FORMAT_VERSION) => {}
-            Some(v) => return Err(TpGmmFileError::UnsupportedVersion { path: p(), found: v }),
-            None => {
-                return Err(TpGmmFileError::Parse {
-                    path: p(),
-                    message: "missing field `version`".into(),
-                });
-            }
-        }
-        let file: FileIn = serde_json::from_str(text).map_err(parse)?;
-        file.model.validate().map_err(|e| {
+    /// Parse and validate TP-GMM model file contents; `path` only names the source in errors.
+    pub fn from_json(text: &str, path: &Path) -> Result<TpGmmModel, FileError> {
+        let model: TpGmmModel = FORMAT.from_json(text, path)?;
+        model.validate().map_err(|e| {
             let message = match e {
                 BaselineError::InvalidModel(m) => m,
                 other => other.to_string(),
             };
-            TpGmmFileError::Invalid { path: p(), message }
+            FORMAT.invalid(path, message)
         })?;
-        Ok(file.model)
+        Ok(model)
     }
 
-    /// Write the model atomically (see [`tpgp_core::model::write_atomic`]).
-    pub fn save(&self, path: &Path) -> Result<(), TpGmmFileError> {
-        model::write_atomic(path, self.to_json().as_bytes())
-            .map_err(|source| TpGmmFileError::Io { path: path.to_path_buf(), source })
+    /// Write the model atomically and safely ([`file::write_atomic`]); `inputs` are the files
+    /// it was made from, which the output must not replace.
+    pub fn save(&self, path: &Path, inputs: &[&Path]) -> Result<(), FileError> {
+        file::write_atomic(path, self.to_json().as_bytes(), inputs)
     }
 
     /// Read and validate a TP-GMM model file.
-    pub fn load(path: &Path) -> Result<TpGmmModel, TpGmmFileError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| TpGmmFileError::Io { path: path.to_path_buf(), source })?;
-        Self::from_json(&text, path)
+    pub fn load(path: &Path) -> Result<TpGmmModel, FileError> {
+        Self::from_json(&file::read_to_string(path)?, path)
     }
-}
-
-/// Errors of [`AnyModel::load`].
-#[derive(Debug, thiserror::Error)]
-pub enum AnyModelError {
-    /// The file could not be read.
-    #[error("{path}: {source}")]
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// Cause.
-        source: std::io::Error,
-    },
-    /// A format name tpgp does not know.
-    #[error("{path}: format is '{found}', expected '{}' or '{FORMAT_NAME}'", model::FORMAT_NAME)]
-    UnknownFormat {
-        /// The file.
-        path: PathBuf,
-        /// Format name found.
-        found: String,
-    },
-    /// A TPGP model file that failed to load.
-    #[error(transparent)]
-    Tpgp(#[from] ModelError),
-    /// A TP-GMM model file that failed to load.
-    #[error(transparent)]
-    TpGmm(#[from] TpGmmFileError),
 }
 
 /// Either kind of model file.
@@ -264,22 +149,20 @@ pub enum AnyModel {
 
 impl AnyModel {
     /// Read a model file of either format, telling them apart by the `format` field.
-    pub fn load(path: &Path) -> Result<AnyModel, AnyModelError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| AnyModelError::Io { path: path.to_path_buf(), source })?;
-        Self::from_json(&text, path)
+    pub fn load(path: &Path) -> Result<AnyModel, FileError> {
+        Self::from_json(&file::read_to_string(path)?, path)
     }
 
     /// Parse model file contents of either format; `path` only names the source in errors.
     /// Text that is not JSON or has no format name goes to the TPGP loader, so its errors
     /// read as they always have.
-    pub fn from_json(text: &str, path: &Path) -> Result<AnyModel, AnyModelError> {
-        let format = serde_json::from_str::<Header>(text).ok().and_then(|h| h.format);
-        match format.as_deref() {
+    pub fn from_json(text: &str, path: &Path) -> Result<AnyModel, FileError> {
+        match file::format_name(text).as_deref() {
             Some(FORMAT_NAME) => Ok(AnyModel::TpGmm(TpGmmModel::from_json(text, path)?)),
-            Some(other) if other != model::FORMAT_NAME => Err(AnyModelError::UnknownFormat {
+            Some(other) if other != model::FORMAT_NAME => Err(FileError::WrongFormat {
                 path: path.to_path_buf(),
                 found: other.to_string(),
+                expected: format!("'{}' or '{FORMAT_NAME}'", model::FORMAT_NAME),
             }),
             _ => Ok(AnyModel::Tpgp(Model::from_json(text, path)?)),
         }
@@ -321,7 +204,7 @@ mod tests {
         TpGmmModel::fit(&set.train, &set.frame_names, &config, Reproduction::Lqr).expect("fit")
     }
 
-    fn tmp(name: &str) -> PathBuf {
+    fn tmp(name: &str) -> std::path::PathBuf {
         std::env::temp_dir().join(format!("tpgp-tpgmm-file-{}-{name}", std::process::id()))
     }
 
@@ -329,7 +212,7 @@ mod tests {
     fn round_trips_exactly_and_reproduces_the_same() {
         let m = model();
         let path = tmp("round.json");
-        m.save(&path).expect("save");
+        m.save(&path, &[]).expect("save");
         let back = TpGmmModel::load(&path).expect("load");
         assert_eq!(back, m);
         let any = AnyModel::load(&path).expect("any");

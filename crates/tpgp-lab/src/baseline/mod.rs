@@ -42,7 +42,7 @@ pub mod gaussian;
 pub mod gmm;
 pub mod lqr;
 
-pub use file::{AnyModel, AnyModelError, TpGmmFileError, TpGmmModel};
+pub use file::{AnyModel, TpGmmModel};
 
 use nalgebra::{DMatrix, DVector, Vector3};
 use serde::{Deserialize, Serialize};
@@ -57,6 +57,7 @@ pub const MIN_DEMOS: usize = 2;
 
 /// What went wrong fitting or reproducing a TP-GMM.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
 pub enum BaselineError {
     /// The demonstrations are unusable.
     #[error("demonstrations: {0}")]

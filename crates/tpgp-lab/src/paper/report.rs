@@ -244,8 +244,6 @@ pub(crate) fn goals_section(suite: &Suite) -> String {
 
 #[cfg(test)]
 mod tests {
-    use std::collections::HashMap;
-
     use super::*;
 
     fn evaluated(goal: f64, spread: f64, success: bool) -> Evaluated {
@@ -257,16 +255,7 @@ mod tests {
                 final_error: goal,
             })
             .collect::<Vec<_>>();
-        Evaluated {
-            train: outcomes.clone(),
-            test: outcomes,
-            ood: HashMap::new(),
-            first_train: Vec::new(),
-            first_test: Vec::new(),
-            first_ood: HashMap::new(),
-            models: Vec::new(),
-            train_s: 0.0,
-        }
+        Evaluated { train: outcomes.clone(), test: outcomes, ..Evaluated::default() }
     }
 
     #[test]

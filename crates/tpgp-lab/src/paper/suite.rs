@@ -241,7 +241,7 @@ impl Trained {
 }
 
 /// A method's results on one task, pooled over the seeds.
-#[derive(Debug)]
+#[derive(Debug, Default)]
 pub(crate) struct Evaluated {
     pub(crate) train: Vec<Outcome>,
     pub(crate) test: Vec<Outcome>,
@@ -337,16 +337,7 @@ impl Suite {
     pub(crate) fn get(&mut self, task: Task, variant: Variant) -> Result<&Evaluated, PaperError> {
         let variant = self.resolve(variant);
         if !self.done.contains_key(&(task, variant)) {
-            let mut ev = Evaluated {
-                train: Vec::new(),
-                test: Vec::new(),
-                ood: HashMap::new(),
-                first_train: Vec::new(),
-                first_test: Vec::new(),
-                first_ood: HashMap::new(),
-                models: Vec::new(),
-                train_s: 0.0,
-            };
+            let mut ev = Evaluated::default();
             for (i, seed) in self.seeds.clone().into_iter().enumerate() {
                 let set = self.set(task, seed)?.clone();
                 let n = variant.demos().unwrap_or(set.train.len()).min(set.train.len());
