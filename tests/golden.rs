@@ -77,8 +77,9 @@ fn future_format_version_is_refused_by_name() {
         matches!(err, ModelError::UnsupportedVersion { found, .. } if found == u64::from(future))
     );
     let message = err.to_string();
-    let want =
-        format!("model file format version {future}, this tpgp reads version {FORMAT_VERSION}");
+    let want = format!(
+        "model file format version {future}, this tpgp reads versions 1 to {FORMAT_VERSION}"
+    );
     assert!(message.contains(&want), "{message}");
     assert!(message.starts_with("model-v2.json: "), "{message}");
 }
@@ -143,7 +144,7 @@ fn saving_round_trips_and_is_atomic_under_concurrent_writers() {
         for _ in 0..8 {
             s.spawn(|| {
                 for _ in 0..10 {
-                    model.save(&path).expect("save");
+                    model.save(&path, &[]).expect("save");
                 }
             });
         }
@@ -156,7 +157,7 @@ fn saving_round_trips_and_is_atomic_under_concurrent_writers() {
     assert_eq!(names, ["m.json"], "temporary files left behind");
     // A failed save (no such directory) leaves nothing and reports the path.
     let missing = dir.path().join("no/such/m.json");
-    let e = model.save(&missing).expect_err("cannot save there").to_string();
+    let e = model.save(&missing, &[]).expect_err("cannot save there").to_string();
     assert!(e.contains("no/such/m.json"), "{e}");
 }
 
