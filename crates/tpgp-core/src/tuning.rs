@@ -26,11 +26,10 @@ use serde::{Deserialize, Serialize};
 use crate::align::{self, Alignment};
 use crate::demo::Demonstration;
 use crate::metrics::{final_error, frechet, ordered_success};
-use crate::model::Model;
+use crate::model::{Model, StepGains};
 use crate::rollout::{RolloutOptions, rollout};
 use crate::train::{
-    GainsConfig, Stage, TrainConfig, TrainError, TrainReport, data_frame, train,
-    train_with_progress,
+    Stage, TrainConfig, TrainError, TrainReport, data_frame, train, train_with_progress,
 };
 
 /// Training settings plus the validation search of the gains: what `tpgp train --config`
@@ -105,7 +104,7 @@ pub enum TuneError {
 
 /// Settings of the validation search.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct TuneConfig {
     /// Number of folds K (clamped to the number of demonstrations); at least 2.
     pub folds: usize,
@@ -141,7 +140,7 @@ impl Default for TuneConfig {
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct TuneReport {
     /// The chosen gains (stored in the model).
-    pub gains: GainsConfig,
+    pub gains: StepGains,
     /// Mean validation loss of the configured gains.
     pub configured_loss: f64,
     /// Mean validation loss of the chosen gains.
@@ -187,13 +186,11 @@ fn check(t: &TuneConfig) -> Result<(), TuneError> {
     Ok(())
 }
 
-/// Store `gains` in `model` (`c_phi` stays: it follows from the phi grid).
-fn set_gains(model: &mut Model, gains: &GainsConfig) {
-    model.gains.p_v = gains.p_v;
-    model.gains.p_phi = gains.p_phi;
-    model.gains.k_corr = gains.k_corr;
-    model.gains.confidence = gains.confidence;
-    model.gains.monotone_phi = gains.monotone_phi;
+/// Store the searched gains of `gains` (p_v, p_phi, k_corr; the rest is the configuration's,
+/// as in the model already) in `model`.
+fn set_gains(model: &mut Model, gains: &StepGains) {
+    let g = &mut model.gains;
+    (g.p_v, g.p_phi, g.k_corr) = (gains.p_v, gains.p_phi, gains.k_corr);
 }
 
 /// [`crate::train::train_with_progress`], then, when `config.tune` is set, the validation
@@ -280,12 +277,12 @@ fn loss(
 }
 
 /// The candidate gains of `t`, the configured ones first (they win ties).
-fn candidates(configured: &GainsConfig, t: &TuneConfig) -> Vec<GainsConfig> {
+fn candidates(configured: &StepGains, t: &TuneConfig) -> Vec<StepGains> {
     let mut out = vec![*configured];
     for &p_v in &t.p_v {
         for &p_phi in &t.p_phi {
             for &k_corr in &t.k_corr {
-                let g = GainsConfig { p_v, p_phi, k_corr, ..*configured };
+                let g = StepGains { p_v, p_phi, k_corr, ..*configured };
                 if g != *configured {
                     out.push(g);
                 }
@@ -368,13 +365,13 @@ mod tests {
     #[test]
     fn candidates_put_the_configured_gains_first_once() {
         let t = TuneConfig::default();
-        let configured = GainsConfig::default();
+        let configured = StepGains::default();
         let c = candidates(&configured, &t);
         assert_eq!(c[0], configured);
         assert_eq!(c.iter().filter(|g| **g == configured).count(), 1);
         // The default gains lie on the default grid, so the grid is not enlarged.
         assert_eq!(c.len(), t.p_v.len() * t.p_phi.len() * t.k_corr.len());
-        let off = GainsConfig { p_v: 3.0, ..configured };
+        let off = StepGains { p_v: 3.0, ..configured };
         assert_eq!(candidates(&off, &t).len(), c.len() + 1);
     }
 

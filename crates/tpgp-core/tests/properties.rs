@@ -10,7 +10,8 @@ use tpgp_core::classifier::Classifier;
 use tpgp_core::demo::Demonstration;
 use tpgp_core::geometry::Pose;
 use tpgp_core::model::Model;
-use tpgp_core::policy::{Policy, StepError, StepInput, random_model};
+use tpgp_core::policy::{Policy, StepError, StepInput};
+use tpgp_core::testing::random_model;
 use tpgp_core::train::{TrainConfig, train};
 use tpgp_lab::synth::{Task, generate};
 
