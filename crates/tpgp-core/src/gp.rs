@@ -799,6 +799,33 @@ impl SparseGp {
         output_dim: usize,
         config: &SparseGpConfig,
     ) -> Result<Self, GpError> {
+        Self::fit_from(x, y, input_dim, output_dim, config, None)
+    }
+
+    /// Fit on other data (honest cross-fitting, issue 17): as [`SparseGp::fit`] with
+    /// `config` — inducing inputs chosen afresh by k-means++ on `x`, so none sits where only
+    /// left-out data lie, and the bound optimised over hyperparameters and inducing inputs
+    /// on `x` alone — but the hyperparameters start from this model's, so `config.max_iter`
+    /// can be a fraction of a cold fit's.
+    pub fn refit_warm(
+        &self,
+        x: &[f64],
+        y: &[f64],
+        config: &SparseGpConfig,
+    ) -> Result<Self, GpError> {
+        let h = self.hyperparameters();
+        Self::check_model_parts(self.input_dim, &h, &self.inducing, self.jitter)?;
+        Self::fit_from(x, y, self.input_dim, self.output_dim, config, Some(h))
+    }
+
+    fn fit_from(
+        x: &[f64],
+        y: &[f64],
+        input_dim: usize,
+        output_dim: usize,
+        config: &SparseGpConfig,
+        warm: Option<Hyperparameters>,
+    ) -> Result<Self, GpError> {
         let d = input_dim;
         check_data(x, y, d, output_dim, 2)?;
         if config.inducing == 0 {
@@ -821,7 +848,11 @@ impl SparseGp {
         let n = pb.n;
 
         let z0 = kmeans_pp(x, d, config.inducing.min(n), config.seed);
-        let h0 = Hyperparameters { signal_var: 1.0, lengthscales: spread(x, d), noise_var: 0.05 };
+        let h0 = warm.unwrap_or_else(|| Hyperparameters {
+            signal_var: 1.0,
+            lengthscales: spread(x, d),
+            noise_var: 0.05,
+        });
         // The jitter is fixed during optimisation so that the objective stays smooth.
         let (_, jitter) = predictive_with_jitter(
             &pb,

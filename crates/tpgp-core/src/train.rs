@@ -24,7 +24,8 @@ use crate::model::{Auxiliary, LocalPolicy, Model, StepGains, Timing, median};
 ///
 /// The paper feeds the classifier local-policy predictions on demonstrations the local policies
 /// were not trained on, without saying how many. [`Split::CrossFit`] uses every demonstration for
-/// both: the local GPs' posteriors are refitted without each fold to predict on that fold.
+/// both: the local GPs are refitted without each fold ([`TrainConfig::fold_refit`]) to predict
+/// on that fold.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum Split {
@@ -38,6 +39,20 @@ pub enum Split {
         /// Share of the demonstrations given to the classifier.
         classifier_share: f64,
     },
+}
+
+/// What cross-fitting ([`Split::CrossFit`]) refits without each fold before predicting on it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FoldRefit {
+    /// Only the posterior q(u): inducing inputs and hyperparameters stay those fitted on every
+    /// demonstration, the fold's included, so its predictions on the fold are optimistic.
+    Posterior,
+    /// Everything ([`SparseGp::refit_warm`]): inducing inputs chosen afresh on the other
+    /// folds and the bound optimised there, from the full fit's hyperparameters, with
+    /// `gp.max_iter / folds` iterations so that all folds together cost about one more fit.
+    #[default]
+    Full,
 }
 
 /// Everything that controls training.
@@ -56,6 +71,8 @@ pub struct TrainConfig {
     pub classifier: ClassifierConfig,
     /// Data split between local policies and classifier.
     pub split: Split,
+    /// What cross-fitting refits per fold (ignored by the disjoint split).
+    pub fold_refit: FoldRefit,
     /// The step gains stored in the model. The default confidence 1 was chosen with the phase
     /// attractor and bounded votes on: over seeds 1-6 and checked on 8-13 it lowers held-out
     /// Fréchet on every task at the same success (docs/generalisation.md); the attractor's
@@ -108,6 +125,7 @@ impl Default for TrainConfig {
             gp: SparseGpConfig { inducing: 100, ..SparseGpConfig::default() },
             classifier: ClassifierConfig::default(),
             split: Split::CrossFit { folds: 5 },
+            fold_refit: FoldRefit::Full,
             gains: StepGains::default(),
             max_steps_factor: 3.0,
             dwell_speed_share: 0.07,
@@ -295,6 +313,21 @@ fn local_data(dim: usize, grid: &[&GridDemo], demos: &[&Demonstration], frame: u
         }
     }
     LocalData { x, y, mean: None }
+}
+
+/// The GP settings of frame `m`'s local policy: its own seed.
+fn frame_gp(config: &TrainConfig, m: usize) -> SparseGpConfig {
+    SparseGpConfig {
+        seed: config.gp.seed ^ config.seed.wrapping_add(m as u64),
+        ..config.gp.clone()
+    }
+}
+
+/// The GP settings of frame `m`'s refit without one of `folds` folds: a share of the
+/// iterations, since it starts from the full fit's hyperparameters.
+fn fold_gp(config: &TrainConfig, m: usize, folds: usize) -> SparseGpConfig {
+    let cfg = frame_gp(config, m);
+    SparseGpConfig { max_iter: cfg.max_iter.div_ceil(folds.max(1)), ..cfg }
 }
 
 /// Cosine similarity, 0 when either vector is shorter than `floor` (then it has no direction).
@@ -676,11 +709,7 @@ pub fn train_with_progress(
         let data = local_data(dim, &pg, &pd, m)
             .with_mean(dim, config.mean.as_ref())
             .map_err(|source| TrainError::Mean { frame: name.clone(), source })?;
-        let cfg = SparseGpConfig {
-            seed: config.gp.seed ^ config.seed.wrapping_add(m as u64),
-            ..config.gp.clone()
-        };
-        let gp = SparseGp::fit(&data.x, &data.y, dim + 1, dim, &cfg)
+        let gp = SparseGp::fit(&data.x, &data.y, dim + 1, dim, &frame_gp(config, m))
             .map_err(|source| TrainError::LocalPolicy { frame: name.clone(), source })?;
         report.bound_per_frame.push(gp.bound_per_point);
         local_policies.push(LocalPolicy { gp, inputs: data.x, mean: data.mean });
@@ -705,10 +734,13 @@ pub fn train_with_progress(
                         let data = local_data(dim, &rg, &rd, m)
                             .with_mean(dim, config.mean.as_ref())
                             .map_err(|source| TrainError::Mean { frame: frame(), source })?;
-                        let gp = lp
-                            .gp
-                            .refit(&data.x, &data.y)
-                            .map_err(|source| TrainError::LocalPolicy { frame: frame(), source })?;
+                        let gp = match config.fold_refit {
+                            FoldRefit::Posterior => lp.gp.refit(&data.x, &data.y),
+                            FoldRefit::Full => {
+                                lp.gp.refit_warm(&data.x, &data.y, &fold_gp(config, m, folds.len()))
+                            }
+                        }
+                        .map_err(|source| TrainError::LocalPolicy { frame: frame(), source })?;
                         Ok((gp, data.mean))
                     })
                     .collect::<Result<_, TrainError>>()?

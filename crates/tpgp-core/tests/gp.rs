@@ -382,3 +382,36 @@ fn zero_outputs_keep_the_initial_kernel() {
     assert_eq!(mean, [0.0, 0.0]);
     assert!(var > 0.0 && var < 1.0, "{var}");
 }
+
+/// Honest cross-fitting's refit (issue 17): inducing inputs chosen on the refit data only, and
+/// the hyperparameters re-optimised there from the full fit's, where the plain refit keeps both.
+#[test]
+fn warm_refit_leaves_the_other_data_out_of_inducing_inputs_and_hyperparameters() {
+    // 1D: a slow function on [0, 1] and a fast one on [4, 5]; the fold left out is [4, 5].
+    let xs: Vec<f64> = (0..120).map(|i| i as f64 / 119.0).collect();
+    let mut x: Vec<f64> = xs.clone();
+    x.extend(xs.iter().map(|v| v + 4.0));
+    let y: Vec<f64> = x.iter().map(|&v| if v < 2.0 { v.sin() } else { (12.0 * v).sin() }).collect();
+    let cfg = SparseGpConfig { inducing: 16, ..Default::default() };
+    let full = SparseGp::fit(&x, &y, 1, 1, &cfg).unwrap();
+    assert!(full.inducing.iter().any(|&z| z > 3.0), "the full fit covers both parts");
+    let (xa, ya) = (&x[..120], &y[..120]);
+    let plain = full.refit(xa, ya).unwrap();
+    assert_eq!(plain.inducing, full.inducing);
+    assert_eq!(plain.lengthscales, full.lengthscales);
+    let warm = full.refit_warm(xa, ya, &SparseGpConfig { max_iter: 40, ..cfg.clone() }).unwrap();
+    // No inducing input where only the left-out data lie.
+    assert!(warm.inducing.iter().all(|&z| z < 2.0), "{:?}", warm.inducing);
+    // The slow part alone has a longer lengthscale; the warm refit finds about the one a cold
+    // fit on that part finds.
+    let cold = SparseGp::fit(xa, ya, 1, 1, &cfg).unwrap();
+    let (lw, lc, lf) = (warm.lengthscales[0], cold.lengthscales[0], full.lengthscales[0]);
+    assert!(lf < 0.5 * lc, "full {lf} vs part {lc}");
+    assert!((lw / lc).ln().abs() < (lf / lc).ln().abs() / 2.0, "warm {lw} cold {lc} full {lf}");
+    assert!(
+        warm.bound_per_point >= cold.bound_per_point - 0.05,
+        "{} vs {}",
+        warm.bound_per_point,
+        cold.bound_per_point
+    );
+}

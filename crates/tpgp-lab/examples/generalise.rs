@@ -11,7 +11,8 @@
 //! it off; put it before knots_a, floor and ff, which it resets), knots_a (its knots), floor
 //! (its `relevance_floor`), ff (its `feedforward`), lambda_v (the classifier's uncertainty
 //! cost), vchange (0: g along the demonstration, the paper's; 1: along the prediction),
-//! departure (0/1: departure knots), prior (the classifier's `prior_weight`), dwell
+//! departure (0/1: departure knots), refit (0: cross-fitting refits q(u) only; 1: everything,
+//! `FoldRefit::Full`), prior (the classifier's `prior_weight`), dwell
 //! (`dwell_speed_share`), disjoint (0: cross-fitting; else the disjoint split's classifier
 //! share). Column `ua` is the largest relevance weight a frame without a goal gets along any
 //! rollout of the static sets (`-` when every frame has a goal or for TP-GMM). `tpgmm` is the baseline; a variant named
@@ -68,6 +69,13 @@ fn parse_variant(spec: &str) -> (String, Method) {
                 }
             }
             "departure" => c.align.departure = f != 0.0,
+            "refit" => {
+                c.fold_refit = if f == 0.0 {
+                    tpgp_core::train::FoldRefit::Posterior
+                } else {
+                    tpgp_core::train::FoldRefit::Full
+                }
+            }
             "prior" => c.classifier.prior_weight = f,
             "dwell" => c.dwell_speed_share = f,
             "disjoint" => {

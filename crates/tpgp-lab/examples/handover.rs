@@ -25,6 +25,12 @@ fn main() {
     if std::env::var("OLD_G").is_ok() {
         config.classifier.variance_change = tpgp_core::classifier::VarianceChange::Demonstration;
     }
+    if std::env::var("NO_DEPARTURE").is_ok() {
+        config.align.departure = false;
+    }
+    if std::env::var("POSTERIOR_REFIT").is_ok() {
+        config.fold_refit = tpgp_core::train::FoldRefit::Posterior;
+    }
     if std::env::var("OLD_DWELL").is_ok() {
         config.dwell_speed_share = 0.2 * 0.35;
     }

@@ -336,11 +336,17 @@ fn to_segment(p: &Vector3<f64>, a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
     (p - (a + ab * t.clamp(0.0, 1.0))).norm()
 }
 
+/// [`Scene::Reach`]: the approach point's distance from its goal, on the approach axis (mm).
+pub const REACH_STANDOFF: f64 = 80.0;
+/// [`Scene::GraspPlace`]: the approach point's distance from its goal, and how far the lift
+/// goes back out (mm).
+pub const GRASP_STANDOFF: f64 = 100.0;
+
 /// Standoff distance of the approach point from a goal (mm).
 fn standoff(scene: Scene) -> f64 {
     match scene {
-        Scene::Reach => 80.0,
-        Scene::GraspPlace => 100.0,
+        Scene::Reach => REACH_STANDOFF,
+        Scene::GraspPlace => GRASP_STANDOFF,
     }
 }
 

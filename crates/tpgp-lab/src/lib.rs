@@ -10,7 +10,8 @@
 //!   (TPGMM-LQR), and its model file;
 //! - [`evaluation`]: scoring a reproduction against a configuration, summaries and
 //!   significance tests;
-//! - [`paper`]: the paper's section V experiments as `tpgp bench paper` runs them.
+//! - [`paper`]: the paper's section V experiments as `tpgp bench paper` runs them;
+//! - [`seeds`]: which generator seeds are dev, check and report seeds.
 //!
 //! The CLI and the Python wheel depend on this crate; a controller embedding `tpgp-core` does
 //! not need it.
@@ -20,4 +21,5 @@ pub mod approach;
 pub mod baseline;
 pub mod evaluation;
 pub mod paper;
+pub mod seeds;
 pub mod synth;

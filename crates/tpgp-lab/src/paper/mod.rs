@@ -131,5 +131,6 @@ pub fn run(options: &PaperOptions) -> Result<PaperReport, PaperError> {
         "Time per section: {}.\n",
         times.iter().map(|(n, s)| format!("{n} {s:.1} s")).collect::<Vec<_>>().join(", ")
     );
+    head += &crate::seeds::section(&options.seeds);
     Ok(PaperReport { markdown: head + &run.md, json, figures: run.figures, seconds: total })
 }
