@@ -13,10 +13,10 @@ cargo clippy --workspace --all-targets -- -D warnings
 echo "== cargo doc (warnings are errors)"
 RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --quiet
 
-echo "== tools venv (the independent MCAP reader the rollout-file test checks against)"
+echo "== tools venv (independent MCAP readers and the ROS writers the input tests record with)"
 tools="target/tools-venv"
 [ -x "$tools/bin/python" ] || python3 -m venv "$tools"
-"$tools/bin/python" -m pip install --quiet mcap
+"$tools/bin/python" -m pip install --quiet mcap mcap-ros2-support rosbags
 export TPGP_PYTHON="$PWD/$tools/bin/python" TPGP_REQUIRE_PYTHON_MCAP=1
 
 echo "== cargo test"

@@ -315,7 +315,8 @@ fn bad_inputs_fail_cleanly() {
             ("/tf_static", "cdr", TF, frames()),
         ],
     );
-    train_fails(&p("zero_q.mcap"), &[], &["zero quaternion", "pose.orientation"]);
+    // Orientation matters in 3D only (in 2D a zero quaternion is ignored).
+    train_fails(&p("zero_q.mcap"), &["--dim", "3"], &["zero quaternion", "pose.orientation"]);
 
     let good = std::fs::read(data("two_frame/train/demo_001.mcap")).unwrap();
     std::fs::write(p("truncated.mcap"), &good[..good.len() * 2 / 3]).unwrap();
@@ -336,8 +337,10 @@ fn bad_inputs_fail_cleanly() {
     std::fs::write(p("text.mcap"), b"this is not an mcap file at all").unwrap();
     train_fails(&p("text.mcap"), &[], &["not a readable MCAP file"]);
 
+    // rosbag2 per-message zstd is unpacked message by message (issue 19), not refused.
     let bag = root().join("tests/interop/fixtures/bad/per_message_zstd");
-    train_fails(&bag, &[], &["zstd-compressed one by one", "per-message"]);
+    let listing = ok(tempfile::tempdir().unwrap().path(), &["inspect", s(&bag)]);
+    assert!(listing.contains("trajectory: /pose"), "{listing}");
 
     // Unwritable output: nothing is trained, the message names the path.
     let out_dir = tempfile::tempdir().unwrap();

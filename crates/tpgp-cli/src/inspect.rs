@@ -150,11 +150,8 @@ pub fn run(args: &InspectArgs) -> anyhow::Result<()> {
                     let v: Vec<String> = v.iter().map(|x| format!("{x:.4}")).collect();
                     println!("  frame {name}: {}", v.join(", "));
                 }
-                if r.duplicates_dropped > 0 {
-                    println!(
-                        "  note: {} samples with repeated time stamps dropped",
-                        r.duplicates_dropped
-                    );
+                for n in &r.notes {
+                    println!("  note: {n}");
                 }
             }
             Err(e) => {

@@ -59,7 +59,8 @@ struct Cli {
 /// Where demonstrations come from and how to read them.
 #[derive(Debug, Clone, Args)]
 pub struct ReadArgs {
-    /// Trajectory topic (needed when a file has several PoseStamped / PoseInFrame topics).
+    /// Trajectory topic (needed when a file has several pose topics: PoseStamped, PoseInFrame,
+    /// or else Odometry, PoseWithCovarianceStamped, TransformStamped).
     #[arg(long, value_name = "TOPIC")]
     pub pose_topic: Option<String>,
     /// Most trajectory samples in one demonstration (a guard against huge or malicious logs).
@@ -71,6 +72,29 @@ pub struct ReadArgs {
     /// Largest MCAP record (message, schema, ...) in bytes.
     #[arg(long, value_name = "BYTES", default_value_t = ReadLimits::DEFAULT_MAX_RECORD_BYTES)]
     pub max_record_bytes: usize,
+    /// Most values (fields, array elements, transforms) one message may decode to.
+    #[arg(long, value_name = "N", default_value_t = ReadLimits::DEFAULT_MAX_MESSAGE_ENTRIES)]
+    pub max_message_entries: usize,
+    /// Most samples, transforms and gripper values kept from one recording.
+    #[arg(long, value_name = "N", default_value_t = ReadLimits::DEFAULT_MAX_ENTRIES)]
+    pub max_entries: usize,
+    /// Most bytes read from one recording once its chunks are unpacked.
+    #[arg(long, value_name = "BYTES", default_value_t = ReadLimits::DEFAULT_MAX_DECODED_BYTES)]
+    pub max_decoded_bytes: u64,
+    /// Do not check MCAP chunk and data-section CRCs.
+    #[arg(long)]
+    pub no_crc_check: bool,
+    /// Gripper topic: std_msgs/Float64, Float32 or Bool, or sensor_msgs/JointState with
+    /// --gripper-joint (default: /gripper when present).
+    #[arg(long, value_name = "TOPIC")]
+    pub gripper_topic: Option<String>,
+    /// The joint of a JointState gripper topic whose position is the gripper value.
+    #[arg(long, value_name = "NAME")]
+    pub gripper_joint: Option<String>,
+    /// Take the trajectory from this TF frame (e.g. the end effector published by
+    /// robot_state_publisher) instead of a pose topic, in the root frame of its TF tree.
+    #[arg(long, value_name = "FRAME", conflicts_with = "pose_topic")]
+    pub pose_frame: Option<String>,
 }
 
 impl ReadArgs {
@@ -80,12 +104,32 @@ impl ReadArgs {
             max_samples: self.max_samples,
             max_messages: self.max_messages,
             max_record_bytes: self.max_record_bytes,
+            max_message_entries: self.max_message_entries,
+            max_entries: self.max_entries,
+            max_decoded_bytes: self.max_decoded_bytes,
+            check_crcs: !self.no_crc_check,
         }
     }
 
     /// Reading options with these arguments and the given frames and dimension.
     pub fn options(&self, frames: Option<Vec<String>>, dim: Option<usize>) -> ReadOptions {
-        ReadOptions { pose_topic: self.pose_topic.clone(), frames, dim, limits: self.limits() }
+        ReadOptions {
+            pose_topic: self.pose_topic.clone(),
+            frames,
+            dim,
+            gripper_topic: self.gripper_topic.clone(),
+            gripper_joint: self.gripper_joint.clone(),
+            pose_frame: self.pose_frame.clone(),
+            limits: self.limits(),
+        }
+    }
+}
+
+/// Say on stderr what reading a recording decided or noticed (dropped samples, moving frames,
+/// frames left out, time gaps), once per note.
+pub fn print_notes(recording: &tpgp_core::mcap::Recording) {
+    for n in &recording.notes {
+        eprintln!("note: {}: {n}", recording.source.display());
     }
 }
 

@@ -7,7 +7,7 @@ use anyhow::Context;
 use serde_json::json;
 use tpgp_core::Pose;
 use tpgp_core::baseline::AnyModel;
-use tpgp_core::mcap::{FoxgloveRollout, write_rollout_foxglove};
+use tpgp_core::mcap::{FoxgloveRollout, RolloutState, write_rollout_foxglove};
 use tpgp_core::rollout::Trajectory;
 
 use crate::usage;
@@ -126,6 +126,29 @@ pub fn json_value(model: &AnyModel, frames: &[Pose], traj: &Trajectory) -> serde
     })
 }
 
+/// Where an MCAP rollout sits: the frame id of its poses, the time of its first step, and
+/// whether it publishes the task frames (not when it goes beside the recording it came from,
+/// which holds them under their own parents).
+#[derive(Debug, Clone)]
+pub struct Scene {
+    /// Frame id of the positions.
+    pub world_frame: String,
+    /// Absolute time of the first step, nanoseconds.
+    pub start_ns: i64,
+    /// Publish the task frames on `/tf` under `world_frame`.
+    pub publish_frames: bool,
+}
+
+impl Scene {
+    /// A rollout for frames given by hand: in `world`, stamped from now.
+    pub fn standalone() -> Self {
+        let now = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| i64::try_from(d.as_nanos()).unwrap_or(i64::MAX));
+        Self { world_frame: "world".to_string(), start_ns: now, publish_frames: true }
+    }
+}
+
 /// Write a rollout in `format`.
 pub fn write_trajectory(
     path: &Path,
@@ -134,6 +157,7 @@ pub fn write_trajectory(
     frames: &[Pose],
     traj: &Trajectory,
     dt: f64,
+    scene: &Scene,
 ) -> anyhow::Result<()> {
     let text = match format {
         Format::Csv => csv(model, traj),
@@ -145,8 +169,15 @@ pub fn write_trajectory(
                 frames,
                 frame_names: model.frame_names(),
                 dt,
-                world_frame: "world",
-                start_ns: 1_700_000_000_000_000_000,
+                world_frame: &scene.world_frame,
+                start_ns: scene.start_ns,
+                publish_frames: scene.publish_frames,
+                state: Some(RolloutState {
+                    phi: &traj.phi,
+                    alpha: &traj.alpha,
+                    variance: &traj.variance,
+                    gripper: traj.gripper.as_deref(),
+                }),
             };
             write_rollout_foxglove(path, &rollout)?;
             return Ok(());

@@ -11,12 +11,12 @@ use clap::Args;
 use nalgebra::Vector3;
 use tpgp_core::Pose;
 use tpgp_core::baseline::{AnyModel, TpGmmModel};
-use tpgp_core::mcap::{Recording, read_demonstration};
+use tpgp_core::mcap::{Recording, read_demonstration, read_scene};
 use tpgp_core::model::Model;
 use tpgp_core::rollout::{RolloutOptions, Settle, Trajectory, rollout};
 
 use crate::frame_spec::{FrameSpec, parse_frame, parse_start};
-use crate::output::{Format, write_trajectory};
+use crate::output::{Format, Scene, write_trajectory};
 use crate::{ReadArgs, usage};
 
 /// Arguments of `tpgp rollout`.
@@ -71,7 +71,9 @@ pub fn load_any(path: &Path) -> anyhow::Result<AnyModel> {
 /// Read a recording with the model's frames and dimension.
 pub fn read_for_model(path: &Path, model: &AnyModel, read: &ReadArgs) -> anyhow::Result<Recording> {
     let options = read.options(Some(model.frame_names().to_vec()), Some(model.dim()));
-    Ok(read_demonstration(path, &options)?)
+    let r = read_demonstration(path, &options)?;
+    crate::print_notes(&r);
+    Ok(r)
 }
 
 /// Order `--frame` values as the model's frames, checking names, count and planarity.
@@ -190,11 +192,29 @@ pub fn run(args: &RolloutArgs) -> anyhow::Result<()> {
     }
     let model = load_any(&args.model)?;
     args.limits.options_for(&model)?;
+    let mut scene = Scene::standalone();
     let (frames, recorded_start) = match &args.frames_from {
         Some(demo) => {
-            let r = read_for_model(demo, &model, &args.read)?;
-            let start = r.demo.positions().first().copied();
-            (r.demo.frames().to_vec(), start)
+            // A scene snapshot is enough: the frames, and a first pose unless --start is given.
+            let options = args.read.options(Some(model.frame_names().to_vec()), Some(model.dim()));
+            let r = read_scene(demo, &options)?;
+            for n in &r.notes {
+                eprintln!("note: {}: {n}", r.source.display());
+            }
+            if r.start.is_none() && args.start.is_none() {
+                usage!(
+                    "{}: holds the frames but no pose to start from; give --start x,y[,z]",
+                    demo.display()
+                );
+            }
+            // Beside its recording: the same frame id and clock, and no frames re-published
+            // under a parent they do not have there.
+            scene = Scene {
+                world_frame: if r.frame_id.is_empty() { "world".to_string() } else { r.frame_id },
+                start_ns: r.start_ns,
+                publish_frames: false,
+            };
+            (r.frames, r.start)
         }
         None if args.frames.is_empty() => {
             usage!(
@@ -213,7 +233,7 @@ pub fn run(args: &RolloutArgs) -> anyhow::Result<()> {
         usage!("--start has z = {} but the model is 2D", start.z);
     }
     let traj = trajectory(&model, &start, &frames, &args.limits).context("rollout failed")?;
-    write_trajectory(&args.output, format, &model, &frames, &traj, args.dt)?;
+    write_trajectory(&args.output, format, &model, &frames, &traj, args.dt, &scene)?;
     let last = traj.positions.last().copied().unwrap_or(start);
     println!(
         "{} steps, final phi {:.3}, end at ({}) -> {}",

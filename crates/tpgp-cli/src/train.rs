@@ -158,6 +158,7 @@ fn read_inputs(
         bar.set_message(path.display().to_string());
     })?;
     bar.finish_and_clear();
+    recordings.iter().for_each(crate::print_notes);
     let first = recordings.first().context("no demonstrations read")?;
     let frame_names = first.frame_names.clone();
     let demos = recordings.iter().map(|r| r.demo.clone()).collect();

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
-use tpgp_core::mcap::{ReadOptions, read_demonstrations};
+use tpgp_core::mcap::{ReadLimits, ReadOptions, read_demonstrations};
 
 use crate::demo::PyDemonstration;
 use crate::errors::IntoPyResult;
@@ -35,6 +35,21 @@ fn paths(obj: &Bound<'_, PyAny>) -> PyResult<Vec<PathBuf>> {
 ///     Task frames to use (``child_frame_id`` of the transforms), in this order; default: all.
 /// dim : int, optional
 ///     2 or 3; default: inferred from the data.
+/// pose_frame : str, optional
+///     Take the trajectory from this TF frame (e.g. the end effector) instead of a pose topic.
+/// gripper_topic : str, optional
+///     Topic of the gripper (``std_msgs/msg/Float64``, ``Float32``, ``Bool`` or
+///     ``sensor_msgs/msg/JointState``); default ``/gripper`` when present.
+/// gripper_joint : str, optional
+///     The joint of a JointState gripper topic.
+/// max_samples, max_messages, max_record_bytes, max_message_entries, max_entries, max_decoded_bytes : int, optional
+///     Caps on what one recording may hold or decode to (the CLI's ``--max-...`` options,
+///     same defaults); a recording over one raises ``TpgpError`` naming it.
+/// check_crcs : bool, default True
+///     Check MCAP chunk and data-section CRCs.
+///
+/// What the reader noticed (dropped samples, moving frames, frames left out, time gaps) is
+/// reported with :func:`warnings.warn`.
 ///
 /// Returns
 /// -------
@@ -43,17 +58,58 @@ fn paths(obj: &Bound<'_, PyAny>) -> PyResult<Vec<PathBuf>> {
 ///
 /// The GIL is released while reading.
 #[pyfunction]
-#[pyo3(name = "read_demonstrations", signature = (paths, pose_topic=None, frames=None, dim=None))]
+#[pyo3(name = "read_demonstrations", signature = (
+    paths, pose_topic=None, frames=None, dim=None, *, pose_frame=None, gripper_topic=None,
+    gripper_joint=None, max_samples=ReadLimits::DEFAULT_MAX_SAMPLES,
+    max_messages=ReadLimits::DEFAULT_MAX_MESSAGES,
+    max_record_bytes=ReadLimits::DEFAULT_MAX_RECORD_BYTES,
+    max_message_entries=ReadLimits::DEFAULT_MAX_MESSAGE_ENTRIES,
+    max_entries=ReadLimits::DEFAULT_MAX_ENTRIES,
+    max_decoded_bytes=ReadLimits::DEFAULT_MAX_DECODED_BYTES, check_crcs=true
+))]
+#[allow(clippy::too_many_arguments)]
 pub fn py_read_demonstrations(
     py: Python<'_>,
     paths: &Bound<'_, PyAny>,
     pose_topic: Option<String>,
     frames: Option<Vec<String>>,
     dim: Option<usize>,
+    pose_frame: Option<String>,
+    gripper_topic: Option<String>,
+    gripper_joint: Option<String>,
+    max_samples: usize,
+    max_messages: usize,
+    max_record_bytes: usize,
+    max_message_entries: usize,
+    max_entries: usize,
+    max_decoded_bytes: u64,
+    check_crcs: bool,
 ) -> PyResult<Vec<PyDemonstration>> {
     let inputs = self::paths(paths)?;
-    let options = ReadOptions { pose_topic, frames, dim, ..ReadOptions::default() };
+    let options = ReadOptions {
+        pose_topic,
+        frames,
+        dim,
+        gripper_topic,
+        gripper_joint,
+        pose_frame,
+        limits: ReadLimits {
+            max_samples,
+            max_messages,
+            max_record_bytes,
+            max_message_entries,
+            max_entries,
+            max_decoded_bytes,
+            check_crcs,
+        },
+    };
     let recordings = py.detach(|| read_demonstrations(&inputs, &options)).or_raise(py)?;
+    let warn = py.import("warnings")?.getattr("warn")?;
+    for r in &recordings {
+        for n in &r.notes {
+            warn.call1((format!("{}: {n}", r.source.display()),))?;
+        }
+    }
     Ok(recordings
         .into_iter()
         .map(|r| PyDemonstration { demo: r.demo, frame_names: r.frame_names })

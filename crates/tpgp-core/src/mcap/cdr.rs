@@ -1,12 +1,65 @@
-//! A hand-written CDR reader and writer for the few fixed ROS 2 types tpgp needs.
+//! CDR, the wire format of ROS 2 messages: one decoder driven by the message definition
+//! ([`MsgDef`]) that reads any type into a [`Value`] tree, and a writer for the few types
+//! tpgp writes.
 //!
 //! Layout (OMG CDR as used by ROS 2): a 4-byte encapsulation header (`00 01` little endian,
 //! `00 00` big endian, two option bytes), then each primitive aligned to its own size counted
 //! from the end of the header. XCDR2 plain encodings (`00 06` / `00 07`) cap the alignment at
-//! 4 bytes. A string is a `u32` length that includes the terminating NUL. Trailing padding
-//! after the last field is accepted.
+//! 4 bytes. A string is a `u32` length that includes the terminating NUL; a sequence a `u32`
+//! count, then its elements; a fixed array its elements. Trailing padding after the last field
+//! is accepted.
 
-use super::{DecodeError, Decoded, RawPose, RawTransform, ZSTD_MAGIC};
+use super::msgdef::{MsgDef, Prim, Shape, Ty};
+pub(crate) use super::ros::{FLOAT64_MSG, POSE_STAMPED_MSG, TF_MESSAGE_MSG};
+use super::{DecodeError, RawTransform, ZSTD_MAGIC};
+
+/// A decoded value.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) enum Value {
+    Bool(bool),
+    Int(i64),
+    UInt(u64),
+    Float(f64),
+    Str(String),
+    /// A fixed array or a sequence.
+    List(Vec<Value>),
+    /// A nested message: its fields in definition order.
+    Msg(Vec<Value>),
+}
+
+impl Value {
+    /// The value at a path of field indices.
+    pub(crate) fn at(&self, path: &[usize]) -> Option<&Value> {
+        let mut v = self;
+        for k in path {
+            match v {
+                Value::Msg(fields) => v = fields.get(*k)?,
+                _ => return None,
+            }
+        }
+        Some(v)
+    }
+
+    /// A number as `f64` (integers converted).
+    pub(crate) fn as_f64(&self) -> Option<f64> {
+        match *self {
+            Value::Float(x) => Some(x),
+            Value::Int(i) => Some(i as f64),
+            Value::UInt(u) => Some(u as f64),
+            Value::Bool(b) => Some(if b { 1.0 } else { 0.0 }),
+            _ => None,
+        }
+    }
+
+    /// An integer as `i64`.
+    pub(crate) fn as_i64(&self) -> Option<i64> {
+        match *self {
+            Value::Int(i) => Some(i),
+            Value::UInt(u) => i64::try_from(u).ok(),
+            _ => None,
+        }
+    }
+}
 
 /// Reads primitives from one CDR payload.
 pub(crate) struct CdrReader<'a> {
@@ -45,146 +98,176 @@ impl<'a> CdrReader<'a> {
         Ok(Self { body: &data[4..], pos: 0, little, max_align })
     }
 
-    fn take(&mut self, size: usize, field: &'static str) -> Result<&'a [u8], DecodeError> {
-        let align = size.min(self.max_align);
+    fn remaining(&self) -> usize {
+        self.body.len().saturating_sub(self.pos)
+    }
+
+    /// `size` bytes aligned to `size` (capped by the encoding's largest alignment).
+    fn take(&mut self, size: usize) -> Result<&'a [u8], String> {
+        let align = size.clamp(1, self.max_align);
         let start = self.pos.div_ceil(align) * align;
+        self.take_at(start, size)
+    }
+
+    fn take_at(&mut self, start: usize, size: usize) -> Result<&'a [u8], String> {
         let end = start.checked_add(size).filter(|e| *e <= self.body.len()).ok_or_else(|| {
-            DecodeError::new(
-                field,
-                format!(
-                    "{size} more bytes at offset {start}, but the payload ends at {}",
-                    self.body.len()
-                ),
+            format!(
+                "{size} more bytes at offset {start}, but the payload ends at {}",
+                self.body.len()
             )
         })?;
         self.pos = end;
         Ok(&self.body[start..end])
     }
 
-    pub(crate) fn u32(&mut self, field: &'static str) -> Result<u32, DecodeError> {
-        let b = self.take(4, field)?;
-        let b = [b[0], b[1], b[2], b[3]];
-        Ok(if self.little { u32::from_le_bytes(b) } else { u32::from_be_bytes(b) })
+    fn array<const N: usize>(&mut self) -> Result<[u8; N], String> {
+        let mut a = [0u8; N];
+        a.copy_from_slice(self.take(N)?);
+        if !self.little {
+            a.reverse();
+        }
+        Ok(a)
     }
 
-    pub(crate) fn i32(&mut self, field: &'static str) -> Result<i32, DecodeError> {
-        Ok(self.u32(field)? as i32)
+    fn u32(&mut self) -> Result<u32, String> {
+        self.array().map(u32::from_le_bytes)
     }
 
-    pub(crate) fn f64(&mut self, field: &'static str) -> Result<f64, DecodeError> {
-        let b = self.take(8, field)?;
-        let mut a = [0u8; 8];
-        a.copy_from_slice(b);
-        Ok(if self.little { f64::from_le_bytes(a) } else { f64::from_be_bytes(a) })
-    }
-
-    pub(crate) fn string(&mut self, field: &'static str) -> Result<String, DecodeError> {
-        let len = self.u32(field)? as usize;
+    fn string(&mut self) -> Result<String, String> {
+        let len = self.u32()? as usize;
         if len == 0 {
             // Some writers send an empty string as length 0 without a NUL.
             return Ok(String::new());
         }
-        let bytes = self.take_unaligned(len, field)?;
-        let text = bytes.strip_suffix(&[0]).ok_or_else(|| {
-            DecodeError::new(field, "a NUL-terminated string (length includes the NUL)")
-        })?;
-        String::from_utf8(text.to_vec())
-            .map_err(|_| DecodeError::new(field, "a UTF-8 string".to_string()))
+        let bytes = self.take_at(self.pos, len)?;
+        let text = bytes
+            .strip_suffix(&[0])
+            .ok_or_else(|| "a NUL-terminated string (length includes the NUL)".to_string())?;
+        String::from_utf8(text.to_vec()).map_err(|_| "a UTF-8 string".to_string())
     }
 
-    fn take_unaligned(
-        &mut self,
-        size: usize,
-        field: &'static str,
-    ) -> Result<&'a [u8], DecodeError> {
-        let end =
-            self.pos.checked_add(size).filter(|e| *e <= self.body.len()).ok_or_else(|| {
-                DecodeError::new(
-                    field,
-                    format!(
-                        "{size} bytes at offset {}, but the payload ends at {}",
-                        self.pos,
-                        self.body.len()
-                    ),
-                )
-            })?;
-        let out = &self.body[self.pos..end];
-        self.pos = end;
-        Ok(out)
-    }
-
-    fn stamp(&mut self) -> Result<i64, DecodeError> {
-        let sec = self.i32("header.stamp.sec")?;
-        let nsec = self.u32("header.stamp.nanosec")?;
-        Ok(i64::from(sec) * 1_000_000_000 + i64::from(nsec))
-    }
-
-    fn xyz(&mut self, names: [&'static str; 3]) -> Result<[f64; 3], DecodeError> {
-        Ok([self.f64(names[0])?, self.f64(names[1])?, self.f64(names[2])?])
-    }
-
-    fn quat(&mut self, names: [&'static str; 4]) -> Result<[f64; 4], DecodeError> {
-        Ok([self.f64(names[0])?, self.f64(names[1])?, self.f64(names[2])?, self.f64(names[3])?])
+    fn prim(&mut self, p: Prim) -> Result<Value, String> {
+        Ok(match p {
+            Prim::Bool => Value::Bool(self.take(1)?[0] != 0),
+            Prim::I8 => Value::Int(i64::from(self.take(1)?[0] as i8)),
+            Prim::U8 => Value::UInt(u64::from(self.take(1)?[0])),
+            Prim::I16 => Value::Int(i64::from(i16::from_le_bytes(self.array()?))),
+            Prim::U16 => Value::UInt(u64::from(u16::from_le_bytes(self.array()?))),
+            Prim::I32 => Value::Int(i64::from(i32::from_le_bytes(self.array()?))),
+            Prim::U32 => Value::UInt(u64::from(u32::from_le_bytes(self.array()?))),
+            Prim::I64 => Value::Int(i64::from_le_bytes(self.array()?)),
+            Prim::U64 => Value::UInt(u64::from_le_bytes(self.array()?)),
+            Prim::F32 => Value::Float(f64::from(f32::from_le_bytes(self.array()?))),
+            Prim::F64 => Value::Float(f64::from_le_bytes(self.array()?)),
+            Prim::String => Value::Str(self.string()?),
+            Prim::WString => {
+                return Err("a type tpgp reads (wstring fields are not supported)".to_string());
+            }
+        })
     }
 }
 
-/// Decode `geometry_msgs/msg/PoseStamped`.
-pub(crate) fn pose_stamped(data: &[u8]) -> Result<Decoded<RawPose>, DecodeError> {
+/// What one message may decode to: a count of values, so that a small payload that claims
+/// millions of entries fails instead of filling memory.
+pub(crate) struct Budget {
+    pub(crate) entries_left: usize,
+    pub(crate) limit: usize,
+}
+
+impl Budget {
+    pub(crate) fn new(limit: usize) -> Self {
+        Self { entries_left: limit, limit }
+    }
+
+    fn spend(&mut self, n: usize) -> Result<(), DecodeError> {
+        if n > self.entries_left {
+            return Err(DecodeError::Limit { limit: self.limit });
+        }
+        self.entries_left -= n;
+        Ok(())
+    }
+}
+
+/// Decode one payload as the top-level type of `def`.
+pub(crate) fn decode(def: &MsgDef, data: &[u8], budget: &mut Budget) -> Result<Value, DecodeError> {
     let mut r = CdrReader::new(data)?;
-    let stamp = r.stamp()?;
-    let frame_id = r.string("header.frame_id")?;
-    let position = r.xyz(["pose.position.x", "pose.position.y", "pose.position.z"])?;
-    let orientation = r.quat([
-        "pose.orientation.x",
-        "pose.orientation.y",
-        "pose.orientation.z",
-        "pose.orientation.w",
-    ])?;
-    Ok(Decoded { stamp_ns: Some(stamp), value: RawPose { frame_id, position, orientation } })
+    decode_msg(def, 0, &mut r, budget)
 }
 
-/// Decode `tf2_msgs/msg/TFMessage`.
-pub(crate) fn tf_message(data: &[u8]) -> Result<Vec<RawTransform>, DecodeError> {
-    let mut r = CdrReader::new(data)?;
-    let count = r.u32("transforms (sequence length)")? as usize;
-    // Each transform takes at least 64 bytes; refuse counts the payload cannot hold before
-    // allocating for them.
-    if count > data.len() / 8 {
-        return Err(DecodeError::new(
-            "transforms (sequence length)",
-            format!("a count that fits in {} bytes, got {count}", data.len()),
-        ));
+fn decode_msg(
+    def: &MsgDef,
+    ty: usize,
+    r: &mut CdrReader<'_>,
+    budget: &mut Budget,
+) -> Result<Value, DecodeError> {
+    let t = &def.types[ty];
+    budget.spend(1)?;
+    let mut fields = Vec::with_capacity(t.fields.len());
+    for f in &t.fields {
+        let within = |e: DecodeError| e.within(&f.name);
+        let v = match f.shape {
+            Shape::One => decode_one(def, f.ty, r, budget).map_err(within)?,
+            Shape::Fixed(n) => decode_list(def, f.ty, n, r, budget).map_err(within)?,
+            Shape::Sequence => {
+                let n =
+                    r.u32().map_err(|e| DecodeError::new("(sequence length)", e)).map_err(within)?
+                        as usize;
+                // Every element takes at least its smallest encoding: a count the rest of the
+                // payload cannot hold is refused before anything is allocated for it.
+                let min = match f.ty {
+                    Ty::Prim(p) => p.size(),
+                    Ty::Msg(j) => def.types[j].min_size,
+                }
+                .max(1);
+                if n.saturating_mul(min) > r.remaining() {
+                    return Err(within(DecodeError::new(
+                        "(sequence length)",
+                        format!(
+                            "a count that fits in the {} bytes left, got {n} elements of at least {min} bytes",
+                            r.remaining()
+                        ),
+                    )));
+                }
+                decode_list(def, f.ty, n, r, budget).map_err(within)?
+            }
+        };
+        fields.push(v);
     }
-    let mut out = Vec::with_capacity(count);
-    for _ in 0..count {
-        let stamp = r.stamp()?;
-        let parent = r.string("transforms[].header.frame_id")?;
-        let child = r.string("transforms[].child_frame_id")?;
-        let translation = r.xyz([
-            "transforms[].transform.translation.x",
-            "transforms[].transform.translation.y",
-            "transforms[].transform.translation.z",
-        ])?;
-        let rotation = r.quat([
-            "transforms[].transform.rotation.x",
-            "transforms[].transform.rotation.y",
-            "transforms[].transform.rotation.z",
-            "transforms[].transform.rotation.w",
-        ])?;
-        out.push(RawTransform {
-            stamp_ns: Some(stamp),
-            parent,
-            child,
-            translation,
-            rotation: Some(rotation),
-        });
-    }
-    Ok(out)
+    Ok(Value::Msg(fields))
 }
 
-/// Decode `std_msgs/msg/Float64`.
-pub(crate) fn float64(data: &[u8]) -> Result<f64, DecodeError> {
-    CdrReader::new(data)?.f64("data")
+fn decode_one(
+    def: &MsgDef,
+    ty: Ty,
+    r: &mut CdrReader<'_>,
+    budget: &mut Budget,
+) -> Result<Value, DecodeError> {
+    match ty {
+        Ty::Prim(p) => {
+            budget.spend(1)?;
+            r.prim(p).map_err(|e| DecodeError::new("", e))
+        }
+        Ty::Msg(j) => decode_msg(def, j, r, budget),
+    }
+}
+
+fn decode_list(
+    def: &MsgDef,
+    ty: Ty,
+    n: usize,
+    r: &mut CdrReader<'_>,
+    budget: &mut Budget,
+) -> Result<Value, DecodeError> {
+    budget.spend(1)?;
+    // Check the budget before reserving: a fixed array's length comes from the schema.
+    if n > budget.entries_left {
+        return Err(DecodeError::Limit { limit: budget.limit });
+    }
+    let mut out = Vec::with_capacity(n);
+    for i in 0..n {
+        out.push(decode_one(def, ty, r, budget).map_err(|e| e.within(&format!("[{i}]")))?);
+    }
+    Ok(Value::List(out))
 }
 
 /// Writes a little-endian CDR payload.
@@ -272,73 +355,10 @@ pub(crate) fn encode_float64(v: f64) -> Vec<u8> {
     w.finish()
 }
 
-/// `ros2msg` definition of `geometry_msgs/msg/PoseStamped`, dependencies appended the way
-/// rosbag2 writes them.
-pub(crate) const POSE_STAMPED_MSG: &str = "std_msgs/Header header
-geometry_msgs/Pose pose
-================================================================================
-MSG: std_msgs/Header
-builtin_interfaces/Time stamp
-string frame_id
-================================================================================
-MSG: builtin_interfaces/Time
-int32 sec
-uint32 nanosec
-================================================================================
-MSG: geometry_msgs/Pose
-geometry_msgs/Point position
-geometry_msgs/Quaternion orientation
-================================================================================
-MSG: geometry_msgs/Point
-float64 x
-float64 y
-float64 z
-================================================================================
-MSG: geometry_msgs/Quaternion
-float64 x
-float64 y
-float64 z
-float64 w
-";
-
-/// `ros2msg` definition of `tf2_msgs/msg/TFMessage`.
-pub(crate) const TF_MESSAGE_MSG: &str = "geometry_msgs/TransformStamped[] transforms
-================================================================================
-MSG: geometry_msgs/TransformStamped
-std_msgs/Header header
-string child_frame_id
-geometry_msgs/Transform transform
-================================================================================
-MSG: std_msgs/Header
-builtin_interfaces/Time stamp
-string frame_id
-================================================================================
-MSG: builtin_interfaces/Time
-int32 sec
-uint32 nanosec
-================================================================================
-MSG: geometry_msgs/Transform
-geometry_msgs/Vector3 translation
-geometry_msgs/Quaternion rotation
-================================================================================
-MSG: geometry_msgs/Vector3
-float64 x
-float64 y
-float64 z
-================================================================================
-MSG: geometry_msgs/Quaternion
-float64 x
-float64 y
-float64 z
-float64 w
-";
-
-/// `ros2msg` definition of `std_msgs/msg/Float64`.
-pub(crate) const FLOAT64_MSG: &str = "float64 data\n";
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::mcap::ros::{POSE_STAMPED_MSG, PosePlan, TF_MESSAGE_MSG, TfPlan};
 
     /// A PoseStamped laid out by hand from the CDR rules, independent of the writer.
     fn hand_pose_stamped(big: bool) -> Vec<u8> {
@@ -356,10 +376,20 @@ mod tests {
         v
     }
 
+    fn pose_plan() -> PosePlan {
+        PosePlan::new(MsgDef::parse("geometry_msgs/msg/PoseStamped", POSE_STAMPED_MSG).unwrap())
+            .unwrap()
+    }
+
+    fn budget() -> Budget {
+        Budget::new(10_000)
+    }
+
     #[test]
     fn reads_hand_laid_pose_stamped_both_endians() {
+        let plan = pose_plan();
         for big in [false, true] {
-            let d = pose_stamped(&hand_pose_stamped(big)).unwrap();
+            let d = plan.decode(&hand_pose_stamped(big), &mut budget()).unwrap();
             assert_eq!(d.stamp_ns, Some(7_000_000_500));
             assert_eq!(d.value.frame_id, "world");
             assert_eq!(d.value.position, [1.0, 2.0, 3.0]);
@@ -373,52 +403,75 @@ mod tests {
             encode_pose_stamped(7_000_000_500, "world", [1.0, 2.0, 3.0], [0.0, 0.0, 0.0, 1.0]);
         assert_eq!(ours, hand_pose_stamped(false));
         ours.extend([0, 0, 0]);
-        assert!(pose_stamped(&ours).is_ok());
+        assert!(pose_plan().decode(&ours, &mut budget()).is_ok());
     }
 
     #[test]
-    fn tf_round_trip() {
-        let t = vec![
-            RawTransform {
-                stamp_ns: Some(5),
-                parent: "world".into(),
-                child: "a".into(),
-                translation: [1.0, 2.0, 3.0],
-                rotation: Some([0.0, 0.0, 0.6, 0.8]),
-            },
-            RawTransform {
-                stamp_ns: Some(-1_500_000_000),
-                parent: "a".into(),
-                child: "bb".into(),
-                translation: [4.0, 5.0, 6.0],
-                rotation: Some([0.0, 0.0, 0.0, 1.0]),
-            },
-        ];
-        let back = tf_message(&encode_tf_message(0, &t)).unwrap();
-        assert_eq!(back, t);
-        assert_eq!(float64(&encode_float64(0.25)).unwrap(), 0.25);
+    fn decodes_every_primitive_sequence_and_array() {
+        let text = "bool b\nint8 i8\nuint16 u16\nint64 i64\nfloat32 f32\nuint8[3] bytes\nstring[] names\nfloat64[] xs\n";
+        let def = MsgDef::parse("pkg/All", text).unwrap();
+        let mut w = CdrWriter::new();
+        w.buf.push(1); // b
+        w.buf.push(0xfe); // i8 = -2
+        w.buf.extend(7u16.to_le_bytes()); // aligned to 2: offset 2
+        w.buf.extend([0u8; 4]); // pad 4 -> 8
+        w.buf.extend((-9i64).to_le_bytes());
+        w.buf.extend(1.5f32.to_le_bytes());
+        w.buf.extend([1, 2, 3]);
+        w.u32(2);
+        w.string("a");
+        w.string("");
+        w.u32(1);
+        w.f64(0.25);
+        let v = decode(&def, &w.finish(), &mut budget()).unwrap();
+        let Value::Msg(f) = v else { panic!("a message") };
+        assert_eq!(f[0], Value::Bool(true));
+        assert_eq!(f[1], Value::Int(-2));
+        assert_eq!(f[2], Value::UInt(7));
+        assert_eq!(f[3], Value::Int(-9));
+        assert_eq!(f[4], Value::Float(1.5));
+        assert_eq!(f[5], Value::List(vec![Value::UInt(1), Value::UInt(2), Value::UInt(3)]));
+        assert_eq!(f[6], Value::List(vec![Value::Str("a".into()), Value::Str(String::new())]));
+        assert_eq!(f[7], Value::List(vec![Value::Float(0.25)]));
     }
 
     #[test]
     fn hostile_payloads_error_not_panic() {
+        let tf =
+            TfPlan::new(MsgDef::parse("tf2_msgs/msg/TFMessage", TF_MESSAGE_MSG).unwrap()).unwrap();
         let good = encode_tf_message(0, &[]);
-        assert!(tf_message(&good).unwrap().is_empty());
+        assert!(tf.decode(&good, &mut budget()).unwrap().is_empty());
+        let plan = pose_plan();
         assert!(matches!(
-            pose_stamped(&[0x28, 0xb5, 0x2f, 0xfd, 1, 2, 3]),
+            plan.decode(&[0x28, 0xb5, 0x2f, 0xfd, 1, 2, 3], &mut budget()),
             Err(DecodeError::Compressed)
         ));
         let full = hand_pose_stamped(false);
         for cut in 0..full.len() {
-            assert!(pose_stamped(&full[..cut]).is_err(), "cut at {cut}");
+            assert!(plan.decode(&full[..cut], &mut budget()).is_err(), "cut at {cut}");
         }
-        // Huge sequence count and huge string length.
+        // A sequence count the payload cannot hold, named by its field.
         let mut w = CdrWriter::new();
         w.u32(u32::MAX);
-        assert!(tf_message(&w.finish()).is_err());
+        match tf.decode(&w.finish(), &mut budget()) {
+            Err(DecodeError::Field { field, .. }) => {
+                assert_eq!(field, "transforms (sequence length)")
+            }
+            other => panic!("{other:?}"),
+        }
+        // A count that fits the bytes but not the budget: a limit, found before allocating.
+        let def = MsgDef::parse("pkg/Bytes", "uint8[] data\n").unwrap();
+        let mut w = CdrWriter::new();
+        w.u32(5000);
+        w.buf.extend(vec![0u8; 5000]);
+        assert!(matches!(
+            decode(&def, &w.finish(), &mut Budget::new(100)),
+            Err(DecodeError::Limit { limit: 100 })
+        ));
         let mut w = CdrWriter::new();
         w.stamp(0);
         w.u32(u32::MAX);
-        assert!(pose_stamped(&w.finish()).is_err());
-        assert!(pose_stamped(&[1, 1, 0, 0, 0, 0, 0, 0]).is_err());
+        assert!(plan.decode(&w.finish(), &mut budget()).is_err());
+        assert!(plan.decode(&[1, 1, 0, 0, 0, 0, 0, 0], &mut budget()).is_err());
     }
 }

@@ -7,8 +7,10 @@ use std::path::Path;
 use super::McapError;
 use super::decode::schema_name;
 use super::read::ReadLimits;
-use super::scan::{Event, for_each_record, open};
+use super::scan::{Event, for_each_record};
 use super::sources::{Source, io_err};
+use super::sqlite::inspect_db3;
+use super::storage::{Opened, open_recording};
 
 /// One channel of a recording, as listed by [`inspect`].
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -62,13 +64,29 @@ pub fn inspect(source: &Source) -> Result<Inventory, McapError> {
     inspect_with(source, &ReadLimits::default())
 }
 
-/// [`inspect`] under given limits (only [`ReadLimits::max_record_bytes`] applies).
+/// [`inspect`] under given limits (those on records and bytes apply; nothing is decoded).
 pub fn inspect_with(source: &Source, limits: &ReadLimits) -> Result<Inventory, McapError> {
     let mut tally = Tally::default();
     for path in &source.files {
-        let file = open(path)?;
-        tally.bytes += file.metadata().map_err(io_err(path, "cannot read"))?.len();
-        tally.add(path, std::io::BufReader::new(file), limits)?;
+        tally.bytes += std::fs::metadata(path).map_err(io_err(path, "cannot read"))?.len();
+        match open_recording(path, limits)? {
+            Opened::Mcap(input) => tally.add(path, input, limits)?,
+            Opened::Db3(db, _temp) => {
+                for c in inspect_db3(path, &db, limits)? {
+                    let key = (c.topic.clone(), c.schema.clone());
+                    let entry = tally.by_topic.entry(key).or_insert(ChannelInfo {
+                        first_log_ns: u64::MAX,
+                        messages: 0,
+                        ..c.clone()
+                    });
+                    if c.messages > 0 {
+                        entry.messages += c.messages;
+                        entry.first_log_ns = entry.first_log_ns.min(c.first_log_ns);
+                        entry.last_log_ns = entry.last_log_ns.max(c.last_log_ns);
+                    }
+                }
+            }
+        }
     }
     Ok(tally.finish(source))
 }
@@ -86,13 +104,15 @@ pub fn inspect_bytes(bytes: &[u8], name: &Path) -> Result<Inventory, McapError> 
 pub(super) struct Tally {
     by_topic: BTreeMap<(String, String), ChannelInfo>,
     bytes: u64,
+    /// Bytes of records read, against [`ReadLimits::max_decoded_bytes`].
+    decoded_bytes: u64,
 }
 
 impl Tally {
     fn add(&mut self, path: &Path, input: impl Read, limits: &ReadLimits) -> Result<(), McapError> {
         let by_topic = &mut self.by_topic;
         let mut keys: HashMap<u16, (String, String)> = HashMap::new();
-        for_each_record(path, input, limits, |event| {
+        for_each_record(path, input, limits, &mut self.decoded_bytes, |event| {
             match event {
                 Event::Channel(c) => {
                     let key = (c.topic.clone(), schema_name(c));

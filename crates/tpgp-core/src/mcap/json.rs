@@ -4,7 +4,37 @@ use serde_json::{Value, json};
 
 use super::{DecodeError, Decoded, RawPose, RawTransform};
 
-fn parse(data: &[u8]) -> Result<Value, DecodeError> {
+/// An upper bound on the values a JSON text holds: every value but the first follows a `,`
+/// or opens a container, and every key is followed by `:`. Strings are skipped whole, so
+/// this counts structure only. Checked before parsing, it bounds what `serde_json::Value`
+/// allocates for a payload by the budget, not by the payload's size.
+fn value_bound(data: &[u8]) -> usize {
+    let mut n = 1usize;
+    let mut in_string = false;
+    let mut escaped = false;
+    for &b in data {
+        if in_string {
+            match b {
+                _ if escaped => escaped = false,
+                b'\\' => escaped = true,
+                b'"' => in_string = false,
+                _ => {}
+            }
+            continue;
+        }
+        match b {
+            b'"' => in_string = true,
+            b',' | b'[' | b'{' | b':' => n += 1,
+            _ => {}
+        }
+    }
+    n
+}
+
+fn parse(data: &[u8], max_values: usize) -> Result<Value, DecodeError> {
+    if value_bound(data) > max_values {
+        return Err(DecodeError::Limit { limit: max_values });
+    }
     serde_json::from_slice(data)
         .map_err(|e| DecodeError::new("message", format!("a JSON document ({e})")))
 }
@@ -72,8 +102,8 @@ fn quaternion(
 }
 
 /// Decode `foxglove.PoseInFrame`.
-pub(crate) fn pose_in_frame(data: &[u8]) -> Result<Decoded<RawPose>, DecodeError> {
-    let v = parse(data)?;
+pub(crate) fn pose_in_frame(data: &[u8], max: usize) -> Result<Decoded<RawPose>, DecodeError> {
+    let v = parse(data, max)?;
     let pose = v
         .get("pose")
         .ok_or_else(|| DecodeError::new("pose", "an object with position and orientation"))?;
@@ -107,13 +137,13 @@ fn transform_value(v: &Value) -> Result<RawTransform, DecodeError> {
 }
 
 /// Decode `foxglove.FrameTransform`.
-pub(crate) fn frame_transform(data: &[u8]) -> Result<RawTransform, DecodeError> {
-    transform_value(&parse(data)?)
+pub(crate) fn frame_transform(data: &[u8], max: usize) -> Result<RawTransform, DecodeError> {
+    transform_value(&parse(data, max)?)
 }
 
 /// Decode `foxglove.FrameTransforms`.
-pub(crate) fn frame_transforms(data: &[u8]) -> Result<Vec<RawTransform>, DecodeError> {
-    let v = parse(data)?;
+pub(crate) fn frame_transforms(data: &[u8], max: usize) -> Result<Vec<RawTransform>, DecodeError> {
+    let v = parse(data, max)?;
     let list = v
         .get("transforms")
         .and_then(Value::as_array)
@@ -122,8 +152,8 @@ pub(crate) fn frame_transforms(data: &[u8]) -> Result<Vec<RawTransform>, DecodeE
 }
 
 /// Decode a gripper message `{"value": x}` (a bare number is accepted too).
-pub(crate) fn gripper(data: &[u8]) -> Result<f64, DecodeError> {
-    let v = parse(data)?;
+pub(crate) fn gripper(data: &[u8], max: usize) -> Result<f64, DecodeError> {
+    let v = parse(data, max)?;
     let x = if v.is_number() { Some(&v) } else { v.get("value").or_else(|| v.get("data")) };
     x.and_then(Value::as_f64).ok_or_else(|| DecodeError::new("value", "a number in {\"value\": x}"))
 }
@@ -207,6 +237,52 @@ pub(crate) fn frame_transforms_schema() -> String {
     )
 }
 
+/// JSON schema of `/rollout/state` for the given frames.
+pub(crate) fn rollout_state_schema(frames: &[String]) -> String {
+    let per_frame: Vec<Value> = frames.iter().map(|_| json!({"type": "number"})).collect();
+    let props: serde_json::Map<String, Value> = frames.iter().cloned().zip(per_frame).collect();
+    json!({
+        "title": "tpgp.RolloutState",
+        "type": "object",
+        "properties": {
+            "timestamp": serde_json::from_str::<Value>(TIME).unwrap_or(Value::Null),
+            "phi": {"type": "number"},
+            "alpha": {"type": "object", "properties": props.clone()},
+            "variance": {"type": "object", "properties": props},
+            "gripper": {"type": "number"},
+        },
+    })
+    .to_string()
+}
+
+/// Encode step `i` of a rollout's state.
+pub(crate) fn encode_rollout_state(
+    ns: i64,
+    frames: &[String],
+    state: &super::write::RolloutState<'_>,
+    i: usize,
+) -> Vec<u8> {
+    let per_frame = |rows: &[Vec<f64>]| -> Value {
+        let row = rows.get(i);
+        frames
+            .iter()
+            .enumerate()
+            .filter_map(|(k, n)| row.and_then(|r| r.get(k)).map(|v| (n.clone(), json!(v))))
+            .collect::<serde_json::Map<String, Value>>()
+            .into()
+    };
+    let mut v = json!({
+        "timestamp": stamp_json(ns),
+        "phi": state.phi.get(i),
+        "alpha": per_frame(state.alpha),
+        "variance": per_frame(state.variance),
+    });
+    if let Some(g) = state.gripper.and_then(|g| g.get(i)) {
+        v["gripper"] = json!(g);
+    }
+    v.to_string().into_bytes()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -214,11 +290,11 @@ mod tests {
     #[test]
     fn round_trips_and_rejects() {
         let b = encode_pose_in_frame(-5, "w", [1.0, 2.0, 3.0], [0.0, 0.0, 0.6, 0.8]);
-        let d = pose_in_frame(&b).unwrap();
+        let d = pose_in_frame(&b, 1000).unwrap();
         assert_eq!(d.stamp_ns, Some(-5));
         let big =
             encode_pose_in_frame(1_700_000_000_123_456_789, "w", [0.0; 3], [0.0, 0.0, 0.0, 1.0]);
-        assert_eq!(pose_in_frame(&big).unwrap().stamp_ns, Some(1_700_000_000_123_456_789));
+        assert_eq!(pose_in_frame(&big, 1000).unwrap().stamp_ns, Some(1_700_000_000_123_456_789));
         assert_eq!(d.value.position, [1.0, 2.0, 3.0]);
         assert_eq!(d.value.frame_id, "w");
         let t = RawTransform {
@@ -229,13 +305,18 @@ mod tests {
             rotation: Some([0.0, 0.0, 0.0, 1.0]),
         };
         assert_eq!(
-            frame_transforms(&encode_frame_transforms(0, std::slice::from_ref(&t))).unwrap(),
+            frame_transforms(&encode_frame_transforms(0, std::slice::from_ref(&t)), 1000).unwrap(),
             vec![t]
         );
-        assert_eq!(gripper(br#"{"value": 0.5}"#).unwrap(), 0.5);
-        assert!(gripper(br#"{"value": "x"}"#).is_err());
-        assert!(pose_in_frame(b"{").is_err());
-        assert!(pose_in_frame(br#"{"pose": {"position": {"x": "a"}}}"#).is_err());
+        assert_eq!(gripper(br#"{"value": 0.5}"#, 1000).unwrap(), 0.5);
+        assert!(gripper(br#"{"value": "x"}"#, 1000).is_err());
+        assert!(pose_in_frame(b"{", 1000).is_err());
+        assert!(pose_in_frame(br#"{"pose": {"position": {"x": "a"}}}"#, 1000).is_err());
+        // A payload of more values than the budget is refused before it is parsed; commas
+        // inside strings do not count.
+        let many = format!("[{}]", vec!["0"; 200].join(","));
+        assert_eq!(gripper(many.as_bytes(), 100), Err(DecodeError::Limit { limit: 100 }));
+        assert_eq!(value_bound(br#"{"a": "x,y,\",z"}"#), 3);
         for s in [pose_in_frame_schema(), poses_in_frame_schema(), frame_transforms_schema()] {
             let _: Value = serde_json::from_str(&s).unwrap();
         }

@@ -26,14 +26,20 @@
 mod assemble;
 mod cdr;
 mod decode;
+mod frames;
 mod inspect;
 mod json;
+mod msgdef;
 mod protobuf;
 mod read;
 mod record;
+mod ros;
 mod rosbag2;
 mod scan;
+mod scene;
 mod sources;
+mod sqlite;
+mod storage;
 #[cfg(test)]
 mod tests;
 mod tf;
@@ -41,14 +47,16 @@ mod write;
 
 use std::path::PathBuf;
 
+pub use decode::DEFAULT_GRIPPER_TOPIC;
 pub use inspect::{ChannelInfo, Inventory, inspect, inspect_bytes, inspect_with};
 pub use read::{
     ReadLimits, ReadOptions, Recording, read_demonstration, read_demonstration_bytes,
     read_demonstrations, read_demonstrations_with, read_source,
 };
+pub use scene::{Scene, read_scene};
 pub use sources::{Source, expand_inputs};
 pub use write::{
-    Compression, FoxgloveRollout, Ros2WriteOptions, write_demonstration_ros2,
+    Compression, FoxgloveRollout, RolloutState, Ros2WriteOptions, write_demonstration_ros2,
     write_rollout_foxglove,
 };
 
@@ -56,9 +64,9 @@ use crate::demo::DemoError;
 use crate::geometry::Pose;
 
 /// `ros2msg` schema text of `geometry_msgs/msg/PoseStamped`, dependencies appended.
-pub const POSE_STAMPED_SCHEMA: &str = cdr::POSE_STAMPED_MSG;
+pub const POSE_STAMPED_SCHEMA: &str = ros::POSE_STAMPED_MSG;
 /// `ros2msg` schema text of `tf2_msgs/msg/TFMessage`, dependencies appended.
-pub const TF_MESSAGE_SCHEMA: &str = cdr::TF_MESSAGE_MSG;
+pub const TF_MESSAGE_SCHEMA: &str = ros::TF_MESSAGE_MSG;
 
 /// CDR payload of a `geometry_msgs/msg/PoseStamped` (little endian); `orientation` is
 /// `[x, y, z, w]`.
@@ -141,7 +149,7 @@ pub enum McapError {
     },
     /// No trajectory channel at all.
     #[error(
-        "{}: no trajectory topic: expected a channel of geometry_msgs/msg/PoseStamped (cdr) or foxglove.PoseInFrame (protobuf or json); channels present: {topics}",
+        "{}: no trajectory topic: expected a channel of geometry_msgs/msg/PoseStamped, nav_msgs/msg/Odometry, PoseWithCovarianceStamped or TransformStamped (cdr) or foxglove.PoseInFrame (protobuf or json), or a TF frame named with --pose-frame; channels present: {topics}",
         path.display()
     )]
     NoPoseTopic {
@@ -170,6 +178,18 @@ pub enum McapError {
         topic: String,
         /// The channels present.
         topics: String,
+    },
+    /// A selected topic's message definition cannot be used.
+    #[error("{}: topic {topic} ({schema}): message definition: {what}", path.display())]
+    BadSchema {
+        /// The file.
+        path: PathBuf,
+        /// The topic.
+        topic: String,
+        /// The schema name.
+        schema: String,
+        /// What is wrong with it.
+        what: String,
     },
     /// A selected topic carries a schema or encoding tpgp cannot decode.
     #[error(
@@ -202,8 +222,8 @@ pub enum McapError {
         schema: String,
         /// Index of the message on its topic (0-based).
         index: usize,
-        /// The field being read.
-        field: &'static str,
+        /// The field being read (a dotted path).
+        field: String,
         /// What was expected there.
         expected: String,
     },
@@ -293,6 +313,21 @@ pub enum McapError {
         /// The child frames that exist (none of them usable as a task frame).
         available: Vec<String>,
     },
+    /// More candidate task frames than are taken by default.
+    #[error(
+        "{}: {count} candidate task frames ({frames}), more than the {limit} taken by default; name the task frames with --frame NAME (repeat it)",
+        path.display()
+    )]
+    TooManyFrames {
+        /// The file or bag.
+        path: PathBuf,
+        /// How many candidates.
+        count: usize,
+        /// Some of their names.
+        frames: String,
+        /// The most taken by default.
+        limit: usize,
+    },
     /// A task frame's transform chain does not reach the trajectory's frame.
     #[error(
         "{}: frame '{frame}' is not connected to the trajectory frame '{trajectory_frame}' (its chain: {chain})",
@@ -374,12 +409,33 @@ pub(crate) enum DecodeError {
     /// A zstd frame where a CDR header belongs.
     Compressed,
     /// A field that is missing or malformed.
-    Field { field: &'static str, expected: String },
+    Field { field: String, expected: String },
+    /// The message decodes to more values than [`ReadLimits::max_message_entries`].
+    Limit { limit: usize },
 }
 
 impl DecodeError {
-    pub(crate) fn new(field: &'static str, expected: impl Into<String>) -> Self {
-        Self::Field { field, expected: expected.into() }
+    pub(crate) fn new(field: impl Into<String>, expected: impl Into<String>) -> Self {
+        Self::Field { field: field.into(), expected: expected.into() }
+    }
+
+    /// The same error one level up: `name` is prepended to the field path.
+    pub(crate) fn within(self, name: &str) -> Self {
+        match self {
+            Self::Field { field, expected } => {
+                let field = if field.is_empty() {
+                    name.to_string()
+                } else if field.starts_with('[') {
+                    format!("{name}{field}")
+                } else if field.starts_with('(') {
+                    format!("{name} {field}")
+                } else {
+                    format!("{name}.{field}")
+                };
+                Self::Field { field, expected }
+            }
+            other => other,
+        }
     }
 }
 
@@ -413,27 +469,43 @@ pub(crate) struct RawTransform {
 /// encoding on arbitrary bytes. The decoders themselves stay private; this is no stable API.
 #[doc(hidden)]
 pub mod fuzzing {
-    use super::{cdr, json, protobuf};
+    use super::{cdr, json, msgdef, protobuf, ros};
 
-    /// Run the CDR decoders (PoseStamped, TFMessage, Float64) on `data`; how many accepted it.
+    /// Run the schema-driven CDR decoder with the standard definition of every type tpgp
+    /// reads on `data`; how many accepted it.
     pub fn cdr(data: &[u8]) -> usize {
-        usize::from(cdr::pose_stamped(data).is_ok())
-            + usize::from(cdr::tf_message(data).is_ok())
-            + usize::from(cdr::float64(data).is_ok())
+        ros::fuzz_standard(data, LIMIT)
     }
+
+    /// Parse a message definition and decode a payload with it: `data` is the definition
+    /// text, a NUL byte, then the payload. How many values it decoded to.
+    pub fn cdr_schema(data: &[u8]) -> usize {
+        let split = data.iter().position(|b| *b == 0).unwrap_or(data.len());
+        let Ok(text) = std::str::from_utf8(&data[..split]) else { return 0 };
+        let Ok(def) = msgdef::MsgDef::parse("fuzz/Message", text) else { return 0 };
+        let payload = data.get(split + 1..).unwrap_or(&[]);
+        let mut budget = cdr::Budget::new(LIMIT);
+        match cdr::decode(&def, payload, &mut budget) {
+            Ok(_) => LIMIT - budget.entries_left,
+            Err(_) => 0,
+        }
+    }
+
+    /// The per-message value budget the fuzz entry points decode under.
+    const LIMIT: usize = 100_000;
 
     /// Run the protobuf decoders (PoseInFrame, FrameTransform, FrameTransforms) on `data`.
     pub fn protobuf(data: &[u8]) -> usize {
         usize::from(protobuf::pose_in_frame(data).is_ok())
             + usize::from(protobuf::frame_transform(data).is_ok())
-            + usize::from(protobuf::frame_transforms(data).is_ok())
+            + usize::from(protobuf::frame_transforms(data, LIMIT).is_ok())
     }
 
     /// Run the JSON decoders (PoseInFrame, FrameTransform(s), gripper) on `data`.
     pub fn json(data: &[u8]) -> usize {
-        usize::from(json::pose_in_frame(data).is_ok())
-            + usize::from(json::frame_transform(data).is_ok())
-            + usize::from(json::frame_transforms(data).is_ok())
-            + usize::from(json::gripper(data).is_ok())
+        usize::from(json::pose_in_frame(data, LIMIT).is_ok())
+            + usize::from(json::frame_transform(data, LIMIT).is_ok())
+            + usize::from(json::frame_transforms(data, LIMIT).is_ok())
+            + usize::from(json::gripper(data, LIMIT).is_ok())
     }
 }

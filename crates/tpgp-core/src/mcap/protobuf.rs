@@ -223,10 +223,14 @@ pub(crate) fn frame_transform(data: &[u8]) -> Result<RawTransform, DecodeError> 
 }
 
 /// Decode `foxglove.FrameTransforms`.
-pub(crate) fn frame_transforms(data: &[u8]) -> Result<Vec<RawTransform>, DecodeError> {
+pub(crate) fn frame_transforms(data: &[u8], max: usize) -> Result<Vec<RawTransform>, DecodeError> {
     let mut out = Vec::new();
     for f in Fields::new(data) {
         if let (1, v) = f? {
+            // An empty transform takes two bytes: a small payload can hold millions.
+            if out.len() >= max {
+                return Err(DecodeError::Limit { limit: max });
+            }
             out.push(frame_transform(bytes(&v, "transforms")?)?);
         }
     }
@@ -334,7 +338,7 @@ pub(crate) mod tests {
         let mut all = Vec::new();
         msg(1, &a, &mut all);
         msg(1, &b, &mut all);
-        let t = frame_transforms(&all).unwrap();
+        let t = frame_transforms(&all, 1000).unwrap();
         assert_eq!(t.len(), 2);
         assert_eq!(t[1].parent, "a");
         assert_eq!(t[1].child, "b");

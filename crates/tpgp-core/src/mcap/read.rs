@@ -6,8 +6,10 @@ use std::path::{Path, PathBuf};
 use super::McapError;
 use super::assemble::assemble;
 use super::decode::Collected;
-use super::scan::{open, scan};
+use super::scan::scan;
 use super::sources::{Source, expand_inputs};
+use super::sqlite::scan_db3;
+use super::storage::{Opened, open_recording};
 use crate::demo::Demonstration;
 
 /// Choices for reading a recording. `Default` detects everything.
@@ -19,6 +21,14 @@ pub struct ReadOptions {
     pub frames: Option<Vec<String>>,
     /// Force 2 or 3 dimensions; `None` detects planar data.
     pub dim: Option<usize>,
+    /// Topic of the gripper; `None` reads [`DEFAULT_GRIPPER_TOPIC`](super::DEFAULT_GRIPPER_TOPIC)
+    /// when present.
+    pub gripper_topic: Option<String>,
+    /// The joint of a `sensor_msgs/msg/JointState` gripper topic (needed when it has several).
+    pub gripper_joint: Option<String>,
+    /// Take the trajectory from this TF frame (its `child_frame_id`) instead of a pose topic:
+    /// its pose in the root of its tree at each of its stamps, parents interpolated there.
+    pub pose_frame: Option<String>,
     /// Caps on what one recording may hold.
     pub limits: ReadLimits,
 }
@@ -35,6 +45,15 @@ pub struct ReadLimits {
     pub max_messages: usize,
     /// Largest record in bytes: a message, schema or other record, also inside a chunk.
     pub max_record_bytes: usize,
+    /// Most values one message may decode to (fields, array elements, transforms).
+    pub max_message_entries: usize,
+    /// Most values kept from one recording: trajectory samples, transforms, gripper values.
+    pub max_entries: usize,
+    /// Most bytes read from one recording's records, chunks unpacked (bounds the time a
+    /// small, highly compressed file can take).
+    pub max_decoded_bytes: u64,
+    /// Check the CRCs of chunks and of the data section (on by default).
+    pub check_crcs: bool,
 }
 
 impl ReadLimits {
@@ -42,8 +61,14 @@ impl ReadLimits {
     pub const DEFAULT_MAX_SAMPLES: usize = 1_000_000;
     /// Default [`ReadLimits::max_messages`].
     pub const DEFAULT_MAX_MESSAGES: usize = 10_000_000;
-    /// Default [`ReadLimits::max_record_bytes`] (256 MiB).
-    pub const DEFAULT_MAX_RECORD_BYTES: usize = 256 << 20;
+    /// Default [`ReadLimits::max_record_bytes`] (64 MiB: a large point cloud or image).
+    pub const DEFAULT_MAX_RECORD_BYTES: usize = 64 << 20;
+    /// Default [`ReadLimits::max_message_entries`]: a TF message of thousands of frames.
+    pub const DEFAULT_MAX_MESSAGE_ENTRIES: usize = 100_000;
+    /// Default [`ReadLimits::max_entries`] (about 200 MB of transforms).
+    pub const DEFAULT_MAX_ENTRIES: usize = 2_000_000;
+    /// Default [`ReadLimits::max_decoded_bytes`] (16 GiB).
+    pub const DEFAULT_MAX_DECODED_BYTES: u64 = 16 << 30;
 }
 
 impl Default for ReadLimits {
@@ -52,6 +77,10 @@ impl Default for ReadLimits {
             max_samples: Self::DEFAULT_MAX_SAMPLES,
             max_messages: Self::DEFAULT_MAX_MESSAGES,
             max_record_bytes: Self::DEFAULT_MAX_RECORD_BYTES,
+            max_message_entries: Self::DEFAULT_MAX_MESSAGE_ENTRIES,
+            max_entries: Self::DEFAULT_MAX_ENTRIES,
+            max_decoded_bytes: Self::DEFAULT_MAX_DECODED_BYTES,
+            check_crcs: true,
         }
     }
 }
@@ -77,13 +106,19 @@ pub struct Recording {
     pub start_ns: i64,
     /// Samples dropped because they repeated the previous sample's time.
     pub duplicates_dropped: usize,
+    /// What the reader decided or noticed that a user should hear: dropped samples, time
+    /// gaps, moving frames, frames left out (one line each, for stderr).
+    pub notes: Vec<String>,
 }
 
 /// Read one recording (a file, or the splits of a bag, in order).
 pub fn read_source(source: &Source, options: &ReadOptions) -> Result<Recording, McapError> {
     let mut collected = Collected::default();
     for file in &source.files {
-        scan(file, std::io::BufReader::new(open(file)?), options, &mut collected)?;
+        match open_recording(file, &options.limits)? {
+            Opened::Mcap(input) => scan(file, input, options, &mut collected)?,
+            Opened::Db3(db, _temp) => scan_db3(file, &db, options, &mut collected)?,
+        }
     }
     assemble(source, options, collected)
 }
@@ -144,6 +179,7 @@ pub fn read_demonstrations_with(
         let spatial = ReadOptions { dim: Some(3), ..options.clone() };
         return read_demonstrations_with(inputs, &spatial, progress);
     }
+    note_identical(&mut out);
     if let Some(first) = out.first() {
         for r in &out[1..] {
             if r.frame_names != first.frame_names {
@@ -160,4 +196,37 @@ pub fn read_demonstrations_with(
         }
     }
     Ok(out)
+}
+
+/// Note recordings that repeat an earlier one exactly (a file copied twice trains a model
+/// that is surer than the data warrant).
+fn note_identical(recordings: &mut [Recording]) {
+    use std::collections::HashMap;
+    use std::hash::{Hash, Hasher};
+    let mut seen: HashMap<u64, usize> = HashMap::new();
+    for i in 0..recordings.len() {
+        let d = &recordings[i].demo;
+        let mut h = std::collections::hash_map::DefaultHasher::new();
+        for p in d.positions() {
+            for v in p.iter() {
+                v.to_bits().hash(&mut h);
+            }
+        }
+        for f in d.frames() {
+            for v in f.translation.iter() {
+                v.to_bits().hash(&mut h);
+            }
+        }
+        let key = h.finish();
+        if let Some(&j) = seen.get(&key) {
+            if recordings[j].demo.positions() == d.positions() {
+                let earlier = recordings[j].source.display().to_string();
+                recordings[i].notes.push(format!(
+                    "holds the same demonstration as {earlier} (same positions and frames); a repeated demonstration counts twice"
+                ));
+            }
+        } else {
+            seen.insert(key, i);
+        }
+    }
 }

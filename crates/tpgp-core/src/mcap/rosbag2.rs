@@ -4,44 +4,45 @@
 use std::path::{Path, PathBuf};
 
 use super::McapError;
-use super::sources::{io_err, is_mcap};
+use super::sources::{io_err, is_recording_file};
 
 /// Largest `metadata.yaml` read whole.
 pub(super) const MAX_METADATA_BYTES: u64 = 16 << 20;
 
+/// Storage plugins whose files tpgp reads.
+const STORAGES: [&str; 2] = ["mcap", "sqlite3"];
+
 /// The file list of a rosbag2 directory, from `metadata.yaml` (`relative_file_paths`), else
-/// its `.mcap` files by name.
+/// its recording files by name. The listed paths are untrusted: each must stay inside the
+/// bag directory and be a regular file (no `..`, no absolute path, no device or FIFO).
 pub(super) fn bag_files(dir: &Path) -> Result<Vec<PathBuf>, McapError> {
+    let bad = |what: String| McapError::Rosbag { path: dir.to_path_buf(), what };
     let meta_path = dir.join("metadata.yaml");
-    let size = std::fs::metadata(&meta_path).map_err(io_err(&meta_path, "cannot read"))?.len();
+    let meta = std::fs::metadata(&meta_path).map_err(io_err(&meta_path, "cannot read"))?;
+    if !meta.is_file() {
+        return Err(bad("metadata.yaml is not a regular file".to_string()));
+    }
+    let size = meta.len();
     if size > MAX_METADATA_BYTES {
-        return Err(McapError::Rosbag {
-            path: dir.to_path_buf(),
-            what: format!(
-                "metadata.yaml is {size} bytes; a rosbag2 metadata file is a few KiB (at most {MAX_METADATA_BYTES} bytes are read)"
-            ),
-        });
+        return Err(bad(format!(
+            "metadata.yaml is {size} bytes; a rosbag2 metadata file is a few KiB (at most {MAX_METADATA_BYTES} bytes are read)"
+        )));
     }
     let meta = std::fs::read_to_string(&meta_path).map_err(io_err(&meta_path, "cannot read"))?;
     if let Some(id) = yaml_scalar(&meta, "storage_identifier") {
-        if id != "mcap" {
-            return Err(McapError::Rosbag {
-                path: dir.to_path_buf(),
-                what: format!(
-                    "storage_identifier is '{id}'; only MCAP storage is read (record with `ros2 bag record -s mcap` or convert)"
-                ),
-            });
+        if !STORAGES.contains(&id.as_str()) {
+            return Err(bad(format!(
+                "storage_identifier is '{id}'; tpgp reads {} storage (convert with `ros2 bag convert`)",
+                STORAGES.join(" and ")
+            )));
         }
     }
     if let Some(mode) = yaml_scalar(&meta, "compression_mode") {
         let format = yaml_scalar(&meta, "compression_format").unwrap_or_default();
-        if mode.eq_ignore_ascii_case("file") && !format.is_empty() {
-            return Err(McapError::Rosbag {
-                path: dir.to_path_buf(),
-                what: format!(
-                    "the bag's files are compressed whole ({format}); decompress them or convert the bag"
-                ),
-            });
+        if !mode.is_empty() && !format.is_empty() && !format.eq_ignore_ascii_case("zstd") {
+            return Err(bad(format!(
+                "compression_format is '{format}'; tpgp reads zstd-compressed bags only"
+            )));
         }
     }
     let listed = yaml_list(&meta, "relative_file_paths");
@@ -50,22 +51,50 @@ pub(super) fn bag_files(dir: &Path) -> Result<Vec<PathBuf>, McapError> {
         found.sort();
         found
     } else {
-        listed.iter().map(|f| dir.join(f)).collect()
+        let mut files = Vec::with_capacity(listed.len());
+        for f in &listed {
+            files.push(
+                inside(dir, f).map_err(|what| bad(format!("relative_file_paths: '{f}' {what}")))?,
+            );
+        }
+        files
     };
     if files.is_empty() {
-        return Err(McapError::Rosbag {
-            path: dir.to_path_buf(),
-            what: "no .mcap files listed in metadata.yaml or present".to_string(),
-        });
+        return Err(bad(
+            "no recording files (.mcap, .db3) listed in metadata.yaml or present".to_string()
+        ));
     }
     Ok(files)
+}
+
+/// `dir/rel` when it names a regular file inside `dir`.
+fn inside(dir: &Path, rel: &str) -> Result<PathBuf, String> {
+    use std::path::Component;
+    let relative = Path::new(rel);
+    if !relative.components().all(|c| matches!(c, Component::Normal(_))) {
+        return Err(
+            "is not a plain path inside the bag directory (absolute, or with '..')".to_string()
+        );
+    }
+    let path = dir.join(relative);
+    let meta = std::fs::metadata(&path).map_err(|e| format!("cannot be read: {e}"))?;
+    if !meta.is_file() {
+        return Err("is not a regular file".to_string());
+    }
+    // A symbolic link may point anywhere: the file it names must be inside the bag too.
+    let real = path.canonicalize().map_err(|e| format!("cannot be resolved: {e}"))?;
+    let root = dir.canonicalize().map_err(|e| format!("bag directory cannot be resolved: {e}"))?;
+    if !real.starts_with(&root) {
+        return Err(format!("resolves to {}, outside the bag directory", real.display()));
+    }
+    Ok(path)
 }
 
 pub(super) fn mcap_files_in(dir: &Path) -> Result<Vec<PathBuf>, McapError> {
     let mut out = Vec::new();
     for entry in std::fs::read_dir(dir).map_err(io_err(dir, "cannot list directory"))? {
         let p = entry.map_err(io_err(dir, "cannot list directory"))?.path();
-        if p.is_file() && is_mcap(&p) {
+        if p.is_file() && is_recording_file(&p) {
             out.push(p);
         }
     }
@@ -122,5 +151,23 @@ mod tests {
             yaml_list("relative_file_paths: [x.mcap, 'y.mcap']", "relative_file_paths"),
             vec!["x.mcap", "y.mcap"]
         );
+    }
+
+    #[test]
+    fn listed_paths_stay_inside_the_bag() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(dir.path().join("a.mcap"), b"x").unwrap();
+        assert!(inside(dir.path(), "a.mcap").is_ok());
+        for bad in ["../a.mcap", "/etc/passwd", "sub/../a.mcap", "missing.mcap", "."] {
+            assert!(inside(dir.path(), bad).is_err(), "{bad}");
+        }
+        #[cfg(unix)]
+        {
+            std::os::unix::fs::symlink("/dev/null", dir.path().join("dev.mcap")).unwrap();
+            assert_eq!(inside(dir.path(), "dev.mcap").unwrap_err(), "is not a regular file");
+            let outside = tempfile::NamedTempFile::new().unwrap();
+            std::os::unix::fs::symlink(outside.path(), dir.path().join("out.mcap")).unwrap();
+            assert!(inside(dir.path(), "out.mcap").unwrap_err().contains("outside"));
+        }
     }
 }

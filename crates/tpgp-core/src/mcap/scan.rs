@@ -6,11 +6,12 @@ use std::io::Read;
 use std::path::Path;
 use std::sync::Arc;
 
-use super::McapError;
-use super::decode::{At, Collected, Decoder, classify, handle, schema_name};
+use super::decode::{At, ChannelDesc, Collected, Decoder, classify, handle};
 use super::read::{ReadLimits, ReadOptions};
 use super::record::{self, Parsed};
 use super::sources::io_err;
+use super::storage::unpack_message;
+use super::{DecodeError, McapError, ZSTD_MAGIC};
 
 /// Bytes handed to the MCAP reader per read: memory follows the records, not the file.
 pub(super) const READ_BLOCK: usize = 1 << 20;
@@ -63,6 +64,7 @@ pub(super) fn for_each_record(
     path: &Path,
     mut input: impl Read,
     limits: &ReadLimits,
+    decoded_bytes: &mut u64,
     mut on: impl FnMut(Event<'_>) -> Result<(), McapError>,
 ) -> Result<(), McapError> {
     use ::mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
@@ -71,8 +73,15 @@ pub(super) fn for_each_record(
     // Lengths in a damaged file are untrusted: the limit keeps a corrupt record length from
     // making the reader allocate it, and reads come in blocks so a length that runs past the
     // end of the file fails at the end instead of reserving the whole length up front.
+    // CRCs are checked as the records stream by (a chunk's when its last record has been
+    // read, the data section's at its end), so a flipped bit fails the read instead of
+    // becoming a number.
     let mut reader = LinearReader::new_with_options(
-        LinearReaderOptions::default().with_record_length_limit(limits.max_record_bytes),
+        LinearReaderOptions::default()
+            .with_record_length_limit(limits.max_record_bytes)
+            .with_validate_chunk_crcs(limits.check_crcs)
+            .with_validate_data_section_crc(limits.check_crcs)
+            .with_validate_summary_section_crc(limits.check_crcs),
     );
     let mut links = ::mcap::read::ChannelAccumulator::<'static>::default();
     let mut seen: BTreeSet<u16> = BTreeSet::new();
@@ -86,6 +95,17 @@ pub(super) fn for_each_record(
             }
             LinearReadEvent::Record { opcode, data } => (opcode, data),
         };
+        *decoded_bytes = decoded_bytes.saturating_add(data.len() as u64 + 9);
+        if *decoded_bytes > limits.max_decoded_bytes {
+            return Err(McapError::LimitExceeded {
+                path: path.to_path_buf(),
+                what: "the recording unpacks to more bytes".to_string(),
+                limit: limits.max_decoded_bytes,
+                unit: "bytes",
+                field: "max_decoded_bytes",
+                flag: "--max-decoded-bytes",
+            });
+        }
         match record::parse(opcode, data).map_err(bad_record)? {
             Parsed::Schema { header, data } => {
                 links.add_schema_from_slice(header, data).map_err(corrupt)?
@@ -119,51 +139,94 @@ pub(super) fn for_each_record(
     Ok(())
 }
 
-pub(super) fn open(path: &Path) -> Result<std::fs::File, McapError> {
-    std::fs::File::open(path).map_err(io_err(path, "cannot read"))
+/// The decoders of one file's channels and what they collect: fed channel by channel and
+/// message by message, from an MCAP file or a rosbag2 sqlite3 database.
+pub(super) struct Scanner<'a> {
+    path: &'a Path,
+    options: &'a ReadOptions,
+    // Channel ids are per file; the decision for each is made once, from its schema alone,
+    // so payloads of channels that play no part are never looked at.
+    decoders: HashMap<u16, (Decoder, String, String)>,
 }
 
+impl<'a> Scanner<'a> {
+    pub(super) fn new(path: &'a Path, options: &'a ReadOptions) -> Self {
+        Self { path, options, decoders: HashMap::new() }
+    }
+
+    /// A channel, on its first sighting; `Ok(true)` when its messages will be decoded.
+    pub(super) fn channel(
+        &mut self,
+        id: u16,
+        channel: &ChannelDesc<'_>,
+        collected: &mut Collected,
+    ) -> Result<bool, McapError> {
+        let d = classify(self.path, channel, self.options, collected)?;
+        let wanted = !matches!(d, Decoder::Skip);
+        self.decoders.insert(id, (d, channel.topic.to_string(), channel.schema.to_string()));
+        Ok(wanted)
+    }
+
+    /// One message of a channel already seen.
+    pub(super) fn message(
+        &self,
+        channel_id: u16,
+        log_time: u64,
+        data: &[u8],
+        collected: &mut Collected,
+    ) -> Result<(), McapError> {
+        let limits = &self.options.limits;
+        let Some((decoder, topic, schema)) = self.decoders.get(&channel_id) else {
+            return Ok(());
+        };
+        if matches!(decoder, Decoder::Skip) {
+            return Ok(());
+        }
+        if collected.decoded >= limits.max_messages {
+            return Err(McapError::LimitExceeded {
+                path: self.path.to_path_buf(),
+                what: "the recording has more trajectory, transform and gripper messages"
+                    .to_string(),
+                limit: limits.max_messages as u64,
+                unit: "messages",
+                field: "max_messages",
+                flag: "--max-messages",
+            });
+        }
+        collected.decoded += 1;
+        let count = collected.counts.entry(topic.clone()).or_default();
+        let index = *count;
+        *count += 1;
+        let at = At { path: self.path, topic, schema, index };
+        let log_ns = i64::try_from(log_time).unwrap_or(i64::MAX);
+        // rosbag2 `compression_mode: message` puts a zstd frame where the CDR payload was.
+        if decoder.is_cdr() && data.starts_with(&ZSTD_MAGIC) {
+            let unpacked = unpack_message(data, limits.max_record_bytes)
+                .map_err(|e| at.decode(DecodeError::new("(zstd-compressed payload)", e)))?;
+            return handle(decoder, &at, limits, log_ns, &unpacked, collected);
+        }
+        handle(decoder, &at, limits, log_ns, data, collected)
+    }
+}
+
+/// Scan one MCAP file into `collected`.
 pub(super) fn scan(
     path: &Path,
     input: impl Read,
     options: &ReadOptions,
     collected: &mut Collected,
 ) -> Result<(), McapError> {
-    let limits = &options.limits;
-    // Channel ids are per file; the decision for each is made once, from its schema alone,
-    // so payloads of channels that play no part are never looked at.
-    let mut decoders: HashMap<u16, (Decoder, String, String)> = HashMap::new();
-    for_each_record(path, input, limits, |event| match event {
-        Event::Channel(channel) => {
-            let d = classify(path, channel, options, collected)?;
-            decoders.insert(channel.id, (d, channel.topic.clone(), schema_name(channel)));
-            Ok(())
-        }
-        Event::Message { channel_id, log_time, data } => {
-            let Some((decoder, topic, schema)) = decoders.get(&channel_id) else {
-                return Ok(());
-            };
-            if *decoder == Decoder::Skip {
-                return Ok(());
+    let mut scanner = Scanner::new(path, options);
+    let mut decoded_bytes = collected.decoded_bytes;
+    let result =
+        for_each_record(path, input, &options.limits, &mut decoded_bytes, |event| match event {
+            Event::Channel(channel) => {
+                scanner.channel(channel.id, &ChannelDesc::of(channel), collected).map(|_| ())
             }
-            if collected.decoded >= limits.max_messages {
-                return Err(McapError::LimitExceeded {
-                    path: path.to_path_buf(),
-                    what: "the recording has more trajectory, transform and gripper messages"
-                        .to_string(),
-                    limit: limits.max_messages as u64,
-                    unit: "messages",
-                    field: "max_messages",
-                    flag: "--max-messages",
-                });
+            Event::Message { channel_id, log_time, data } => {
+                scanner.message(channel_id, log_time, data, collected)
             }
-            collected.decoded += 1;
-            let count = collected.counts.entry(topic.clone()).or_default();
-            let index = *count;
-            *count += 1;
-            let at = At { path, topic, schema, index };
-            let log_ns = i64::try_from(log_time).unwrap_or(i64::MAX);
-            handle(*decoder, &at, limits, log_ns, data, collected)
-        }
-    })
+        });
+    collected.decoded_bytes = decoded_bytes;
+    result
 }

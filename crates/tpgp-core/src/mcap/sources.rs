@@ -10,7 +10,7 @@ use super::rosbag2::bag_files;
 pub struct Source {
     /// The file or bag directory.
     pub path: PathBuf,
-    /// The `.mcap` files, in reading order.
+    /// The recording files (`.mcap`, `.db3`, possibly `.zstd`), in reading order.
     pub files: Vec<PathBuf>,
 }
 
@@ -21,8 +21,32 @@ pub(super) fn io_err<'a>(
     move |source| McapError::Io { path: path.to_path_buf(), action, source }
 }
 
-pub(super) fn is_mcap(p: &Path) -> bool {
-    p.extension().is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
+/// How a recording file is stored, from its name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Storage {
+    Mcap,
+    Sqlite,
+}
+
+/// The storage of a file named `x.mcap`, `x.db3`, or either with `.zstd` (a rosbag2 bag
+/// compressed file by file); the flag says whether it is compressed.
+pub(super) fn storage_of(p: &Path) -> Option<(Storage, bool)> {
+    let name = p.file_name()?.to_str()?.to_ascii_lowercase();
+    let (base, zstd) = match name.strip_suffix(".zstd") {
+        Some(b) => (b, true),
+        None => (name.as_str(), false),
+    };
+    if base.ends_with(".mcap") {
+        Some((Storage::Mcap, zstd))
+    } else if base.ends_with(".db3") {
+        Some((Storage::Sqlite, zstd))
+    } else {
+        None
+    }
+}
+
+pub(super) fn is_recording_file(p: &Path) -> bool {
+    storage_of(p).is_some()
 }
 
 /// Expand inputs into recordings: a `.mcap` file is one; a directory with `metadata.yaml` is
@@ -44,7 +68,7 @@ pub fn expand_inputs(inputs: &[PathBuf]) -> Result<Vec<Source>, McapError> {
             entries.sort();
             let before = out.len();
             for p in entries {
-                if p.is_file() && is_mcap(&p) {
+                if p.is_file() && is_recording_file(&p) {
                     out.push(Source { path: p.clone(), files: vec![p] });
                 } else if p.is_dir() && p.join("metadata.yaml").is_file() {
                     let files = bag_files(&p)?;
@@ -54,8 +78,9 @@ pub fn expand_inputs(inputs: &[PathBuf]) -> Result<Vec<Source>, McapError> {
             if out.len() == before {
                 return Err(McapError::NoInputs {
                     path: input.clone(),
-                    what: "directory holds no .mcap files and no rosbag2 bags (metadata.yaml)"
-                        .to_string(),
+                    what:
+                        "directory holds no .mcap or .db3 files and no rosbag2 bags (metadata.yaml)"
+                            .to_string(),
                 });
             }
         }

@@ -128,6 +128,8 @@ fn foxglove_rollout_round_trip() {
         dt: 0.002,
         world_frame: "world",
         start_ns: 5_000_000_000,
+        publish_frames: true,
+        state: None,
     };
     write_rollout_foxglove(&path, &rollout).unwrap();
     let r = read_demonstration(&path, &ReadOptions::default()).unwrap();
@@ -264,7 +266,10 @@ fn bad_inputs_are_clear_errors() {
             ("/tf_static", "cdr", TF, "ros2msg", frames.clone()),
         ],
     );
-    let e = read(&p("zero.mcap")).unwrap_err();
+    // Orientation is unused in 2D: a zero quaternion is no error there, but is in 3D.
+    assert_eq!(read(&p("zero.mcap")).unwrap().demo.dim(), 2);
+    let spatial = ReadOptions { dim: Some(3), ..ReadOptions::default() };
+    let e = read_demonstration(&p("zero.mcap"), &spatial).unwrap_err();
     assert!(matches!(e, McapError::ZeroQuaternion { index: 0, .. }), "{e}");
 
     let mut nan = poses(10, "world", ID);
@@ -291,9 +296,9 @@ fn bad_inputs_are_clear_errors() {
             ("/tf_static", "cdr", TF, "ros2msg", frames.clone()),
         ],
     );
+    // A zstd frame where the CDR payload belongs is unpacked; a broken one is an error.
     let e = read(&p("zstd_msg.mcap")).unwrap_err();
-    assert!(matches!(e, McapError::CompressedPayload { .. }), "{e}");
-    assert!(e.to_string().contains("per-message"));
+    assert!(matches!(&e, McapError::Decode { field, .. } if field.contains("zstd")), "{e}");
 
     build(&p("noframes.mcap"), &[("/pose", "cdr", PS, "ros2msg", poses(10, "world", ID))]);
     assert!(matches!(read(&p("noframes.mcap")), Err(McapError::NoFrames { .. })));
@@ -368,7 +373,10 @@ fn rosbag_directories_and_folders() {
     std::fs::create_dir(&sqlite).unwrap();
     std::fs::write(sqlite.join("metadata.yaml"), "storage_identifier: sqlite3\n").unwrap();
     let e = read_demonstration(&sqlite, &ReadOptions::default()).unwrap_err();
-    assert!(e.to_string().contains("sqlite3"), "{e}");
+    assert!(e.to_string().contains("no recording files (.mcap, .db3)"), "{e}");
+    std::fs::write(sqlite.join("metadata.yaml"), "storage_identifier: rosbag_v2\n").unwrap();
+    let e = read_demonstration(&sqlite, &ReadOptions::default()).unwrap_err();
+    assert!(e.to_string().contains("'rosbag_v2'; tpgp reads mcap and sqlite3"), "{e}");
     let empty = dir.path().join("nothing");
     std::fs::create_dir(&empty).unwrap();
     assert!(matches!(
@@ -445,7 +453,12 @@ fn limits_refuse_oversized_recordings_by_name() {
     let with = |limits: ReadLimits| ReadOptions { limits, ..ReadOptions::default() };
     let base = ReadLimits::default();
     // At the limits exactly: 50 samples, 51 decoded messages, 64 KiB + header records.
-    let exact = ReadLimits { max_samples: 50, max_messages: 51, max_record_bytes: (64 << 10) + 22 };
+    let exact = ReadLimits {
+        max_samples: 50,
+        max_messages: 51,
+        max_record_bytes: (64 << 10) + 22,
+        ..ReadLimits::default()
+    };
     assert_eq!(read_demonstration(&path, &with(exact)).unwrap().demo.len(), 50);
 
     let e = read_demonstration(&path, &with(ReadLimits { max_samples: 49, ..base })).unwrap_err();

@@ -7,6 +7,9 @@ use std::path::Path;
 use super::McapError;
 use crate::geometry::Pose;
 
+/// Child frame -> its transforms, sorted by [`sort_all`].
+pub(super) type Transforms = BTreeMap<String, Vec<TimedTransform>>;
+
 /// One transform with the time it holds from (`None`: static, always).
 pub(super) struct TimedTransform {
     pub(super) time_ns: Option<i64>,
@@ -14,14 +17,90 @@ pub(super) struct TimedTransform {
     pub(super) pose: Pose,
 }
 
-/// The transform that holds at `t0`: the latest static-or-earlier one; when all come later,
-/// the earliest (a frame first published just after the recording starts).
+/// Sort every frame's transforms by time, static ones first, so that lookups bisect.
+pub(super) fn sort_all(transforms: &mut BTreeMap<String, Vec<TimedTransform>>) {
+    for list in transforms.values_mut() {
+        list.sort_by_key(|t| t.time_ns.unwrap_or(i64::MIN));
+    }
+}
+
+/// The transform that holds at `t0` in a list sorted by [`sort_all`]: the latest
+/// static-or-earlier one; when all come later, the earliest (a frame first published just
+/// after the recording starts).
 pub(super) fn pick(list: &[TimedTransform], t0: i64) -> Option<&TimedTransform> {
-    let key = |t: &&TimedTransform| t.time_ns.unwrap_or(i64::MIN);
-    list.iter()
-        .filter(|t| t.time_ns.is_none_or(|s| s <= t0))
-        .max_by_key(key)
-        .or_else(|| list.iter().min_by_key(key))
+    let i = list.partition_point(|t| t.time_ns.is_none_or(|s| s <= t0));
+    if i > 0 { list.get(i - 1) } else { list.first() }
+}
+
+/// The pose of a transform at `t`, interpolated between the two stamped transforms around it
+/// (linear in translation, slerp in rotation) when both have the same parent; otherwise as
+/// [`pick`] holds it.
+fn lookup(list: &[TimedTransform], t: i64) -> Option<(Pose, &str)> {
+    let i = list.partition_point(|x| x.time_ns.is_none_or(|s| s <= t));
+    let held = pick(list, t)?;
+    let (Some(a), Some(b)) = (i.checked_sub(1).and_then(|k| list.get(k)), list.get(i)) else {
+        return Some((held.pose, &held.parent));
+    };
+    match (a.time_ns, b.time_ns) {
+        (Some(ta), Some(tb)) if tb > ta && a.parent == b.parent => {
+            let s = (t - ta) as f64 / (tb - ta) as f64;
+            let translation = a.pose.translation.lerp(&b.pose.translation, s);
+            let rotation =
+                a.pose.rotation.try_slerp(&b.pose.rotation, s, 1e-12).unwrap_or(a.pose.rotation);
+            Some((Pose { translation, rotation }, &a.parent))
+        }
+        _ => Some((held.pose, &held.parent)),
+    }
+}
+
+/// The trajectory of a TF frame: its pose in the root of its tree at each of its own
+/// stamps, its parents interpolated there. Returns the root's name and the stamped poses;
+/// `Err(chain)` when the chain loops or the root changes.
+pub(super) fn frame_trajectory(
+    transforms: &BTreeMap<String, Vec<TimedTransform>>,
+    frame: &str,
+) -> Result<(String, Vec<(i64, Pose)>), Vec<String>> {
+    let list = transforms.get(frame).map(Vec::as_slice).unwrap_or_default();
+    let mut stamps: Vec<i64> = list.iter().filter_map(|t| t.time_ns).collect();
+    stamps.dedup();
+    let mut root = None;
+    let mut out = Vec::with_capacity(stamps.len());
+    for t in stamps {
+        let mut pose = Pose::identity();
+        let mut current = frame.to_string();
+        let mut chain = vec![current.clone()];
+        while let Some(list) = transforms.get(&current) {
+            let Some((p, parent)) = lookup(list, t) else { break };
+            pose = p.compose(&pose);
+            current = parent.to_string();
+            if chain.contains(&current) || chain.len() > 256 {
+                chain.push(current);
+                return Err(chain);
+            }
+            chain.push(current.clone());
+        }
+        match &root {
+            None => root = Some(current),
+            Some(r) if *r != current => return Err(chain),
+            Some(_) => {}
+        }
+        out.push((t, pose));
+    }
+    Ok((root.unwrap_or_default(), out))
+}
+
+/// Frames whose chain to the root passes through `frame` (at `t0`), `frame` excluded.
+pub(super) fn descendants(
+    transforms: &BTreeMap<String, Vec<TimedTransform>>,
+    frame: &str,
+    t0: i64,
+) -> Vec<String> {
+    transforms
+        .keys()
+        .filter(|k| k.as_str() != frame)
+        .filter(|k| ancestry(transforms, k, t0).iter().any(|c| c == frame))
+        .cloned()
+        .collect()
 }
 
 /// Walk from `frame` to the root of its tree at time `t0`: the pose of `frame` in the root,

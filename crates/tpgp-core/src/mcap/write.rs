@@ -70,6 +70,25 @@ pub struct FoxgloveRollout<'a> {
     pub world_frame: &'a str,
     /// Absolute time of the first step, nanoseconds.
     pub start_ns: i64,
+    /// Publish the task frames on `/tf` as children of `world_frame`. Off for a rollout
+    /// beside its recording, which already holds the frames under their own parents.
+    pub publish_frames: bool,
+    /// Per-step progress, relevance, variance and gripper, for a Foxglove Plot panel.
+    pub state: Option<RolloutState<'a>>,
+}
+
+/// Per-step values of a rollout besides its poses, written as `/rollout/state`
+/// (`{"phi", "alpha": {frame: w}, "variance": {frame: v}, "gripper"}` per step).
+#[derive(Debug, Clone, Copy)]
+pub struct RolloutState<'a> {
+    /// Progress per step.
+    pub phi: &'a [f64],
+    /// Relevance per step and frame (empty for a model without them).
+    pub alpha: &'a [Vec<f64>],
+    /// Local-policy variance per step and frame (empty for a model without them).
+    pub variance: &'a [Vec<f64>],
+    /// Gripper command per step, when the model has one.
+    pub gripper: Option<&'a [f64]>,
 }
 
 type FileWriter = ::mcap::Writer<BufWriter<File>>;
@@ -294,7 +313,11 @@ pub fn write_rollout_foxglove(path: &Path, rollout: &FoxgloveRollout<'_>) -> Res
             "jsonschema",
             json::frame_transforms_schema().as_bytes(),
         )?;
-        let tf = w.add_channel(s, "/tf", "json", &none)?;
+        let tf = if rollout.publish_frames {
+            Some(w.add_channel(s, "/tf", "json", &none)?)
+        } else {
+            None
+        };
         let s = w.add_schema(
             "foxglove.PoseInFrame",
             "jsonschema",
@@ -307,14 +330,31 @@ pub fn write_rollout_foxglove(path: &Path, rollout: &FoxgloveRollout<'_>) -> Res
             json::poses_in_frame_schema().as_bytes(),
         )?;
         let path_ch = w.add_channel(s, "/rollout/path", "json", &none)?;
+        let state = match rollout.state {
+            Some(_) => {
+                let s = w.add_schema(
+                    "tpgp.RolloutState",
+                    "jsonschema",
+                    json::rollout_state_schema(rollout.frame_names).as_bytes(),
+                )?;
+                Some(w.add_channel(s, "/rollout/state", "json", &none)?)
+            }
+            None => None,
+        };
         let mut seq = 0;
-        let transforms = frame_transforms(rollout.frame_names, rollout.frames, frame);
-        message(w, tf, &mut seq, start, &json::encode_frame_transforms(start, &transforms))?;
+        if let Some(tf) = tf {
+            let transforms = frame_transforms(rollout.frame_names, rollout.frames, frame);
+            message(w, tf, &mut seq, start, &json::encode_frame_transforms(start, &transforms))?;
+        }
         // The path first, so a viewer shows it from the first instant.
         message(w, path_ch, &mut seq, start, &json::encode_poses_in_frame(start, frame, &poses))?;
         for (i, (p, q)) in poses.iter().enumerate() {
             let ns = time_ns(start, i as f64 * rollout.dt);
             message(w, pose, &mut seq, ns, &json::encode_pose_in_frame(ns, frame, *p, *q))?;
+            if let (Some(ch), Some(st)) = (state, rollout.state) {
+                let data = json::encode_rollout_state(ns, rollout.frame_names, &st, i);
+                message(w, ch, &mut seq, ns, &data)?;
+            }
         }
         Ok(())
     })

@@ -219,6 +219,17 @@ def read_demonstrations(
     pose_topic: str | None = None,
     frames: Sequence[str] | None = None,
     dim: int | None = None,
+    *,
+    pose_frame: str | None = None,
+    gripper_topic: str | None = None,
+    gripper_joint: str | None = None,
+    max_samples: int = 1000000,
+    max_messages: int = 10000000,
+    max_record_bytes: int = 67108864,
+    max_message_entries: int = 100000,
+    max_entries: int = 2000000,
+    max_decoded_bytes: int = 17179869184,
+    check_crcs: bool = True,
 ) -> list[Demonstration]: ...
 @final
 class TaskSet:
