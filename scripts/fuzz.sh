@@ -12,7 +12,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/../fuzz"
 secs=${1:-600}
-targets=${TARGETS:-"mcap_read cdr protobuf model frame_spec"}
+targets=${TARGETS:-"mcap_read cdr cdr_schema sqlite protobuf model frame_spec"}
 
 nice cargo +nightly fuzz build -O
 

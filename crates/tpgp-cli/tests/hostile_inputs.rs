@@ -17,11 +17,8 @@ fn tpgp(args: &[&str]) -> Output {
 /// `tpgp inspect FILE` fails with one line naming `want`.
 fn refused(file: &Path, want: &[&str]) {
     let out = tpgp(&["inspect", file.to_str().unwrap()]);
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let text =
+        format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
     assert!(!out.status.success(), "{}: accepted:\n{text}", file.display());
     for w in want {
         assert!(text.contains(w), "{}: no '{w}' in:\n{text}", file.display());
@@ -61,7 +58,9 @@ fn with_message(
         .create(Cursor::new(Vec::new()))
         .unwrap();
     let none = BTreeMap::new();
-    let ps = w.add_schema("geometry_msgs/msg/PoseStamped", "ros2msg", POSE_STAMPED_SCHEMA.as_bytes()).unwrap();
+    let ps = w
+        .add_schema("geometry_msgs/msg/PoseStamped", "ros2msg", POSE_STAMPED_SCHEMA.as_bytes())
+        .unwrap();
     let pose = w.add_channel(ps, "/pose", "cdr", &none).unwrap();
     let s = w.add_schema(schema.0, schema.1, schema.2).unwrap();
     let bomb = w.add_channel(s, topic, encoding, &none).unwrap();
@@ -113,7 +112,13 @@ fn cdr_tf_whose_count_fills_the_payload_is_refused() {
     payload[..4].copy_from_slice(&[0, 1, 0, 0]);
     payload[4..8].copy_from_slice(&((len / 8) as u32).to_le_bytes());
     let file = dir.join("cdr_tf_count.mcap");
-    with_message(&file, ("tf2_msgs/msg/TFMessage", "ros2msg", TF_MESSAGE_SCHEMA.as_bytes()), "/tf", "cdr", &payload);
+    with_message(
+        &file,
+        ("tf2_msgs/msg/TFMessage", "ros2msg", TF_MESSAGE_SCHEMA.as_bytes()),
+        "/tf",
+        "cdr",
+        &payload,
+    );
     refused(&file, &["transforms (sequence length)", "a count that fits"]);
 }
 
@@ -131,12 +136,12 @@ fn huge_record_in_a_small_chunk_hits_the_record_limit() {
 #[test]
 fn flipped_bit_under_a_chunk_crc_is_refused() {
     let (_keep, dir) = out_dir();
-    let mut w = mcap::WriteOptions::new()
-        .compression(None)
-        .create(Cursor::new(Vec::new()))
-        .unwrap();
+    let mut w =
+        mcap::WriteOptions::new().compression(None).create(Cursor::new(Vec::new())).unwrap();
     let none = BTreeMap::new();
-    let ps = w.add_schema("geometry_msgs/msg/PoseStamped", "ros2msg", POSE_STAMPED_SCHEMA.as_bytes()).unwrap();
+    let ps = w
+        .add_schema("geometry_msgs/msg/PoseStamped", "ros2msg", POSE_STAMPED_SCHEMA.as_bytes())
+        .unwrap();
     let pose = w.add_channel(ps, "/pose", "cdr", &none).unwrap();
     for i in 0..10 {
         let ns = T0 + i * 50_000_000;
@@ -170,9 +175,11 @@ fn bag_metadata_paths_must_stay_inside_the_bag() {
     let dir = tempfile::tempdir().unwrap();
     let outside = dir.path().join("outside.mcap");
     std::fs::write(&outside, b"not read").unwrap();
-    for (name, listed) in
-        [("dotdot", "../outside.mcap"), ("absolute", outside.to_str().unwrap()), ("stdin", "/dev/stdin")]
-    {
+    for (name, listed) in [
+        ("dotdot", "../outside.mcap"),
+        ("absolute", outside.to_str().unwrap()),
+        ("stdin", "/dev/stdin"),
+    ] {
         let bag = dir.path().join(name);
         std::fs::create_dir(&bag).unwrap();
         std::fs::write(
@@ -204,9 +211,12 @@ fn bag_metadata_paths_must_stay_inside_the_bag() {
 fn trajectory_file(path: &Path, stamps: &[i64]) {
     let mut w = mcap::WriteOptions::new().create(Cursor::new(Vec::new())).unwrap();
     let none = BTreeMap::new();
-    let ps = w.add_schema("geometry_msgs/msg/PoseStamped", "ros2msg", POSE_STAMPED_SCHEMA.as_bytes()).unwrap();
+    let ps = w
+        .add_schema("geometry_msgs/msg/PoseStamped", "ros2msg", POSE_STAMPED_SCHEMA.as_bytes())
+        .unwrap();
     let pose = w.add_channel(ps, "/pose", "cdr", &none).unwrap();
-    let ts = w.add_schema("tf2_msgs/msg/TFMessage", "ros2msg", TF_MESSAGE_SCHEMA.as_bytes()).unwrap();
+    let ts =
+        w.add_schema("tf2_msgs/msg/TFMessage", "ros2msg", TF_MESSAGE_SCHEMA.as_bytes()).unwrap();
     let tf = w.add_channel(ts, "/tf_static", "cdr", &none).unwrap();
     let frames = vec![("goal".to_string(), tpgp_core::Pose::planar(5.0, 0.0, 0.0).unwrap())];
     // A zero stamp falls back to the log time: make that the latest time MCAP can hold.
@@ -216,10 +226,18 @@ fn trajectory_file(path: &Path, stamps: &[i64]) {
         log_time: if ns == 0 { u64::MAX } else { ns.max(0) as u64 },
         publish_time: ns.max(0) as u64,
     };
-    w.write_to_known_channel(&h(tf, 0, T0), &tpgp_core::mcap::encode_tf_message(T0, "world", &frames))
-        .unwrap();
+    w.write_to_known_channel(
+        &h(tf, 0, T0),
+        &tpgp_core::mcap::encode_tf_message(T0, "world", &frames),
+    )
+    .unwrap();
     for (i, ns) in stamps.iter().enumerate() {
-        let data = encode_pose_stamped(*ns, "world", [i as f64 * 0.4, 0.1 * i as f64, 0.0], [0.0, 0.0, 0.0, 1.0]);
+        let data = encode_pose_stamped(
+            *ns,
+            "world",
+            [i as f64 * 0.4, 0.1 * i as f64, 0.0],
+            [0.0, 0.0, 0.0, 1.0],
+        );
         w.write_to_known_channel(&h(pose, i as u32 + 1, *ns), &data).unwrap();
     }
     w.finish().unwrap();

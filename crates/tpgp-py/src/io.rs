@@ -4,7 +4,8 @@ use std::path::PathBuf;
 
 use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
-use tpgp_core::mcap::{ReadLimits, ReadOptions, read_demonstrations};
+use pyo3::types::PyDict;
+use tpgp_core::mcap::{ReadLimits, ReadOptions, read_demonstrations, read_scene};
 
 use crate::demo::PyDemonstration;
 use crate::errors::IntoPyResult;
@@ -114,4 +115,49 @@ pub fn py_read_demonstrations(
         .into_iter()
         .map(|r| PyDemonstration { demo: r.demo, frame_names: r.frame_names })
         .collect())
+}
+
+/// Read a scene snapshot: the task frames of one recording and, when it has a pose, the
+/// first one as the start (a recording with the frames alone is fine: give the start
+/// yourself).
+///
+/// Parameters
+/// ----------
+/// path : str or os.PathLike
+///     One ``.mcap`` file or rosbag2 directory.
+/// frames : sequence of str, optional
+///     Task frames to read, in this order (e.g. ``model.frame_names``); default: as
+///     :func:`read_demonstrations` picks them.
+/// dim : int, optional
+///     2 (frames as ``[x, y, yaw]``) or 3 (``[x, y, z, qx, qy, qz, qw]``); default: 2 when
+///     every frame is planar.
+/// pose_topic, pose_frame : str, optional
+///     Where the trajectory is, as in :func:`read_demonstrations`.
+///
+/// Returns
+/// -------
+/// dict
+///     ``{"frames": {name: pose}, "start": [x, y(, z)] or None, "frame_id": str}``.
+#[pyfunction]
+#[pyo3(name = "read_scene", signature = (path, frames=None, dim=None, pose_topic=None, *, pose_frame=None))]
+pub fn py_read_scene<'py>(
+    py: Python<'py>,
+    path: PathBuf,
+    frames: Option<Vec<String>>,
+    dim: Option<usize>,
+    pose_topic: Option<String>,
+    pose_frame: Option<String>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let options = ReadOptions { pose_topic, frames, dim, pose_frame, ..ReadOptions::default() };
+    let scene = py.detach(|| read_scene(&path, &options)).or_raise(py)?;
+    let dim = dim.unwrap_or(if scene.frames.iter().all(|f| f.is_planar(1e-9)) { 2 } else { 3 });
+    let frames = PyDict::new(py);
+    for (name, pose) in scene.frame_names.iter().zip(&scene.frames) {
+        frames.set_item(name, pose.to_vec(dim))?;
+    }
+    let out = PyDict::new(py);
+    out.set_item("frames", frames)?;
+    out.set_item("start", scene.start.map(|s| s.as_slice()[..dim].to_vec()))?;
+    out.set_item("frame_id", scene.frame_id)?;
+    Ok(out)
 }

@@ -34,6 +34,7 @@ fn _tpgp(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(model::model_from_json, m)?)?;
     m.add_function(wrap_pyfunction!(tpgmm::tpgmm_from_json, m)?)?;
     m.add_function(wrap_pyfunction!(io::py_read_demonstrations, m)?)?;
+    m.add_function(wrap_pyfunction!(io::py_read_scene, m)?)?;
     m.add_function(wrap_pyfunction!(synth::synth, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::frechet, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::goal_distances, m)?)?;

@@ -491,6 +491,20 @@ pub mod fuzzing {
         }
     }
 
+    /// Read `data` as a rosbag2 sqlite3 database (written to a temporary `.db3` file):
+    /// inspect it, then read it as a demonstration. How many of the two succeeded.
+    pub fn sqlite(data: &[u8]) -> usize {
+        let path = std::env::temp_dir().join(format!("tpgp-fuzz-{}.db3", std::process::id()));
+        if std::fs::write(&path, data).is_err() {
+            return 0;
+        }
+        let source = super::Source { path: path.clone(), files: vec![path.clone()] };
+        let inspected = usize::from(super::inspect(&source).is_ok());
+        let read = usize::from(super::read_source(&source, &Default::default()).is_ok());
+        let _ = std::fs::remove_file(&path);
+        inspected + read
+    }
+
     /// The per-message value budget the fuzz entry points decode under.
     const LIMIT: usize = 100_000;
 

@@ -229,7 +229,7 @@ fn bad_inputs_are_clear_errors() {
     build(
         &p("odd.mcap"),
         &[
-            ("/odom", "cdr", "nav_msgs/msg/Odometry", "ros2msg", vec![(1, vec![0, 1, 0, 0])]),
+            ("/odom", "cdr", "sensor_msgs/msg/Imu", "ros2msg", vec![(1, vec![0, 1, 0, 0])]),
             ("/pose", "cdr", PS, "ros2msg", poses(10, "world", ID)),
             ("/tf_static", "cdr", TF, "ros2msg", frames.clone()),
         ],
@@ -237,7 +237,7 @@ fn bad_inputs_are_clear_errors() {
     let odom = ReadOptions { pose_topic: Some("/odom".into()), ..Default::default() };
     let e = read_demonstration(&p("odd.mcap"), &odom).unwrap_err();
     assert!(
-        matches!(&e, McapError::UnsupportedSchema { schema, .. } if schema == "nav_msgs/msg/Odometry"),
+        matches!(&e, McapError::UnsupportedSchema { schema, .. } if schema == "sensor_msgs/msg/Imu"),
         "{e}"
     );
     // Unrelated channels are skipped without decoding: the garbage /odom payload is fine.

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 from . import metrics
 from ._errors import TpgpError, TpgpFileNotFoundError, TpgpIOError
-from ._tpgp import Demonstration, Model, Policy, Rollout, Step, TaskSet, TpGmmModel, TrainConfig, __version__, load, read_demonstrations, synth, train
+from ._tpgp import Demonstration, Model, Policy, Rollout, Step, TaskSet, TpGmmModel, TrainConfig, __version__, load, read_demonstrations, read_scene, synth, train
 
 __all__ = [
     "Demonstration",
@@ -47,6 +47,7 @@ __all__ = [
     "load",
     "metrics",
     "read_demonstrations",
+    "read_scene",
     "synth",
     "train",
 ]

@@ -28,6 +28,7 @@ __all__ = [
     "load",
     "mann_whitney_u",
     "read_demonstrations",
+    "read_scene",
     "success",
     "synth",
     "train",
@@ -231,6 +232,14 @@ def read_demonstrations(
     max_decoded_bytes: int = 17179869184,
     check_crcs: bool = True,
 ) -> list[Demonstration]: ...
+def read_scene(
+    path: _PathLike,
+    frames: Sequence[str] | None = None,
+    dim: int | None = None,
+    pose_topic: str | None = None,
+    *,
+    pose_frame: str | None = None,
+) -> dict[str, Any]: ...
 @final
 class TaskSet:
     """A synthetic task: training demonstrations plus held-out test configurations."""
