@@ -188,7 +188,7 @@ impl At<'_> {
                 topic: self.topic.to_string(),
                 schema: self.schema.to_string(),
                 index: self.index,
-                field,
+                field: field.into_boxed_str(),
                 expected,
             },
             DecodeError::Limit { limit } => McapError::LimitExceeded {

@@ -223,7 +223,7 @@ pub enum McapError {
         /// Index of the message on its topic (0-based).
         index: usize,
         /// The field being read (a dotted path).
-        field: String,
+        field: Box<str>,
         /// What was expected there.
         expected: String,
     },

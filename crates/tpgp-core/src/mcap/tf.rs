@@ -53,13 +53,16 @@ fn lookup(list: &[TimedTransform], t: i64) -> Option<(Pose, &str)> {
     }
 }
 
+/// The root of a frame's tree and the frame's stamped poses in it.
+pub(super) type FrameTrajectory = (String, Vec<(i64, Pose)>);
+
 /// The trajectory of a TF frame: its pose in the root of its tree at each of its own
 /// stamps, its parents interpolated there. Returns the root's name and the stamped poses;
 /// `Err(chain)` when the chain loops or the root changes.
 pub(super) fn frame_trajectory(
     transforms: &BTreeMap<String, Vec<TimedTransform>>,
     frame: &str,
-) -> Result<(String, Vec<(i64, Pose)>), Vec<String>> {
+) -> Result<FrameTrajectory, Vec<String>> {
     let list = transforms.get(frame).map(Vec::as_slice).unwrap_or_default();
     let mut stamps: Vec<i64> = list.iter().filter_map(|t| t.time_ns).collect();
     stamps.dedup();
