@@ -207,12 +207,13 @@ pub fn run(args: &RolloutArgs) -> anyhow::Result<()> {
                     demo.display()
                 );
             }
-            // Beside its recording: the same frame id and clock, and no frames re-published
-            // under a parent they do not have there.
+            // Beside its recording: the same frame id and clock; the frames are published
+            // only when that repeats the recording (each a child of the trajectory frame
+            // there), never under a parent they do not have.
             scene = Scene {
                 world_frame: if r.frame_id.is_empty() { "world".to_string() } else { r.frame_id },
                 start_ns: r.start_ns,
-                publish_frames: false,
+                publish_frames: r.frames_are_children,
             };
             (r.frames, r.start)
         }

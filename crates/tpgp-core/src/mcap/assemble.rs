@@ -149,6 +149,9 @@ pub(super) fn assemble(
         Some(name) => (format!("/tf (frame {name})"), pose_frame_samples(path, &c, name)?),
         None => {
             let topic = trajectory_topic(path, options, &c)?;
+            if let Some(e) = c.pose_errors.remove(&topic) {
+                return Err(e);
+            }
             let samples = c.poses.remove(&topic).unwrap_or_default();
             (topic, samples)
         }

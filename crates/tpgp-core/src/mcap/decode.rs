@@ -31,6 +31,11 @@ pub(super) enum Decoder {
 }
 
 impl Decoder {
+    /// Whether this decodes a candidate trajectory.
+    pub(super) fn is_pose(&self) -> bool {
+        matches!(self, Self::PoseCdr(_) | Self::PoseProtobuf | Self::PoseJson)
+    }
+
     /// Whether payloads are CDR (and may come zstd-compressed one by one).
     pub(super) fn is_cdr(&self) -> bool {
         matches!(self, Self::PoseCdr(_) | Self::TfCdr(_) | Self::GripperCdr(_))
@@ -141,6 +146,10 @@ pub(super) struct Collected {
     pub(super) channels: BTreeMap<String, String>,
     /// Candidate trajectory topics and their samples.
     pub(super) poses: BTreeMap<String, Vec<Sample>>,
+    /// The first error on each candidate trajectory topic when none was asked for: raised
+    /// only if that topic becomes the trajectory (a broken topic that is not used does not
+    /// stop the read).
+    pub(super) pose_errors: BTreeMap<String, McapError>,
     /// Candidate trajectory topics of the preferred types (PoseStamped, PoseInFrame).
     pub(super) primary_poses: BTreeSet<String>,
     /// Child frame -> its transforms.

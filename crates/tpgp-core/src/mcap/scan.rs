@@ -199,13 +199,29 @@ impl<'a> Scanner<'a> {
         *count += 1;
         let at = At { path: self.path, topic, schema, index };
         let log_ns = i64::try_from(log_time).unwrap_or(i64::MAX);
-        // rosbag2 `compression_mode: message` puts a zstd frame where the CDR payload was.
-        if decoder.is_cdr() && data.starts_with(&ZSTD_MAGIC) {
-            let unpacked = unpack_message(data, limits.max_record_bytes)
-                .map_err(|e| at.decode(DecodeError::new("(zstd-compressed payload)", e)))?;
-            return handle(decoder, &at, limits, log_ns, &unpacked, collected);
+        if collected.pose_errors.contains_key(topic) {
+            return Ok(());
         }
-        handle(decoder, &at, limits, log_ns, data, collected)
+        // rosbag2 `compression_mode: message` puts a zstd frame where the CDR payload was.
+        let result = if decoder.is_cdr() && data.starts_with(&ZSTD_MAGIC) {
+            unpack_message(data, limits.max_record_bytes)
+                .map_err(|e| at.decode(DecodeError::new("(zstd-compressed payload)", e)))
+                .and_then(|unpacked| handle(decoder, &at, limits, log_ns, &unpacked, collected))
+        } else {
+            handle(decoder, &at, limits, log_ns, data, collected)
+        };
+        match result {
+            // A candidate trajectory nobody asked for: its error counts only if it is chosen.
+            Err(e)
+                if decoder.is_pose()
+                    && self.options.pose_topic.is_none()
+                    && !matches!(e, McapError::LimitExceeded { .. }) =>
+            {
+                collected.pose_errors.insert(topic.clone(), e);
+                Ok(())
+            }
+            r => r,
+        }
     }
 }
 

@@ -29,6 +29,9 @@ pub struct Scene {
     pub start: Option<Vector3<f64>>,
     /// The frame id of the trajectory (the root of the frames' tree when it has none).
     pub frame_id: String,
+    /// Whether every task frame is a direct child of `frame_id` in the recording (so that
+    /// publishing them under it repeats the recording instead of contradicting it).
+    pub frames_are_children: bool,
     /// Absolute time of the snapshot (the first pose, else the first transform), ns.
     pub start_ns: i64,
     /// The file or bag directory.
@@ -59,7 +62,12 @@ pub fn read_scene(path: &Path, options: &ReadOptions) -> Result<Scene, McapError
     let mut samples = match &options.pose_frame {
         Some(name) => pose_frame_samples(path, &c, name)?,
         None => match trajectory_topic(path, options, &c) {
-            Ok(topic) => c.poses.remove(&topic).unwrap_or_default(),
+            Ok(topic) => {
+                if let Some(e) = c.pose_errors.remove(&topic) {
+                    return Err(e);
+                }
+                c.poses.remove(&topic).unwrap_or_default()
+            }
             // Frames only: fine, the start comes from elsewhere.
             Err(McapError::NoPoseTopic { .. }) => Vec::new(),
             Err(e) => return Err(e),

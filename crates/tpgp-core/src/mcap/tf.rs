@@ -242,4 +242,38 @@ mod tests {
         );
         assert!(frame_pose(Path::new("x"), &t, "b", "zzz", 5).is_err());
     }
+
+    #[test]
+    fn frame_trajectory_interpolates_parents_at_the_frames_stamps() {
+        let mut t = BTreeMap::new();
+        // The base moves from x = 0 (t = 0) to x = 10 (t = 100); the tool, one unit ahead of
+        // it, is stamped at t = 25 and 50 only.
+        t.insert(
+            "base".to_string(),
+            vec![
+                TimedTransform { time_ns: Some(0), parent: "map".into(), pose: Pose::identity() },
+                TimedTransform {
+                    time_ns: Some(100),
+                    parent: "map".into(),
+                    pose: Pose::planar(10.0, 0.0, 0.0).unwrap(),
+                },
+            ],
+        );
+        let ahead = Pose::planar(1.0, 0.0, 0.0).unwrap();
+        t.insert(
+            "tool".to_string(),
+            vec![
+                TimedTransform { time_ns: Some(25), parent: "base".into(), pose: ahead },
+                TimedTransform { time_ns: Some(50), parent: "base".into(), pose: ahead },
+            ],
+        );
+        let (root, poses) = frame_trajectory(&t, "tool").unwrap();
+        assert_eq!(root, "map");
+        let xs: Vec<(i64, f64)> = poses.iter().map(|(s, p)| (*s, p.translation.x)).collect();
+        assert_eq!(xs.len(), 2);
+        assert_eq!(xs[0].0, 25);
+        assert!((xs[0].1 - 3.5).abs() < 1e-12, "{xs:?}");
+        assert!((xs[1].1 - 6.0).abs() < 1e-12, "{xs:?}");
+        assert_eq!(descendants(&t, "base", 30), vec!["tool".to_string()]);
+    }
 }
