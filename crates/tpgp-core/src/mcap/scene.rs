@@ -104,11 +104,15 @@ pub fn read_scene(path: &Path, options: &ReadOptions) -> Result<Scene, McapError
     } else {
         frame_id
     };
+    let frames_are_children = frame_names.iter().all(|n| {
+        c.transforms.get(n).and_then(|l| tf::pick(l, t0)).is_some_and(|t| t.parent == frame_id)
+    });
     Ok(Scene {
         frames,
         frame_names,
         start,
         frame_id,
+        frames_are_children,
         start_ns: t0,
         source: source.path.clone(),
         notes,
