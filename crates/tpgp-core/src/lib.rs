@@ -15,8 +15,10 @@ pub mod align;
 pub mod attractor;
 pub mod classifier;
 pub mod demo;
+pub mod file;
 pub mod geometry;
 pub mod gp;
+mod kernel;
 pub mod mean;
 pub mod metrics;
 pub mod model;
@@ -25,6 +27,10 @@ pub mod policy;
 pub mod rollout;
 pub mod train;
 pub mod tuning;
+mod validate;
+
+#[cfg(feature = "testing")]
+pub mod testing;
 
 #[cfg(feature = "mcap")]
 pub mod mcap;

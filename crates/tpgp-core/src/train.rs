@@ -16,7 +16,7 @@ use crate::classifier::{Classifier, ClassifierConfig, ClassifierError, Relevance
 use crate::demo::{DemoError, Demonstration, validate_set};
 use crate::gp::{GpError, SparseGp, SparseGpConfig};
 use crate::mean::{LinearMean, MeanConfig, MeanError};
-use crate::model::{Auxiliary, Gains, LocalPolicy, Model};
+use crate::model::{Auxiliary, LocalPolicy, Model, StepGains, Timing, median};
 
 /// How the demonstrations are shared between the local policies and the classifier.
 ///
@@ -24,7 +24,7 @@ use crate::model::{Auxiliary, Gains, LocalPolicy, Model};
 /// were not trained on, without saying how many. [`Split::CrossFit`] uses every demonstration for
 /// both: the local GPs' posteriors are refitted without each fold to predict on that fold.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum Split {
     /// K-fold cross-fitting; the final local policies use all demonstrations.
     CrossFit {
@@ -38,35 +38,9 @@ pub enum Split {
     },
 }
 
-/// Gains of the rollout; `c_phi` follows from the phi grid.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
-pub struct GainsConfig {
-    /// Variance-minimisation gain p_v (eq. 10).
-    pub p_v: f64,
-    /// Progress-correction gain p_phi (eq. 11).
-    pub p_phi: f64,
-    /// Number of most correlated training points for phi_corr.
-    pub k_corr: usize,
-    /// Confidence-weighted blending exponent ([`Gains::confidence`]); 0 is the paper's. The
-    /// default 1 was chosen with the phase attractor and bounded votes on: over seeds 1-6 and
-    /// checked on 8-13 it lowers held-out Fréchet on every task at the same success
-    /// (docs/generalisation.md).
-    pub confidence: f64,
-    /// Each frame's progress correction bounded below so phi never decreases
-    /// ([`Gains::monotone_phi`]); false is the paper's.
-    pub monotone_phi: bool,
-}
-
-impl Default for GainsConfig {
-    fn default() -> Self {
-        Self { p_v: 2.0, p_phi: 10.0, k_corr: 10, confidence: 1.0, monotone_phi: true }
-    }
-}
-
 /// Everything that controls training.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct TrainConfig {
     /// Seed for every random choice (inducing initialisation, fold assignment).
     pub seed: u64,
@@ -80,9 +54,13 @@ pub struct TrainConfig {
     pub classifier: ClassifierConfig,
     /// Data split between local policies and classifier.
     pub split: Split,
-    /// Rollout gains stored in the model ([`crate::tuning::train_tuned`] can choose them by
-    /// validation instead).
-    pub gains: GainsConfig,
+    /// The step gains stored in the model. The default confidence 1 was chosen with the phase
+    /// attractor and bounded votes on: over seeds 1-6 and checked on 8-13 it lowers held-out
+    /// Fréchet on every task at the same success (docs/generalisation.md); the attractor's
+    /// gains (pull 0.07, feedforward 0.4, no relevance floor) were chosen over seeds 1-6 and a
+    /// far-configuration failure seen on seeds 14-19.
+    /// [`crate::tuning::train_tuned`] can choose them by validation instead.
+    pub gains: StepGains,
     /// Rollout step cap as a multiple of the phi grid length.
     pub max_steps_factor: f64,
     /// Samples slower than this share of the demonstration's median speed carry no direction
@@ -125,7 +103,7 @@ impl Default for TrainConfig {
             gp: SparseGpConfig { inducing: 100, ..SparseGpConfig::default() },
             classifier: ClassifierConfig::default(),
             split: Split::CrossFit { folds: 5 },
-            gains: GainsConfig::default(),
+            gains: StepGains::default(),
             max_steps_factor: 3.0,
             dwell_speed_share: 0.2,
             speed_weighting: 0.0,
@@ -151,7 +129,7 @@ impl TrainConfig {
             normalise: false,
             speed_weighting: 0.0,
             attractor: None,
-            gains: GainsConfig { confidence: 0.0, monotone_phi: false, ..GainsConfig::default() },
+            gains: StepGains::paper(),
             ..Self::default()
         }
     }
@@ -159,6 +137,7 @@ impl TrainConfig {
 
 /// Errors from training.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum TrainError {
     /// The demonstrations are unusable.
     #[error(transparent)]
@@ -188,10 +167,33 @@ pub enum TrainError {
     /// The classifier could not be trained.
     #[error("relevance classifier: {0}")]
     Classifier(#[from] ClassifierError),
-    /// Bad configuration or arguments.
-    #[error("{0}")]
-    Config(String),
+    /// A training setting is out of range.
+    #[error("{field} must be {expected}, got {value}")]
+    Setting {
+        /// The key in [`TrainConfig`] (dotted for nested settings).
+        field: &'static str,
+        /// What it must be.
+        expected: String,
+        /// The value given.
+        value: String,
+    },
+    /// Frame names that do not match the demonstrations' frames.
+    #[error(
+        "{} frame names given ({}) but the demonstrations have {frames} frames",
+        names.len(),
+        names.join(", ")
+    )]
+    FrameNames {
+        /// The names given.
+        names: Vec<String>,
+        /// Frames per demonstration.
+        frames: usize,
+    },
 }
+
+/// Most samples per demonstration on the phi grid: the training data and every local GP grow
+/// with it (the default is 100).
+pub const MAX_PHI_GRID: usize = 10_000;
 
 /// What happened during training, for summaries and benchmarks.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -414,48 +416,78 @@ fn denormalise(lp: &mut LocalPolicy, dim: usize, scale: f64) {
     }
 }
 
+/// The demonstrations' timing: the median interval between consecutive stamps over all of
+/// them, and each one's duration.
+fn timing(demos: &[Demonstration]) -> Timing {
+    let intervals: Vec<f64> =
+        demos.iter().flat_map(|d| d.times().windows(2).map(|w| w[1] - w[0])).collect();
+    let durations =
+        demos.iter().map(|d| d.times().last().copied().unwrap_or(0.0) - d.times()[0]).collect();
+    Timing { sample_period: median(&intervals), durations }
+}
+
 /// Default frame names `frame1`, `frame2`, ... for `n` frames.
 pub fn default_frame_names(n: usize) -> Vec<String> {
     (1..=n).map(|i| format!("frame{i}")).collect()
 }
 
 fn check_config(c: &TrainConfig) -> Result<(), TrainError> {
+    let bad = |field, expected: &str, value: String| {
+        Err(TrainError::Setting { field, expected: expected.into(), value })
+    };
     if c.phi_grid < 10 {
-        return Err(TrainError::Config(format!(
-            "phi_grid must be at least 10, got {}",
-            c.phi_grid
-        )));
+        return bad("phi_grid", "at least 10", c.phi_grid.to_string());
+    }
+    if c.phi_grid > MAX_PHI_GRID {
+        return bad("phi_grid", &format!("at most {MAX_PHI_GRID}"), c.phi_grid.to_string());
     }
     let g = &c.gains;
     for (name, v) in [
         ("gains.p_v", g.p_v),
         ("gains.p_phi", g.p_phi),
         ("gains.confidence", g.confidence),
+        ("gains.pull", g.pull),
         ("speed_weighting", c.speed_weighting),
     ] {
         if !(v.is_finite() && v >= 0.0) {
-            return Err(TrainError::Config(format!("{name} must be finite and >= 0, got {v}")));
+            return bad(name, "finite and >= 0", v.to_string());
+        }
+    }
+    for (name, v) in
+        [("gains.feedforward", g.feedforward), ("gains.relevance_floor", g.relevance_floor)]
+    {
+        if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
+            return bad(name, "in 0..=1", v.to_string());
         }
     }
     if g.k_corr == 0 {
-        return Err(TrainError::Config("gains.k_corr must be at least 1".into()));
+        return bad("gains.k_corr", "at least 1", "0".into());
     }
     if !(c.max_steps_factor.is_finite() && c.max_steps_factor >= 1.0) {
-        return Err(TrainError::Config(format!(
-            "max_steps_factor must be >= 1, got {}",
-            c.max_steps_factor
-        )));
+        return bad("max_steps_factor", ">= 1", c.max_steps_factor.to_string());
+    }
+    // The model file refuses a larger step cap, so training must not write one.
+    let steps = c.max_steps_factor * c.phi_grid as f64;
+    if steps.ceil() > crate::model::MAX_STEPS as f64 {
+        return bad(
+            "max_steps_factor",
+            &format!(
+                "at most {} for phi_grid {} (the step cap of a model is {})",
+                crate::model::MAX_STEPS / c.phi_grid,
+                c.phi_grid,
+                crate::model::MAX_STEPS
+            ),
+            c.max_steps_factor.to_string(),
+        );
     }
     match c.split {
         Split::CrossFit { folds } if folds < 2 => {
-            Err(TrainError::Config(format!("split.cross_fit.folds must be >= 2, got {folds}")))
+            bad("split.cross_fit.folds", ">= 2", folds.to_string())
         }
         Split::Disjoint { classifier_share }
             if !(classifier_share > 0.0 && classifier_share < 1.0) =>
         {
-            Err(TrainError::Config(format!(
-                "split.disjoint.classifier_share must be in (0, 1), got {classifier_share}"
-            )))
+            bad("split.disjoint.classifier_share", "in (0, 1)", classifier_share.to_string())
         }
         _ => Ok(()),
     }
@@ -502,11 +534,7 @@ pub fn train_with_progress(
     let dim = demos[0].dim();
     let frames = demos[0].frames().len();
     if frame_names.len() != frames {
-        return Err(TrainError::Config(format!(
-            "{} frame names given ({}) but the demonstrations have {frames} frames",
-            frame_names.len(),
-            frame_names.join(", ")
-        )));
+        return Err(TrainError::FrameNames { names: frame_names.to_vec(), frames });
     }
     let (centre, data_scale) =
         if config.normalise { data_frame(demos) } else { (Vector3::zeros(), 1.0) };
@@ -646,20 +674,14 @@ pub fn train_with_progress(
         }
         None => None,
     };
-    let c_phi = 1.0 / (config.phi_grid - 1) as f64;
     let model = Model {
         dim,
         frame_names: frame_names.to_vec(),
         local_policies,
         classifier,
-        gains: Gains {
-            p_v: gains.p_v,
-            p_phi: gains.p_phi,
-            k_corr: gains.k_corr,
-            confidence: gains.confidence,
-            monotone_phi: gains.monotone_phi,
-            c_phi,
-        },
+        gains,
+        phi_grid: config.phi_grid,
+        timing: timing(demos),
         max_steps: (config.max_steps_factor * config.phi_grid as f64).ceil() as usize,
         auxiliary,
         attractor,
