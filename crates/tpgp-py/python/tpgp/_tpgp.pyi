@@ -28,6 +28,7 @@ __all__ = [
     "load",
     "mann_whitney_u",
     "read_demonstrations",
+    "read_scene",
     "success",
     "synth",
     "train",
@@ -219,7 +220,26 @@ def read_demonstrations(
     pose_topic: str | None = None,
     frames: Sequence[str] | None = None,
     dim: int | None = None,
+    *,
+    pose_frame: str | None = None,
+    gripper_topic: str | None = None,
+    gripper_joint: str | None = None,
+    max_samples: int = 1000000,
+    max_messages: int = 10000000,
+    max_record_bytes: int = 67108864,
+    max_message_entries: int = 100000,
+    max_entries: int = 2000000,
+    max_decoded_bytes: int = 17179869184,
+    check_crcs: bool = True,
 ) -> list[Demonstration]: ...
+def read_scene(
+    path: _PathLike,
+    frames: Sequence[str] | None = None,
+    dim: int | None = None,
+    pose_topic: str | None = None,
+    *,
+    pose_frame: str | None = None,
+) -> dict[str, Any]: ...
 @final
 class TaskSet:
     """A synthetic task: training demonstrations plus held-out test configurations."""
