@@ -8,6 +8,7 @@
 #   TPGP_VENV        where the venv goes (default: target/py-venv; removed first)
 #   TPGP_BIN         the `tpgp` CLI to compare with (default: build target/debug/tpgp)
 #   TPGP_SKIP_CLI=1  do not build the CLI (the CLI <-> Python parity tests then skip)
+#   TPGP_WHEEL_PROFILE  cargo profile of the wheel (default: dev; release as a user builds it)
 #   extra arguments are passed to pytest (e.g. -k rollout -x)
 set -euo pipefail
 
@@ -26,19 +27,24 @@ rm -rf "$venv"
 vpy="$venv/bin/python"
 "$vpy" -m pip install --quiet numpy pytest mypy
 
-echo "== pip install ./crates/tpgp-py (release build via maturin)"
+# The wheel is built with the dev profile (optimised, see Cargo.toml), whose compiled crates
+# `cargo test` has already made; a user's `pip install` builds the release profile.
+# TPGP_WHEEL_PROFILE=release builds that one here too.
+profile="${TPGP_WHEEL_PROFILE:-dev}"
+echo "== pip install ./crates/tpgp-py (maturin, $profile profile)"
 log="$CARGO_TARGET_DIR/pip-install-tpgp.log"
-if ! "$vpy" -m pip install --verbose ./crates/tpgp-py > "$log" 2>&1; then
+if [[ "$profile" == release ]]; then pep517_args=""; else pep517_args="--profile $profile"; fi
+if ! MATURIN_PEP517_ARGS="$pep517_args" "$vpy" -m pip install --verbose ./crates/tpgp-py > "$log" 2>&1; then
     tail -n 80 "$log" >&2
     echo "pip install ./crates/tpgp-py failed; full log: $log" >&2
     exit 1
 fi
-grep -E "Finished .release|Built wheel|Successfully installed" "$log" || true
+grep -E "Finished |Built wheel|Successfully installed" "$log" || true
 "$vpy" -c "import tpgp, sys; print('installed tpgp', tpgp.__version__, 'from', tpgp.__file__)" \
     || { echo "tpgp did not install" >&2; exit 1; }
 
 if [[ "${TPGP_SKIP_CLI:-0}" != 1 && -z "${TPGP_BIN:-}" ]]; then
-    # The dev profile: `cargo test --workspace` builds the same binary, so CI pays once.
+    # The dev profile: `cargo test --workspace` builds the same crates, so CI pays once.
     echo "== cargo build -p tpgp-cli (for the CLI <-> Python parity tests)"
     cargo build -p tpgp-cli
     export TPGP_BIN="$CARGO_TARGET_DIR/debug/tpgp"

@@ -1,9 +1,9 @@
 //! `tpgp bench paper --quick`: every section and figure is written, and the reported numbers
 //! are what an independent evaluation through the library computes.
 
-mod cli_support;
+mod support;
 
-use cli_support::ok;
+use support::ok;
 use tpgp_core::metrics::ordered_success;
 use tpgp_core::rollout::{RolloutOptions, rollout};
 use tpgp_core::train::{TrainConfig, train};
@@ -40,7 +40,12 @@ fn quick_suite_writes_every_table_and_figure_and_reports_what_it_measured() {
     }
     git(&["-c", "user.name=t", "-c", "user.email=t@example.com", "commit", "-qm", "placeholder"]);
     let head = git(&["rev-parse", "--short=12", "HEAD"]);
-    let stdout = ok(dir.path(), &["bench", "paper", "--quick", "--out", out.to_str().unwrap()]);
+    // Six demonstrations and three held-out configurations per set keep this test to a few
+    // minutes on two cores; the sections and the numbers' provenance are what it checks.
+    let (n_train, n_test) = (6, 3);
+    let args = ["--train", &n_train.to_string(), "--test", &n_test.to_string()];
+    let out_arg = out.to_str().unwrap();
+    let stdout = ok(dir.path(), &[&["bench", "paper", "--quick", "--out", out_arg][..], &args].concat());
     assert!(stdout.contains("results.md"), "{stdout}");
     let md = std::fs::read_to_string(out.join("results.md")).unwrap();
     for heading in [
@@ -70,7 +75,7 @@ fn quick_suite_writes_every_table_and_figure_and_reports_what_it_measured() {
     assert!(md.contains(&format!("at commit `{head}`,")), "{}", md.lines().nth(2).unwrap_or(""));
     assert!(!git(&["status", "--porcelain"]).is_empty(), "the bench did overwrite a tracked file");
     let reported = result(&json, "two_frame", "TPGP")["test"]["success_rate"].as_f64().unwrap();
-    let set = generate(Task::TwoFrame, 10, 5, 0).unwrap();
+    let set = generate(Task::TwoFrame, n_train, n_test, 0).unwrap();
     let (model, _) = train(&set.train, &set.frame_names, &TrainConfig::default()).unwrap();
     let reached = set
         .test
@@ -81,19 +86,19 @@ fn quick_suite_writes_every_table_and_figure_and_reports_what_it_measured() {
             ordered_success(&traj.positions, &set.world_goals(d.frames()), set.tolerance)
         })
         .count();
-    assert_eq!(reported, reached as f64 / 5.0);
+    assert_eq!(reported, reached as f64 / n_test as f64);
     // Every out-of-distribution set, the moving one included, is reported for the three
     // methods of the generalisation table.
     for method in ["TPGP", "TPGMM-LQR", "TPGP (paper)"] {
         let ood = &result(&json, "two_frame", method)["ood"];
         for shift in Shift::ALL.iter().filter(|s| s.applies_to(Task::TwoFrame)) {
-            assert_eq!(ood[shift.name()]["configurations"], 5, "{method} {shift}: {ood}");
+            assert_eq!(ood[shift.name()]["configurations"], n_test, "{method} {shift}: {ood}");
         }
     }
     assert!(md.contains("| rotated | moving |"), "the tables have a moving column");
     // The two-frame moving-set success of TPGP, recomputed: each tick's poses fed to the policy.
     let reported = result(&json, "two_frame", "TPGP")["ood"]["moving"]["success_rate"].as_f64();
-    let moving = generate_moving(Task::TwoFrame, 5, 0).unwrap();
+    let moving = generate_moving(Task::TwoFrame, n_test, 0).unwrap();
     let reached = moving
         .iter()
         .filter(|c| {
@@ -101,7 +106,7 @@ fn quick_suite_writes_every_table_and_figure_and_reports_what_it_measured() {
             score_moving(&set, c, &traj.positions, &times).success
         })
         .count();
-    assert_eq!(reported, Some(reached as f64 / 5.0));
+    assert_eq!(reported, Some(reached as f64 / n_test as f64));
     // The Fréchet goal row: decided by the reported means, with the test's p-value beside them.
     let frechet = |m: &str| result(&json, "two_frame", m)["test"]["frechet"].as_f64().unwrap();
     let row = md
@@ -114,15 +119,15 @@ fn quick_suite_writes_every_table_and_figure_and_reports_what_it_measured() {
     assert!(row.ends_with(if met { "| yes |" } else { "| **no** |" }), "{row}");
     // Ablations are reported beside the default, not instead of it.
     let no_var = result(&json, "two_frame", "TPGP w/o var. min.");
-    assert_eq!(no_var["test"]["configurations"], 5);
+    assert_eq!(no_var["test"]["configurations"], n_test);
     assert!(md.contains("TPGP w/o var. min."));
     // Each generalisation switch alone is reported too (--quick: two_frame, no tuned row), on
     // the held-out and every out-of-distribution set.
     assert!(md.contains("## Generalisation switches, one at a time"));
     for label in ["TPGP + mean function", "TPGP - attractor feedforward", "TPGP - attractor"] {
         let r = result(&json, "two_frame", label);
-        assert_eq!(r["test"]["configurations"], 5, "{label}");
-        assert_eq!(r["ood"]["far"]["configurations"], 5, "{label}");
+        assert_eq!(r["test"]["configurations"], n_test, "{label}");
+        assert_eq!(r["ood"]["far"]["configurations"], n_test, "{label}");
         assert!(md.contains(&format!("| two_frame | {label} |")), "{label}");
     }
 }

@@ -4,7 +4,7 @@
 //! fail with an explicit message.
 //!
 //! Regenerate the expected rollout (only when a change of the rollout is intended):
-//! `cargo test -p tpgp-tests --test golden -- --ignored bless`.
+//! `cargo test -p tpgp-core --test golden -- --ignored bless`.
 
 use std::path::{Path, PathBuf};
 
@@ -15,7 +15,7 @@ use tpgp_core::rollout::{RolloutOptions, rollout};
 use tpgp_core::{Pose, policy::Vector3};
 
 fn golden(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("golden").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/golden").join(name)
 }
 
 fn model() -> Model {
@@ -90,7 +90,7 @@ fn future_format_version_is_refused_by_name() {
 #[ignore = "regenerates the committed expectation"]
 fn bless() {
     let model = model();
-    let demo = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/two_frame/test/demo_000.mcap");
+    let demo = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/two_frame/test/demo_000.mcap");
     let options = ReadOptions {
         frames: Some(model.frame_names.clone()),
         dim: Some(2),

@@ -8,8 +8,7 @@
 //!
 //! `TPGP_CORRUPT_CASES` changes the number of cases per kind (default 1,000).
 
-#[path = "cli_support.rs"]
-mod cli_support;
+mod support;
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
@@ -18,7 +17,7 @@ use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::{Path, PathBuf};
 use std::process::Output;
 
-use cli_support::{root, tpgp, tpgp_bin};
+use support::{root, tpgp, tpgp_bin};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use tpgp_core::Pose;

@@ -2,15 +2,14 @@
 //! and bad inputs, each of which must exit non-zero with a message naming the file and the
 //! problem, without a panic and without leaving an output file behind.
 
-#[path = "cli_support.rs"]
-mod cli_support;
+mod support;
 
 use std::collections::BTreeMap;
 use std::io::Cursor;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-use cli_support::{entries, fails, ok, python_with_mcap, root, tpgp};
+use support::{entries, fails, ok, python_with_mcap, root, tpgp};
 use tpgp_core::Pose;
 use tpgp_core::mcap::{ReadOptions, encode_pose_stamped, encode_tf_message, read_demonstration};
 

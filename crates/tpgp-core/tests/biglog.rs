@@ -5,7 +5,7 @@
 //! `TPGP_BIG_LOG_MB` sets the file size (default 100). The log goes to a temporary directory
 //! (or `TPGP_BIG_LOG_DIR`) and is deleted afterwards unless `TPGP_BIG_LOG_KEEP=1`, which is how
 //! the 1 GB figure is measured on the binary by hand:
-//! `TPGP_BIG_LOG_MB=1000 TPGP_BIG_LOG_DIR=/tmp TPGP_BIG_LOG_KEEP=1 cargo test -p tpgp-tests
+//! `TPGP_BIG_LOG_MB=1000 TPGP_BIG_LOG_DIR=/tmp TPGP_BIG_LOG_KEEP=1 cargo test -p tpgp-core
 //! --test biglog -- --nocapture`, then `/usr/bin/time -v tpgp inspect /tmp/big.mcap`.
 
 use std::alloc::{GlobalAlloc, Layout, System};

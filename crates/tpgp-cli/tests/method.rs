@@ -2,13 +2,12 @@
 //! `rollout` and `inspect` report for it, checked against the library called directly; bad
 //! TP-GMM files fail with exit 1 naming the file, and TPGP-only uses exit 2.
 
-#[path = "cli_support.rs"]
-mod cli_support;
+mod support;
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-use cli_support::{entries, fails, ok, root};
+use support::{entries, fails, ok, root};
 use tpgp_core::mcap::{ReadOptions, Recording, read_demonstrations};
 use tpgp_core::policy::Vector3;
 use tpgp_lab::baseline::{Reproduction, TpGmm, TpGmmConfig, TpGmmModel};

@@ -3,13 +3,12 @@
 //! frame colours where something coloured is drawn (and not where nothing is); the SVG must
 //! hold the drawn lines. Bad input exits non-zero, names the file and leaves no output.
 
-#[path = "cli_support.rs"]
-mod cli_support;
+mod support;
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-use cli_support::{entries, fails, ok, root};
+use support::{entries, fails, ok, root};
 
 /// Colours of frames 1 and 2 (the paper's blue and pink), as `tpgp plot` draws them.
 const BLUE: [u8; 3] = [31, 119, 180];

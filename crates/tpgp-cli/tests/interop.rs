@@ -3,12 +3,11 @@
 //! are decoded correctly (checked against the generator's ground truth), train, and roll out.
 //! The fixtures and `truth.json` come from `tests/interop/make_fixtures.py`.
 
-#[path = "cli_support.rs"]
-mod cli_support;
+mod support;
 
 use std::path::{Path, PathBuf};
 
-use cli_support::{ok, root};
+use support::{ok, root};
 use tpgp_core::mcap::{ReadOptions, read_demonstration, read_demonstrations};
 
 fn fixtures() -> PathBuf {

@@ -1,40 +1,18 @@
-//! Running the `tpgp` binary from the end-to-end tests.
-//!
-//! The binary belongs to another package of the workspace, so Cargo does not hand its path to
-//! these tests: it is built once here, with the profile the tests themselves run under.
-//! `TPGP_BIN` points at a prebuilt binary instead.
+//! Running the `tpgp` binary from the CLI's integration tests.
 
 #![allow(dead_code)] // each test binary uses its own subset
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-use std::sync::OnceLock;
 
 /// The repository root.
 pub fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("tests/ has a parent").to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
-/// Path of the `tpgp` binary, building it on first use.
+/// Path of the `tpgp` binary Cargo built for these tests.
 pub fn tpgp_bin() -> &'static Path {
-    static BIN: OnceLock<PathBuf> = OnceLock::new();
-    BIN.get_or_init(|| {
-        if let Some(p) = std::env::var_os("TPGP_BIN") {
-            return PathBuf::from(p);
-        }
-        let exe = std::env::current_exe().expect("test executable path");
-        // <target>/<profile dir>/deps/<test> -> <target>/<profile dir>/tpgp
-        let profile_dir = exe.parent().and_then(Path::parent).expect("target layout");
-        let release = profile_dir.file_name().is_some_and(|n| n == "release");
-        let mut cmd = Command::new(env!("CARGO"));
-        cmd.current_dir(root()).args(["build", "--quiet", "-p", "tpgp-cli", "--bin", "tpgp"]);
-        cmd.args(if release { vec!["--release"] } else { vec!["--profile", "test"] });
-        let status = cmd.status().expect("run cargo build");
-        assert!(status.success(), "cargo build of tpgp failed");
-        let bin = profile_dir.join(format!("tpgp{}", std::env::consts::EXE_SUFFIX));
-        assert!(bin.is_file(), "{} missing after build", bin.display());
-        bin
-    })
+    Path::new(env!("CARGO_BIN_EXE_tpgp"))
 }
 
 /// Run `tpgp ARGS` in `dir`.
