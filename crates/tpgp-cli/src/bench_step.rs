@@ -15,7 +15,7 @@ use tpgp_core::policy::{Policy, StepInput, Vector3};
 use tpgp_core::rollout::{RolloutOptions, Run, drive};
 use tpgp_core::testing::{random_frames, random_model, random_training_positions, step_naive};
 
-use crate::alloc_counter::allocations;
+use tpgp_core::testing::allocations;
 
 /// Arguments of `tpgp bench step`.
 #[derive(Debug, Clone, clap::Args)]

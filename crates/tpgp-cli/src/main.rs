@@ -3,7 +3,6 @@
 //!
 //! Exit codes: 0 success, 1 runtime error (bad file, failed training, ...), 2 usage error.
 
-mod alloc_counter;
 mod bench;
 mod bench_paper;
 mod bench_step;
@@ -16,6 +15,10 @@ mod progress;
 mod rollout;
 mod synth;
 mod train;
+
+// `tpgp bench` reports allocations per call.
+#[global_allocator]
+static GLOBAL: tpgp_core::testing::CountingAlloc = tpgp_core::testing::CountingAlloc;
 
 use std::process::ExitCode;
 

@@ -45,7 +45,8 @@ fn quick_suite_writes_every_table_and_figure_and_reports_what_it_measured() {
     let (n_train, n_test) = (6, 3);
     let args = ["--train", &n_train.to_string(), "--test", &n_test.to_string()];
     let out_arg = out.to_str().unwrap();
-    let stdout = ok(dir.path(), &[&["bench", "paper", "--quick", "--out", out_arg][..], &args].concat());
+    let stdout =
+        ok(dir.path(), &[&["bench", "paper", "--quick", "--out", out_arg][..], &args].concat());
     assert!(stdout.contains("results.md"), "{stdout}");
     let md = std::fs::read_to_string(out.join("results.md")).unwrap();
     for heading in [

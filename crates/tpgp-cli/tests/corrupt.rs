@@ -17,9 +17,9 @@ use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::{Path, PathBuf};
 use std::process::Output;
 
-use support::{root, tpgp, tpgp_bin};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use support::{root, tpgp, tpgp_bin};
 use tpgp_core::Pose;
 use tpgp_core::mcap::{ReadOptions, inspect_bytes, read_demonstration_bytes};
 use tpgp_core::model::Model;

@@ -5,6 +5,8 @@
 //! `scripts/test.sh` sets it); without one the tests skip, and with
 //! `TPGP_REQUIRE_PYTHON_MCAP=1` they fail instead.
 
+mod support;
+
 use std::path::Path;
 use std::process::{Command, Output};
 use std::sync::OnceLock;
@@ -13,29 +15,7 @@ use tpgp_core::mcap::{ReadOptions, read_demonstration};
 
 /// A Python that can import rosbags and mcap_ros2, if there is one.
 fn python() -> Option<String> {
-    let candidates: Vec<String> = std::env::var("TPGP_PYTHON")
-        .into_iter()
-        .chain([
-            concat!(env!("CARGO_MANIFEST_DIR"), "/../../target/tools-venv/bin/python").to_string()
-        ])
-        .collect();
-    for py in candidates {
-        let ok = Command::new(&py)
-            .args(["-c", "import rosbags.rosbag2, mcap_ros2.writer"])
-            .output()
-            .is_ok_and(|o| o.status.success());
-        if ok {
-            return Some(py);
-        }
-    }
-    assert!(
-        std::env::var("TPGP_REQUIRE_PYTHON_MCAP").is_err(),
-        "TPGP_REQUIRE_PYTHON_MCAP is set but no python with rosbags and mcap-ros2-support was found (scripts/test.sh installs them into target/tools-venv)"
-    );
-    eprintln!(
-        "note: no python with rosbags and mcap-ros2-support; skipping (scripts/test.sh installs them)"
-    );
-    None
+    support::python_with("rosbags.rosbag2, mcap_ros2.writer", "rosbags and mcap-ros2-support")
 }
 
 const SCENARIOS: [&str; 9] = [

@@ -90,7 +90,8 @@ fn future_format_version_is_refused_by_name() {
 #[ignore = "regenerates the committed expectation"]
 fn bless() {
     let model = model();
-    let demo = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/two_frame/test/demo_000.mcap");
+    let demo =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/two_frame/test/demo_000.mcap");
     let options = ReadOptions {
         frames: Some(model.frame_names.clone()),
         dim: Some(2),

@@ -1,53 +1,17 @@
 //! After warm-up, stepping a policy performs no heap allocation (counted by a global allocator).
 //!
 //! Its own test binary: the counting allocator replaces the global one for everything here.
-#![allow(unsafe_code)] // a GlobalAlloc impl is unsafe by definition
-
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 
 use nalgebra::Vector3;
 use tpgp_core::Pose;
 use tpgp_core::policy::{Policy, StepInput, StepOutput};
 use tpgp_core::rollout::{RolloutOptions, Run, drive};
-use tpgp_core::testing::{random_frames, random_model, random_training_positions};
-
-struct Counting;
-
-thread_local! {
-    // Per thread, so the harness's own threads do not count; const init needs no destructor.
-    static ALLOCS: Cell<u64> = const { Cell::new(0) };
-}
-
-fn bump() {
-    let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
-}
-
-fn allocs() -> u64 {
-    ALLOCS.with(|c| c.get())
-}
-
-// SAFETY: forwards every call unchanged to the system allocator.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        bump();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        bump();
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        bump();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
+use tpgp_core::testing::{
+    CountingAlloc, allocations, random_frames, random_model, random_training_positions,
+};
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: CountingAlloc = CountingAlloc;
 
 /// States around the training data with frames that drift over time.
 fn states(
@@ -87,7 +51,7 @@ fn check(dim: usize, frames: usize, inducing: usize, n: usize, confidence: f64) 
             .unwrap();
     }
     let mut poses = states[0].1.clone();
-    let before = allocs();
+    let before = allocations();
     let mut checksum = 0.0;
     for (p, poses, phi) in &states {
         let input = StepInput { position: *p, frames: poses, phi: *phi };
@@ -103,7 +67,7 @@ fn check(dim: usize, frames: usize, inducing: usize, n: usize, confidence: f64) 
     let run = Run { start: states[0].0, min_steps: 0, options };
     let on_row = |_: &Vector3<f64>, _: f64, o: &StepOutput| checksum += o.phi();
     let summary = drive(&policy, (&mut ws, &mut out), &mut poses, |_, _| {}, &run, on_row).unwrap();
-    let after = allocs();
+    let after = allocations();
     assert!(checksum.is_finite() && summary.steps > 0);
     assert_eq!(after - before, 0, "dim {dim}: {} allocations in 10,000 steps", after - before);
 }
@@ -111,9 +75,9 @@ fn check(dim: usize, frames: usize, inducing: usize, n: usize, confidence: f64) 
 #[test]
 fn ten_thousand_steps_allocate_nothing() {
     // Sanity: the counter sees allocations on this thread.
-    let before = allocs();
+    let before = allocations();
     let v = std::hint::black_box(vec![1u8; 64]);
-    assert!(allocs() > before && v.len() == 64);
+    assert!(allocations() > before && v.len() == 64);
     check(2, 2, 100, 2000, 0.0);
     check(3, 3, 200, 10_000, 0.0);
     // Confidence-weighted blending on: the same guarantee.

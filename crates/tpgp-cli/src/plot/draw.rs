@@ -15,7 +15,12 @@ pub(super) fn ensure_font() -> anyhow::Result<()> {
 }
 
 /// Draw `scene` and encode it as `format`.
-pub(super) fn render(scene: &Scene, title: &str, format: Format, size: (u32, u32)) -> anyhow::Result<Vec<u8>> {
+pub(super) fn render(
+    scene: &Scene,
+    title: &str,
+    format: Format,
+    size: (u32, u32),
+) -> anyhow::Result<Vec<u8>> {
     ensure_font()?;
     let (w, h) = size;
     match format {

@@ -57,17 +57,24 @@ pub fn entries(dir: &Path) -> Vec<String> {
     v
 }
 
-/// A Python interpreter that can `import mcap`, if there is one (`TPGP_PYTHON` first).
+/// A Python interpreter that can `import mcap`, if there is one (see [`python_with`]).
+pub fn python_with_mcap() -> Option<String> {
+    python_with("mcap.reader", "the `mcap` package")
+}
+
+/// A Python interpreter that can import `modules` (comma-separated), if there is one:
+/// `TPGP_PYTHON` first, then the tools venv `scripts/test.sh` makes, then `python3`, `python`.
 ///
 /// With `TPGP_REQUIRE_PYTHON_MCAP=1` its absence fails the test instead of skipping.
-pub fn python_with_mcap() -> Option<String> {
+pub fn python_with(modules: &str, what: &str) -> Option<String> {
+    let venv = root().join("target/tools-venv/bin/python").to_string_lossy().into_owned();
     let candidates: Vec<String> = std::env::var("TPGP_PYTHON")
         .into_iter()
-        .chain(["python3".to_string(), "python".to_string()])
+        .chain([venv, "python3".to_string(), "python".to_string()])
         .collect();
     for py in candidates {
         let ok = Command::new(&py)
-            .args(["-c", "import mcap.reader"])
+            .args(["-c", &format!("import {modules}")])
             .output()
             .is_ok_and(|o| o.status.success());
         if ok {
@@ -76,8 +83,9 @@ pub fn python_with_mcap() -> Option<String> {
     }
     assert!(
         std::env::var("TPGP_REQUIRE_PYTHON_MCAP").is_err(),
-        "TPGP_REQUIRE_PYTHON_MCAP is set but no python with the mcap package was found"
+        "TPGP_REQUIRE_PYTHON_MCAP is set but no python with {what} was found \
+         (scripts/test.sh installs it into target/tools-venv)"
     );
-    eprintln!("note: no python with the `mcap` package; skipping the independent-reader check");
+    eprintln!("note: no python with {what}; skipping the tests that need it");
     None
 }

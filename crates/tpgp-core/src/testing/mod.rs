@@ -2,8 +2,10 @@
 //! the straightforward reference step the real-time one is checked against. Benchmarks and
 //! tests use them; a controller never does.
 
+mod alloc;
 mod naive;
 mod random;
 
+pub use alloc::{CountingAlloc, allocations};
 pub use naive::{NaiveStep, step_naive};
 pub use random::{random_frames, random_model, random_training_positions};

@@ -5,16 +5,16 @@ use super::*;
 
 /// Samples at a fixed rate plus the auxiliary channels (used by pick-and-place only).
 pub(super) struct Recorder {
-    dt: f64,
-    dim: usize,
-    times: Vec<f64>,
-    positions: Vec<Vector3<f64>>,
-    yaws: Vec<f64>,
-    gripper: Vec<f64>,
+    pub(super) dt: f64,
+    pub(super) dim: usize,
+    pub(super) times: Vec<f64>,
+    pub(super) positions: Vec<Vector3<f64>>,
+    pub(super) yaws: Vec<f64>,
+    pub(super) gripper: Vec<f64>,
 }
 
 impl Recorder {
-    fn new(dt: f64, dim: usize, start: Vector3<f64>, yaw: f64, gripper: f64) -> Self {
+    pub(super) fn new(dt: f64, dim: usize, start: Vector3<f64>, yaw: f64, gripper: f64) -> Self {
         Self {
             dt,
             dim,
@@ -25,15 +25,15 @@ impl Recorder {
         }
     }
 
-    fn here(&self) -> Vector3<f64> {
+    pub(super) fn here(&self) -> Vector3<f64> {
         self.positions.last().copied().unwrap_or_else(Vector3::zeros)
     }
 
-    fn yaw(&self) -> f64 {
+    pub(super) fn yaw(&self) -> f64 {
         self.yaws.last().copied().unwrap_or(0.0)
     }
 
-    fn push(&mut self, mut p: Vector3<f64>, yaw: f64, gripper: f64) {
+    pub(super) fn push(&mut self, mut p: Vector3<f64>, yaw: f64, gripper: f64) {
         if self.dim == 2 {
             p.z = 0.0;
         }
@@ -46,7 +46,7 @@ impl Recorder {
     /// Travel along `curve` (parameter 0..1, starting where we are) in about `duration` seconds
     /// with a skewed minimum-jerk profile and smooth tremor of amplitude `tremor`; the yaw turns
     /// by the shortest way to `yaw_end`.
-    fn stroke(
+    pub(super) fn stroke(
         &mut self,
         rng: &mut impl Rng,
         duration: f64,
@@ -68,7 +68,7 @@ impl Recorder {
     }
 
     /// Stay put for about `duration` seconds while the gripper moves smoothly to `gripper_end`.
-    fn dwell(&mut self, duration: f64, gripper_end: f64) {
+    pub(super) fn dwell(&mut self, duration: f64, gripper_end: f64) {
         let n = (duration / self.dt).round().max(1.0) as usize;
         let (p, yaw) = (self.here(), self.yaw());
         let g0 = self.gripper.last().copied().unwrap_or(0.0);
@@ -80,7 +80,7 @@ impl Recorder {
 
     /// A transit to `target` along a quadratic Bezier bowed by 10-25 % of the chord along
     /// `side` (a unit vector normal to the chord), 1.5-3 s, tremor ~1 % of the chord.
-    fn transit(
+    pub(super) fn transit(
         &mut self,
         rng: &mut impl Rng,
         target: Vector3<f64>,
@@ -99,7 +99,7 @@ impl Recorder {
     }
 
     /// A straight, slower move (pick-and-place approach and retreat).
-    fn straight(&mut self, rng: &mut impl Rng, target: Vector3<f64>) {
+    pub(super) fn straight(&mut self, rng: &mut impl Rng, target: Vector3<f64>) {
         let start = self.here();
         let length = (target - start).norm();
         let curve = move |s: f64| start + (target - start) * s;
@@ -117,7 +117,7 @@ pub(super) struct Tremor {
 }
 
 impl Tremor {
-    fn new(rng: &mut impl Rng, amplitude: f64, dim: usize) -> Self {
+    pub(super) fn new(rng: &mut impl Rng, amplitude: f64, dim: usize) -> Self {
         let mut terms = [[(0.0, 0.0, 0.0); 3]; 3];
         for axis_terms in terms.iter_mut().take(dim) {
             let mut weights = [0.0; 3];
@@ -134,7 +134,7 @@ impl Tremor {
         Self { terms }
     }
 
-    fn at(&self, s: f64) -> Vector3<f64> {
+    pub(super) fn at(&self, s: f64) -> Vector3<f64> {
         let window = (PI * s).sin();
         let axis = |terms: &[(f64, f64, f64); 3]| {
             window * terms.iter().map(|(a, f, p)| a * (2.0 * PI * f * s + p).sin()).sum::<f64>()
@@ -148,7 +148,12 @@ pub(super) fn minimum_jerk(tau: f64) -> f64 {
     t * t * t * (10.0 - 15.0 * t + 6.0 * t * t)
 }
 
-pub(super) fn bezier(p0: &Vector3<f64>, c: &Vector3<f64>, p1: &Vector3<f64>, s: f64) -> Vector3<f64> {
+pub(super) fn bezier(
+    p0: &Vector3<f64>,
+    c: &Vector3<f64>,
+    p1: &Vector3<f64>,
+    s: f64,
+) -> Vector3<f64> {
     let r = 1.0 - s;
     p0 * (r * r) + c * (2.0 * r * s) + p1 * (s * s)
 }
@@ -159,7 +164,11 @@ pub(super) fn wrap_angle(a: f64) -> f64 {
 }
 
 /// A planar unit normal to the chord, on a random side.
-pub(super) fn planar_side(rng: &mut impl Rng, from: &Vector3<f64>, to: &Vector3<f64>) -> Vector3<f64> {
+pub(super) fn planar_side(
+    rng: &mut impl Rng,
+    from: &Vector3<f64>,
+    to: &Vector3<f64>,
+) -> Vector3<f64> {
     let d = to - from;
     let n = Vector3::new(-d.y, d.x, 0.0);
     let n = if n.norm() > 0.0 { n.normalize() } else { Vector3::x() };
@@ -178,7 +187,12 @@ pub(super) fn dwell_time(rng: &mut impl Rng) -> f64 {
 }
 
 /// Start at the origin, visit each frame's origin in turn, dwelling at each.
-pub(super) fn visit_origins(rng: &mut impl Rng, dt: f64, start: Vector3<f64>, frames: &[Pose]) -> Recorder {
+pub(super) fn visit_origins(
+    rng: &mut impl Rng,
+    dt: f64,
+    start: Vector3<f64>,
+    frames: &[Pose],
+) -> Recorder {
     let mut rec = Recorder::new(dt, 2, start, 0.0, 0.0);
     for f in frames {
         let target = landing(rng, f.translation, PLANAR_TOLERANCE);
@@ -196,7 +210,7 @@ pub(super) enum LetterStroke {
 }
 
 impl LetterStroke {
-    fn at(&self, s: f64) -> Vector3<f64> {
+    pub(super) fn at(&self, s: f64) -> Vector3<f64> {
         match self {
             LetterStroke::Arc { from, to } => {
                 let a = from + (to - from) * s;
@@ -206,7 +220,7 @@ impl LetterStroke {
         }
     }
 
-    fn length(&self) -> f64 {
+    pub(super) fn length(&self) -> f64 {
         match self {
             LetterStroke::Arc { from, to } => LETTER_RADIUS * (to - from).abs(),
             LetterStroke::Line { from, to } => (to - from).norm(),
@@ -226,7 +240,12 @@ pub(super) fn letter_strokes() -> [LetterStroke; 3] {
     ]
 }
 
-pub(super) fn letter(rng: &mut impl Rng, dt: f64, start: Vector3<f64>, frames: &[Pose]) -> Recorder {
+pub(super) fn letter(
+    rng: &mut impl Rng,
+    dt: f64,
+    start: Vector3<f64>,
+    frames: &[Pose],
+) -> Recorder {
     let mut rec = Recorder::new(dt, 2, start, 0.0, 0.0);
     let (first, canvas) = (frames[0], frames[1]);
     let target = landing(rng, first.translation, PLANAR_TOLERANCE);
@@ -260,7 +279,12 @@ pub(super) fn letter(rng: &mut impl Rng, dt: f64, start: Vector3<f64>, frames: &
     rec
 }
 
-pub(super) fn pick_place(rng: &mut impl Rng, dt: f64, start: Vector3<f64>, frames: &[Pose]) -> Recorder {
+pub(super) fn pick_place(
+    rng: &mut impl Rng,
+    dt: f64,
+    start: Vector3<f64>,
+    frames: &[Pose],
+) -> Recorder {
     let (object, place) = (frames[0], frames[1]);
     let above = Vector3::new(0.0, 0.0, APPROACH_HEIGHT);
     let mut rec = Recorder::new(dt, 3, start, 0.0, 0.0);

@@ -60,7 +60,7 @@ impl Shift {
         self == Shift::Moving
     }
 
-    fn index(self) -> u64 {
+    pub(super) fn index(self) -> u64 {
         Shift::ALL.iter().position(|s| *s == self).unwrap_or(0) as u64
     }
 }

@@ -1,7 +1,10 @@
-//! A counting global allocator, so `tpgp bench` can report allocations per call.
+//! A counting global allocator: `tpgp bench` reports allocations per call with it and the
+//! allocation test proves the step makes none. Register it in the binary that counts:
+//! `#[global_allocator] static GLOBAL: CountingAlloc = CountingAlloc;`.
 //!
-//! Counts are per thread (a benchmark counts only its own calls) and cost one thread-local
-//! increment per allocation; everything else goes straight to the system allocator.
+//! Counts are per thread (a benchmark or a test counts only its own calls, not the harness's
+//! threads) and cost one thread-local increment per allocation; everything else goes straight
+//! to the system allocator.
 #![allow(unsafe_code)] // a GlobalAlloc impl is unsafe by definition
 
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -44,6 +47,3 @@ unsafe impl GlobalAlloc for CountingAlloc {
         unsafe { System.dealloc(ptr, layout) }
     }
 }
-
-#[global_allocator]
-static GLOBAL: CountingAlloc = CountingAlloc;
