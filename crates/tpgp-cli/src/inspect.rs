@@ -159,7 +159,7 @@ pub fn run(args: &InspectArgs) -> anyhow::Result<()> {
             }
             Err(e) => {
                 failures += 1;
-                println!("  not readable as a demonstration: {e}");
+                println!("  not readable as a demonstration: {}", tpgp_core::error_message(&e));
             }
         }
     }

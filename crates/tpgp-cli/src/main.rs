@@ -123,7 +123,24 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     }
 }
 
+/// Die quietly, as other Unix tools do, when whoever reads our output goes away
+/// (`tpgp eval ... | head -1`). Rust ignores SIGPIPE, so every `println!` to a closed pipe
+/// would panic instead (exit 101).
+#[cfg(unix)]
+#[allow(unsafe_code)]
+fn default_sigpipe() {
+    // SAFETY: called first thing in main, before any other thread exists; SIG_DFL is a valid
+    // disposition for SIGPIPE and no handler of ours is replaced.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
+
+#[cfg(not(unix))]
+fn default_sigpipe() {}
+
 fn main() -> ExitCode {
+    default_sigpipe();
     let cli = match Cli::try_parse() {
         Ok(c) => c,
         // clap prints help/version to stdout (exit 0) and usage errors to stderr (exit 2).
@@ -132,7 +149,7 @@ fn main() -> ExitCode {
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", tpgp_core::error_message(e.as_ref()));
             if e.downcast_ref::<UsageError>().is_some() {
                 ExitCode::from(2)
             } else {

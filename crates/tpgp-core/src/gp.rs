@@ -109,7 +109,7 @@ pub enum GpError {
         jitter: f64,
     },
     /// The optimiser could not start.
-    #[error("hyperparameter optimisation failed: {0}")]
+    #[error("hyperparameter optimisation failed")]
     Optim(#[from] OptimError),
 }
 

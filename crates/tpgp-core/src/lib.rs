@@ -15,6 +15,7 @@ pub mod align;
 pub mod attractor;
 pub mod classifier;
 pub mod demo;
+mod error_message;
 pub mod geometry;
 pub mod gp;
 pub mod mean;
@@ -30,4 +31,5 @@ pub mod tuning;
 pub mod mcap;
 
 pub use demo::{DemoError, Demonstration};
+pub use error_message::error_message;
 pub use geometry::{Pose, PoseError};

@@ -47,10 +47,10 @@ pub enum RolloutError {
     #[error("the model is 2D but {0}")]
     NotPlanar(String),
     /// The model cannot be stepped (inconsistent sizes or values).
-    #[error("invalid model: {0}")]
+    #[error("invalid model")]
     Model(#[from] PolicyError),
     /// A step was refused.
-    #[error("step: {0}")]
+    #[error("step")]
     Step(#[from] StepError),
 }
 

@@ -164,10 +164,10 @@ pub enum TrainError {
     #[error(transparent)]
     Demo(#[from] DemoError),
     /// Alignment failed.
-    #[error("alignment: {0}")]
+    #[error("alignment")]
     Align(#[from] AlignError),
     /// A local policy could not be fitted.
-    #[error("local policy of frame '{frame}': {source}")]
+    #[error("local policy of frame '{frame}'")]
     LocalPolicy {
         /// Frame name.
         frame: String,
@@ -178,7 +178,7 @@ pub enum TrainError {
     #[error(transparent)]
     Attractor(#[from] AttractorError),
     /// A local policy's mean function could not be fitted.
-    #[error("mean function of frame '{frame}': {source}")]
+    #[error("mean function of frame '{frame}'")]
     Mean {
         /// Frame name.
         frame: String,
@@ -186,7 +186,7 @@ pub enum TrainError {
         source: MeanError,
     },
     /// The classifier could not be trained.
-    #[error("relevance classifier: {0}")]
+    #[error("relevance classifier")]
     Classifier(#[from] ClassifierError),
     /// Bad configuration or arguments.
     #[error("{0}")]

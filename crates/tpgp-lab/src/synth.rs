@@ -206,7 +206,7 @@ pub enum SynthError {
         task: Task,
     },
     /// The generated samples failed demonstration validation (a bug, reported not hidden).
-    #[error("generated demonstration is invalid: {0}")]
+    #[error("generated demonstration is invalid")]
     Demo(#[from] DemoError),
 }
 

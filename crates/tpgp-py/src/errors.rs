@@ -29,20 +29,9 @@ pub fn tpgp_error(py: Python<'_>, msg: impl Into<String>) -> PyErr {
     raise(py, &TPGP_ERROR, "TpgpError", msg.into())
 }
 
-/// The message of an error followed by those of its sources that it does not already quote
-/// (thiserror messages often leave the underlying `io::Error` to the source chain).
+/// The message of an error and its sources, each said once.
 fn full_message(err: &(dyn Error + 'static)) -> String {
-    let mut msg = err.to_string();
-    let mut source = err.source();
-    while let Some(s) = source {
-        let text = s.to_string();
-        if !msg.contains(&text) {
-            msg.push_str(": ");
-            msg.push_str(&text);
-        }
-        source = s.source();
-    }
-    msg
+    tpgp_core::error_message(err)
 }
 
 /// Map a core error to `TpgpError`, or to `TpgpIOError` / `TpgpFileNotFoundError` when an

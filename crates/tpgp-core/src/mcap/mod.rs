@@ -98,7 +98,7 @@ pub(crate) const ZSTD_MAGIC: [u8; 4] = [0x28, 0xb5, 0x2f, 0xfd];
 #[derive(Debug, thiserror::Error)]
 pub enum McapError {
     /// The file or directory could not be read or written.
-    #[error("{}: {action}: {source}", path.display())]
+    #[error("{}: {action}", path.display())]
     Io {
         /// The path.
         path: PathBuf,
@@ -108,7 +108,7 @@ pub enum McapError {
         source: std::io::Error,
     },
     /// The MCAP container is damaged or cut short.
-    #[error("{}: not a readable MCAP file (truncated or corrupt): {source}", path.display())]
+    #[error("{}: not a readable MCAP file (truncated or corrupt)", path.display())]
     Corrupt {
         /// The file.
         path: PathBuf,
@@ -331,7 +331,7 @@ pub enum McapError {
     #[error("dimension must be 2 or 3, got {0}")]
     BadDimension(usize),
     /// The data read does not form a valid demonstration.
-    #[error("{}: {source}", path.display())]
+    #[error("{}", path.display())]
     Demo {
         /// The file or bag.
         path: PathBuf,
@@ -355,7 +355,7 @@ pub enum McapError {
         what: String,
     },
     /// The MCAP writer failed.
-    #[error("{}: writing MCAP failed: {source}", path.display())]
+    #[error("{}: writing MCAP failed", path.display())]
     Write {
         /// The output path.
         path: PathBuf,

@@ -161,7 +161,7 @@ pub enum PolicyError {
         frame: usize,
     },
     /// The model's attractor is malformed.
-    #[error("model attractor: {0}")]
+    #[error("model attractor")]
     BadAttractor(#[from] crate::attractor::AttractorError),
     /// The confidence-weighting exponent is negative or not finite.
     #[error("gains.confidence is {value}; expected a finite value >= 0")]

@@ -44,7 +44,7 @@ pub struct TpGmmModel {
 #[derive(Debug, thiserror::Error)]
 pub enum TpGmmFileError {
     /// The file could not be read or written.
-    #[error("{path}: {source}")]
+    #[error("{path}")]
     Io {
         /// The file.
         path: PathBuf,
@@ -230,7 +230,7 @@ impl TpGmmModel {
 #[derive(Debug, thiserror::Error)]
 pub enum AnyModelError {
     /// The file could not be read.
-    #[error("{path}: {source}")]
+    #[error("{path}")]
     Io {
         /// The file.
         path: PathBuf,

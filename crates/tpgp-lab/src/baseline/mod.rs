@@ -59,7 +59,7 @@ pub const MIN_DEMOS: usize = 2;
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum BaselineError {
     /// The demonstrations are unusable.
-    #[error("demonstrations: {0}")]
+    #[error("demonstrations")]
     Demo(#[from] DemoError),
     /// A configuration value is out of range.
     #[error("TP-GMM config: {field} = {value} is invalid; expected {expected}")]
