@@ -16,8 +16,10 @@ pub mod attractor;
 pub mod classifier;
 pub mod demo;
 mod error_message;
+pub mod file;
 pub mod geometry;
 pub mod gp;
+mod kernel;
 pub mod mean;
 pub mod metrics;
 pub mod model;
@@ -26,6 +28,10 @@ pub mod policy;
 pub mod rollout;
 pub mod train;
 pub mod tuning;
+mod validate;
+
+#[cfg(feature = "testing")]
+pub mod testing;
 
 #[cfg(feature = "mcap")]
 pub mod mcap;

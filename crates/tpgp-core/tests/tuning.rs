@@ -1,8 +1,8 @@
 //! Gains chosen by leave-demonstrations-out validation (`tuning::train_tuned`).
 
 use tpgp_core::demo::Demonstration;
-use tpgp_core::model::Model;
-use tpgp_core::train::{GainsConfig, TrainConfig, TrainReport, train};
+use tpgp_core::model::{Model, StepGains};
+use tpgp_core::train::{TrainConfig, TrainReport, train};
 use tpgp_core::tuning::{TuneConfig, TuneError, TuneReport, TunedConfig, train_tuned};
 use tpgp_lab::synth::{Task, TaskSet, generate};
 
@@ -47,7 +47,7 @@ fn off_by_default_and_absent_from_old_config_files() {
 fn a_grid_of_the_configured_gains_gives_the_untuned_model() {
     let s = set();
     let plain = train(&s.train, &s.frame_names, &quick()).unwrap().0;
-    let g = GainsConfig::default();
+    let g = StepGains::default();
     let t = TuneConfig {
         p_v: vec![g.p_v],
         p_phi: vec![g.p_phi],
@@ -70,8 +70,8 @@ fn a_grid_of_the_configured_gains_gives_the_untuned_model() {
 fn validation_rejects_wrecking_gains() {
     let s = set();
     let wreck =
-        GainsConfig { p_v: 50.0, p_phi: 0.0, k_corr: 1, confidence: 0.0, monotone_phi: true };
-    let good = GainsConfig::default();
+        StepGains { p_v: 50.0, p_phi: 0.0, k_corr: 1, confidence: 0.0, ..StepGains::default() };
+    let good = StepGains::default();
     let t = TuneConfig {
         p_v: vec![good.p_v, wreck.p_v],
         p_phi: vec![good.p_phi, wreck.p_phi],

@@ -150,6 +150,7 @@ impl FromStr for Task {
 
 /// What went wrong building a synthetic demonstration.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
 pub enum SynthError {
     /// The task name is not one of [`Task::ALL`].
     #[error(
@@ -206,7 +207,7 @@ pub enum SynthError {
         task: Task,
     },
     /// The generated samples failed demonstration validation (a bug, reported not hidden).
-    #[error("generated demonstration is invalid")]
+    #[error("generated demonstration is invalid: {0}")]
     Demo(#[from] DemoError),
 }
 

@@ -97,8 +97,11 @@ pub(crate) const ZSTD_MAGIC: [u8; 4] = [0x28, 0xb5, 0x2f, 0xfd];
 /// What went wrong reading or writing MCAP data. Every variant names the file.
 #[derive(Debug, thiserror::Error)]
 pub enum McapError {
+    /// The output could not be written safely ([`crate::file`]).
+    #[error(transparent)]
+    Output(#[from] crate::file::FileError),
     /// The file or directory could not be read or written.
-    #[error("{}: {action}", path.display())]
+    #[error("{}: {action}: {source}", path.display())]
     Io {
         /// The path.
         path: PathBuf,
@@ -108,7 +111,7 @@ pub enum McapError {
         source: std::io::Error,
     },
     /// The MCAP container is damaged or cut short.
-    #[error("{}: not a readable MCAP file (truncated or corrupt)", path.display())]
+    #[error("{}: not a readable MCAP file (truncated or corrupt): {source}", path.display())]
     Corrupt {
         /// The file.
         path: PathBuf,
@@ -331,7 +334,7 @@ pub enum McapError {
     #[error("dimension must be 2 or 3, got {0}")]
     BadDimension(usize),
     /// The data read does not form a valid demonstration.
-    #[error("{}", path.display())]
+    #[error("{}: {source}", path.display())]
     Demo {
         /// The file or bag.
         path: PathBuf,
@@ -355,7 +358,7 @@ pub enum McapError {
         what: String,
     },
     /// The MCAP writer failed.
-    #[error("{}: writing MCAP failed", path.display())]
+    #[error("{}: writing MCAP failed: {source}", path.display())]
     Write {
         /// The output path.
         path: PathBuf,

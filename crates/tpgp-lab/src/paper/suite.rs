@@ -77,7 +77,7 @@ pub(crate) enum Variant {
 pub(crate) enum Switch {
     /// An explicit mean function for each local GP (`TrainConfig::mean`).
     Mean,
-    /// Without confidence-weighted blending (`Gains::confidence` 0, the paper's blending).
+    /// Without confidence-weighted blending (`StepGains::confidence` 0, the paper's blending).
     NoConfidence,
     /// Gains chosen by leave-demonstrations-out validation (`tuning::train_tuned`).
     Tuned,
@@ -87,7 +87,7 @@ pub(crate) enum Switch {
     NoAttractor,
     /// The attractor without its feedforward (the pull alone).
     NoFeedforward,
-    /// Progress votes as in the paper (`Gains::monotone_phi` off).
+    /// Progress votes as in the paper (`StepGains::monotone_phi` off).
     NoMonotone,
 }
 
@@ -121,11 +121,7 @@ impl Switch {
             Switch::Tuned => c.tune = Some(TuneConfig::default()),
             Switch::SpeedWeighting => c.train.speed_weighting = 1.0,
             Switch::NoAttractor => c.train.attractor = None,
-            Switch::NoFeedforward => {
-                if let Some(a) = &mut c.train.attractor {
-                    a.feedforward = 0.0;
-                }
-            }
+            Switch::NoFeedforward => c.train.gains.feedforward = 0.0,
             Switch::NoMonotone => c.train.gains.monotone_phi = false,
         }
     }
@@ -241,7 +237,7 @@ impl Trained {
 }
 
 /// A method's results on one task, pooled over the seeds.
-#[derive(Debug)]
+#[derive(Debug, Default)]
 pub(crate) struct Evaluated {
     pub(crate) train: Vec<Outcome>,
     pub(crate) test: Vec<Outcome>,
@@ -337,16 +333,7 @@ impl Suite {
     pub(crate) fn get(&mut self, task: Task, variant: Variant) -> Result<&Evaluated, PaperError> {
         let variant = self.resolve(variant);
         if !self.done.contains_key(&(task, variant)) {
-            let mut ev = Evaluated {
-                train: Vec::new(),
-                test: Vec::new(),
-                ood: HashMap::new(),
-                first_train: Vec::new(),
-                first_test: Vec::new(),
-                first_ood: HashMap::new(),
-                models: Vec::new(),
-                train_s: 0.0,
-            };
+            let mut ev = Evaluated::default();
             for (i, seed) in self.seeds.clone().into_iter().enumerate() {
                 let set = self.set(task, seed)?.clone();
                 let n = variant.demos().unwrap_or(set.train.len()).min(set.train.len());
