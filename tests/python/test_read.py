@@ -59,3 +59,16 @@ def test_read_errors(tmp_path):
         tpgp.read_demonstrations(3)
     with pytest.raises(TypeError):
         tpgp.read_demonstrations(good, frames="frame1")  # a str is not a list of names
+
+
+def test_errors_name_python_arguments():
+    """A Python user is told about read_demonstrations' arguments, not the CLI's flags."""
+    good = sorted((DATA / "two_frame" / "train").glob("*.mcap"))[0]
+    with pytest.raises(tpgp.TpgpError, match=r"max_samples=") as info:
+        tpgp.read_demonstrations(good, max_samples=5)
+    assert "--max-samples" not in str(info.value)
+    with pytest.raises(tpgp.TpgpError, match=r"max_messages=") as info:
+        tpgp.read_demonstrations(good, max_messages=3)
+    assert "--" not in str(info.value)
+    # Within the limits the same file reads as before.
+    assert len(tpgp.read_demonstrations(good, max_samples=100_000)[0]) > 5

@@ -75,14 +75,45 @@ pub fn parse_frame(text: &str) -> Result<FrameSpec, SpecError> {
     Ok(FrameSpec { name: name.to_string(), pose, planar })
 }
 
-/// Parse a start position `x,y` or `x,y,z`.
-pub fn parse_start(text: &str) -> Result<Vector3<f64>, SpecError> {
-    let v = numbers(text, "start")?;
-    match v.as_slice() {
-        [x, y] => Ok(Vector3::new(*x, *y, 0.0)),
-        [x, y, z] => Ok(Vector3::new(*x, *y, *z)),
-        _ => Err(SpecError(format!("start: {} values given; expected x,y or x,y,z", v.len()))),
+/// A start position given on the command line, with how many values it had (a 2D model
+/// takes x,y and a 3D one x,y,z; that check needs the model, after parsing).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StartSpec {
+    /// The position (z = 0 when two values were given).
+    pub position: Vector3<f64>,
+    /// 2 or 3.
+    pub values: usize,
+}
+
+impl StartSpec {
+    /// The position, when its number of values is the model's dimension.
+    pub fn for_dim(&self, dim: usize) -> Result<Vector3<f64>, SpecError> {
+        if self.values == dim {
+            Ok(self.position)
+        } else {
+            let want = if dim == 2 { "x,y" } else { "x,y,z" };
+            Err(SpecError(format!(
+                "--start has {} values but the model is {dim}D; give {want}",
+                self.values
+            )))
+        }
     }
+}
+
+/// Parse a start position `x,y` or `x,y,z`.
+pub fn parse_start(text: &str) -> Result<StartSpec, SpecError> {
+    let v = numbers(text, "start")?;
+    let position = match v.as_slice() {
+        [x, y] => Vector3::new(*x, *y, 0.0),
+        [x, y, z] => Vector3::new(*x, *y, *z),
+        _ => {
+            return Err(SpecError(format!(
+                "start: {} values given; expected x,y or x,y,z",
+                v.len()
+            )));
+        }
+    };
+    Ok(StartSpec { position, values: v.len() })
 }
 
 #[cfg(test)]
@@ -115,8 +146,14 @@ mod tests {
         }
         assert!(parse_frame("cup=1,inf").unwrap_err().to_string().contains("finite"));
         assert!(parse_frame("cup=0,0,0,0,0,0,0").unwrap_err().to_string().contains("quaternion"));
-        assert_eq!(parse_start("1,2").unwrap(), Vector3::new(1.0, 2.0, 0.0));
-        assert_eq!(parse_start("1,2,3").unwrap(), Vector3::new(1.0, 2.0, 3.0));
+        let planar = parse_start("1,2").unwrap();
+        assert_eq!(planar.for_dim(2).unwrap(), Vector3::new(1.0, 2.0, 0.0));
+        assert!(planar.for_dim(3).unwrap_err().to_string().contains("--start has 2 values"));
+        let spatial = parse_start("1,2,3").unwrap();
+        assert_eq!(spatial.for_dim(3).unwrap(), Vector3::new(1.0, 2.0, 3.0));
+        // z = 0 does not make three values a planar start.
+        let e = parse_start("0,0,0").unwrap().for_dim(2).unwrap_err().to_string();
+        assert!(e.contains("--start has 3 values but the model is 2D"), "{e}");
         assert!(parse_start("1").is_err());
         assert!(parse_start("1,x").is_err());
     }

@@ -4,7 +4,8 @@
 use std::path::{Path, PathBuf};
 
 use clap::Args;
-use tpgp_core::mcap::{expand_inputs, inspect_with, read_source};
+use serde_json::{Value, json};
+use tpgp_core::mcap::{Inventory, Recording, expand_inputs, inspect_with, read_source};
 use tpgp_lab::baseline::{AnyModel, Reproduction};
 
 use crate::ReadArgs;
@@ -16,8 +17,7 @@ fn is_model_file(path: &Path) -> bool {
 
 /// Print what a model file holds. TPGP-only parts (local policies, relevance classifier,
 /// gains) have no TP-GMM counterpart and vice versa.
-fn inspect_model(path: &Path) -> anyhow::Result<()> {
-    let model = AnyModel::load(path)?;
+fn print_model(path: &Path, model: &AnyModel) {
     println!("{}", path.display());
     println!(
         "  {} model, {}D, frames: {}",
@@ -89,7 +89,95 @@ fn inspect_model(path: &Path) -> anyhow::Result<()> {
             println!("  no relevance weights, no per-step policy (plans the whole trajectory)");
         }
     }
-    Ok(())
+}
+
+/// What a model file holds, as `inspect --json` prints it.
+fn model_json(path: &Path, model: &AnyModel) -> Value {
+    let mut doc = json!({
+        "path": path.display().to_string(),
+        "method": model.method(),
+        "dim": model.dim(),
+        "frame_names": model.frame_names(),
+    });
+    match model {
+        AnyModel::Tpgp(m) => {
+            doc["train_points"] = json!(m.train_points());
+            doc["max_steps"] = json!(m.max_steps);
+            doc["phi_grid"] = json!(m.phi_grid);
+            doc["c_phi"] = json!(m.c_phi());
+            doc["inducing"] = json!(m.local_policies.iter().map(|lp| lp.gp.num_inducing()).collect::<Vec<_>>());
+            doc["classifier_inducing"] = json!(m.classifier.inducing.len());
+            doc["gains"] = json!(m.gains);
+            doc["attractor_knots"] = json!(m.attractor.as_ref().map(|a| a.knots));
+            doc["auxiliary"] = json!({
+                "orientations": m.auxiliary.orientations.is_some(),
+                "gripper": m.auxiliary.gripper.is_some(),
+            });
+        }
+        AnyModel::TpGmm(m) => {
+            let g = &m.gmm;
+            let info = g.fit_info();
+            doc["components"] = json!(g.components());
+            doc["start_frame"] = json!(g.has_start_frame());
+            doc["em_iterations"] = json!(info.iterations);
+            doc["converged"] = json!(info.converged);
+            doc["steps"] = json!(g.steps());
+            doc["reproduction"] = json!(match m.reproduction {
+                Reproduction::Lqr => "lqr",
+                Reproduction::Gmr => "gmr",
+            });
+        }
+    }
+    doc
+}
+
+/// What a recording holds and what tpgp reads from it, as `inspect --json` prints it.
+fn recording_json(inv: &Inventory, read: &Result<Recording, String>) -> Value {
+    let channels: Vec<Value> = inv
+        .channels
+        .iter()
+        .map(|c| {
+            json!({
+                "topic": c.topic,
+                "messages": c.messages,
+                "message_encoding": c.message_encoding,
+                "schema": c.schema,
+                "schema_encoding": c.schema_encoding,
+            })
+        })
+        .collect();
+    let demonstration = match read {
+        Ok(r) => {
+            let d = &r.demo;
+            let frames: serde_json::Map<String, Value> = r
+                .frame_names
+                .iter()
+                .zip(d.frames())
+                .map(|(n, f)| (n.clone(), json!(f.to_vec(d.dim()))))
+                .collect();
+            json!({
+                "trajectory_topic": r.trajectory_topic,
+                "trajectory_frame": r.trajectory_frame,
+                "samples": d.len(),
+                "duration_s": d.times().last().copied().unwrap_or(0.0),
+                "dim": d.dim(),
+                "orientations": d.orientations().is_some(),
+                "gripper_topic": r.gripper_topic,
+                "frames": frames,
+                "duplicates_dropped": r.duplicates_dropped,
+            })
+        }
+        Err(e) => json!({ "error": e }),
+    };
+    json!({
+        "path": inv.source.path.display().to_string(),
+        "files": inv.source.files.iter().map(|f| f.display().to_string()).collect::<Vec<_>>(),
+        "bytes": inv.bytes,
+        "messages": inv.messages(),
+        "duration_s": inv.duration_s(),
+        "channels": channels,
+        "demonstration": demonstration,
+    })
 }
 
 /// Arguments of `tpgp inspect`.
@@ -104,71 +192,92 @@ pub struct InspectArgs {
     /// Task frames to look up, in order (default: every static child frame).
     #[arg(long = "frame", value_name = "NAME")]
     pub frames: Vec<String>,
+    /// Print one JSON document ({"models": [...], "recordings": [...]}) instead of text.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// Run `tpgp inspect`.
 pub fn run(args: &InspectArgs) -> anyhow::Result<()> {
     let options = args.read.options((!args.frames.is_empty()).then(|| args.frames.clone()), None);
-    let (models, recordings): (Vec<PathBuf>, Vec<PathBuf>) =
+    let (model_paths, recording_paths): (Vec<PathBuf>, Vec<PathBuf>) =
         args.inputs.iter().cloned().partition(|p| is_model_file(p));
-    for m in &models {
-        inspect_model(m)?;
+    let mut models = Vec::new();
+    for path in &model_paths {
+        let model = AnyModel::load(path)?;
+        if args.json {
+            models.push(model_json(path, &model));
+        } else {
+            print_model(path, &model);
+        }
     }
-    if recordings.is_empty() {
-        return Ok(());
-    }
+    let mut recordings = Vec::new();
     let mut failures = 0;
-    for source in expand_inputs(&recordings)? {
+    let sources = if recording_paths.is_empty() { Vec::new() } else { expand_inputs(&recording_paths)? };
+    for source in sources {
         let inv = inspect_with(&source, &options.limits)?;
-        println!("{}", source.path.display());
-        if source.files.len() > 1 || source.files[0] != source.path {
-            for f in &source.files {
-                println!("  file {}", f.display());
-            }
+        let read = read_source(&source, &options).map_err(|e| tpgp_core::error_message(&e));
+        failures += usize::from(read.is_err());
+        if args.json {
+            recordings.push(recording_json(&inv, &read));
+        } else {
+            print_recording(&inv, &read);
         }
-        println!("  {} bytes, {} messages, {:.3} s", inv.bytes, inv.messages(), inv.duration_s());
-        let width = inv.channels.iter().map(|c| c.topic.len()).max().unwrap_or(5).max(5);
-        println!("  {:width$}  {:>8}  {:<10}  schema", "topic", "messages", "encoding");
-        for c in &inv.channels {
-            let schema = if c.schema.is_empty() { "(none)" } else { c.schema.as_str() };
-            println!(
-                "  {:width$}  {:>8}  {:<10}  {} ({})",
-                c.topic, c.messages, c.message_encoding, schema, c.schema_encoding
-            );
-        }
-        match read_source(&source, &options) {
-            Ok(r) => {
-                let d = &r.demo;
-                println!(
-                    "  trajectory: {} in frame '{}', {} samples over {:.3} s, {}D{}{}",
-                    r.trajectory_topic,
-                    r.trajectory_frame,
-                    d.len(),
-                    d.times().last().copied().unwrap_or(0.0),
-                    d.dim(),
-                    if d.orientations().is_some() { ", orientations" } else { "" },
-                    r.gripper_topic.as_ref().map_or(String::new(), |g| format!(", gripper on {g}")),
-                );
-                for (name, f) in r.frame_names.iter().zip(d.frames()) {
-                    let v = f.to_vec(d.dim());
-                    let v: Vec<String> = v.iter().map(|x| format!("{x:.4}")).collect();
-                    println!("  frame {name}: {}", v.join(", "));
-                }
-                if r.duplicates_dropped > 0 {
-                    println!(
-                        "  note: {} samples with repeated time stamps dropped",
-                        r.duplicates_dropped
-                    );
-                }
-            }
-            Err(e) => {
-                failures += 1;
-                println!("  not readable as a demonstration: {}", tpgp_core::error_message(&e));
-            }
-        }
+    }
+    if args.json {
+        let doc = json!({ "models": models, "recordings": recordings });
+        println!("{}", serde_json::to_string_pretty(&doc)?);
     }
     if failures > 0 {
         anyhow::bail!("{failures} recording(s) cannot be read as demonstrations (see above)");
     }
     Ok(())
+}
+
+/// Print what a recording holds and what tpgp reads from it.
+fn print_recording(inv: &Inventory, read: &Result<Recording, String>) {
+    let source = &inv.source;
+    println!("{}", source.path.display());
+    if source.files.len() > 1 || source.files[0] != source.path {
+        for f in &source.files {
+            println!("  file {}", f.display());
+        }
+    }
+    println!("  {} bytes, {} messages, {:.3} s", inv.bytes, inv.messages(), inv.duration_s());
+    let width = inv.channels.iter().map(|c| c.topic.len()).max().unwrap_or(5).max(5);
+    println!("  {:width$}  {:>8}  {:<10}  schema", "topic", "messages", "encoding");
+    for c in &inv.channels {
+        let schema = if c.schema.is_empty() { "(none)" } else { c.schema.as_str() };
+        println!(
+            "  {:width$}  {:>8}  {:<10}  {} ({})",
+            c.topic, c.messages, c.message_encoding, schema, c.schema_encoding
+        );
+    }
+    match read {
+        Ok(r) => {
+            let d = &r.demo;
+            println!(
+                "  trajectory: {} in frame '{}', {} samples over {:.3} s, {}D{}{}",
+                r.trajectory_topic,
+                r.trajectory_frame,
+                d.len(),
+                d.times().last().copied().unwrap_or(0.0),
+                d.dim(),
+                if d.orientations().is_some() { ", orientations" } else { "" },
+                r.gripper_topic.as_ref().map_or(String::new(), |g| format!(", gripper on {g}")),
+            );
+            for (name, f) in r.frame_names.iter().zip(d.frames()) {
+                let v = f.to_vec(d.dim());
+                let v: Vec<String> = v.iter().map(|x| format!("{x:.4}")).collect();
+                println!("  frame {name}: {}", v.join(", "));
+            }
+            if r.duplicates_dropped > 0 {
+                println!(
+                    "  note: {} samples with repeated time stamps dropped",
+                    r.duplicates_dropped
+                );
+            }
+        }
+        Err(e) => println!("  not readable as a demonstration: {e}"),
+    }
 }

@@ -139,12 +139,24 @@ fn default_sigpipe() {
 #[cfg(not(unix))]
 fn default_sigpipe() {}
 
+/// What clap's `Error::exit` does (help and version to stdout with exit 0, usage errors to
+/// stderr with exit 2), with over-long words of a usage error shortened as in every other
+/// error message.
+fn clap_exit(e: &clap::Error) -> ExitCode {
+    let text = e.render().to_string();
+    if e.use_stderr() {
+        eprint!("{}", tpgp_core::shorten_words(&text, tpgp_core::MAX_WORD));
+    } else {
+        print!("{text}");
+    }
+    ExitCode::from(u8::try_from(e.exit_code()).unwrap_or(2))
+}
+
 fn main() -> ExitCode {
     default_sigpipe();
     let cli = match Cli::try_parse() {
         Ok(c) => c,
-        // clap prints help/version to stdout (exit 0) and usage errors to stderr (exit 2).
-        Err(e) => e.exit(),
+        Err(e) => return clap_exit(&e),
     };
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,

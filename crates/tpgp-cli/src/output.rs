@@ -1,6 +1,8 @@
-//! Rollout output files: CSV and JSON for scripts, MCAP for Foxglove. All written atomically.
+//! Rollout output files: CSV and JSON for scripts, MCAP for Foxglove. All written atomically;
+//! `-o -` writes CSV or JSON to standard output.
 
 use std::fmt::Write as _;
+use std::io::Write as _;
 use std::path::Path;
 
 use serde_json::json;
@@ -11,8 +13,8 @@ use tpgp_lab::baseline::AnyModel;
 
 use crate::usage;
 
-/// Output format, from the file extension.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Output format, from the file extension or `--format`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Format {
     /// `.csv`
     Csv,
@@ -22,7 +24,30 @@ pub enum Format {
     Mcap,
 }
 
+/// `-o -`: the output goes to standard output.
+pub fn is_stdout(path: &Path) -> bool {
+    path.as_os_str() == "-"
+}
+
 impl Format {
+    /// The format of an output: `--format` when given, else the path's extension; standard
+    /// output (`-o -`) takes CSV (the default) or JSON, not the binary MCAP.
+    pub fn of_output(path: &Path, given: Option<Format>) -> anyhow::Result<Format> {
+        if is_stdout(path) {
+            return match given.unwrap_or(Format::Csv) {
+                Format::Mcap => usage!(
+                    "-o -: MCAP is a binary file format, not written to standard output; \
+                     give a .mcap file name, or --format csv or json for standard output"
+                ),
+                f => Ok(f),
+            };
+        }
+        match given {
+            Some(f) => Ok(f),
+            None => Format::from_path(path),
+        }
+    }
+
     /// The format an output path asks for.
     pub fn from_path(path: &Path) -> anyhow::Result<Format> {
         let ext = path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase());
@@ -31,7 +56,8 @@ impl Format {
             Some("json") => Ok(Format::Json),
             Some("mcap") => Ok(Format::Mcap),
             _ => usage!(
-                "{}: unknown output format; use a .csv, .json or .mcap file name",
+                "{}: unknown output format; use a .csv, .json or .mcap file name, --format, \
+                 or -o - for standard output",
                 path.display()
             ),
         }
@@ -151,5 +177,11 @@ pub fn write_trajectory(
             return Ok(());
         }
     };
+    if is_stdout(path) {
+        let mut out = std::io::stdout().lock();
+        out.write_all(text.as_bytes())?;
+        out.flush()?;
+        return Ok(());
+    }
     Ok(tpgp_core::file::write_atomic(path, text.as_bytes(), &[])?)
 }

@@ -15,8 +15,8 @@ use tpgp_core::model::Model;
 use tpgp_core::rollout::{RolloutOptions, Settle, Trajectory, rollout};
 use tpgp_lab::baseline::{AnyModel, TpGmmModel};
 
-use crate::frame_spec::{FrameSpec, parse_frame, parse_start};
-use crate::output::{Format, write_trajectory};
+use crate::frame_spec::{FrameSpec, StartSpec, parse_frame, parse_start};
+use crate::output::{Format, is_stdout, write_trajectory};
 use crate::{ReadArgs, usage};
 
 /// Arguments of `tpgp rollout`.
@@ -37,7 +37,7 @@ pub struct RolloutArgs {
     pub frames: Vec<FrameSpec>,
     /// Start position x,y or x,y,z (default with --frames-from: the recording's first sample).
     #[arg(long, value_parser = parse_start, allow_hyphen_values = true)]
-    pub start: Option<Vector3<f64>>,
+    pub start: Option<StartSpec>,
     #[command(flatten)]
     pub limits: StepLimits,
     /// Seconds per step, for the time stamps of an MCAP output.
@@ -45,9 +45,13 @@ pub struct RolloutArgs {
     pub dt: f64,
     #[command(flatten)]
     pub read: ReadArgs,
-    /// Output: .csv, .json or .mcap (Foxglove).
-    #[arg(short, long, value_name = "OUT")]
+    /// Output: .csv, .json or .mcap (Foxglove); `-` for standard output (CSV, or JSON with
+    /// --format json).
+    #[arg(short, long, value_name = "OUT", allow_hyphen_values = true)]
     pub output: PathBuf,
+    /// Output format (default: from the output's extension; CSV for `-o -`).
+    #[arg(long, value_enum)]
+    pub format: Option<Format>,
 }
 
 /// Load a TPGP model file, for the commands that need one (relevance, alignment, a per-step
@@ -183,10 +187,13 @@ impl StepLimits {
 
 /// Run `tpgp rollout`.
 pub fn run(args: &RolloutArgs) -> anyhow::Result<()> {
-    let format = Format::from_path(&args.output)?;
+    let format = Format::of_output(&args.output, args.format)?;
+    let to_stdout = is_stdout(&args.output);
     let inputs: Vec<&Path> =
         std::iter::once(args.model.as_path()).chain(args.frames_from.as_deref()).collect();
-    crate::train::check_output(&args.output, &inputs)?;
+    if !to_stdout {
+        crate::train::check_output(&args.output, &inputs)?;
+    }
     if !(args.dt.is_finite() && args.dt > 0.0) {
         usage!("--dt must be a positive number of seconds, got {}", args.dt);
     }
@@ -207,22 +214,28 @@ pub fn run(args: &RolloutArgs) -> anyhow::Result<()> {
         None => (frames_from_specs(&model, &args.frames)?, None),
     };
     let start = match (args.start, recorded_start) {
-        (Some(s), _) => s,
+        (Some(s), _) => match s.for_dim(model.dim()) {
+            Ok(p) => p,
+            Err(e) => usage!("{e}"),
+        },
         (None, Some(s)) => s,
         (None, None) => usage!("give the start position with --start x,y[,z]"),
     };
-    if model.dim() == 2 && start.z != 0.0 {
-        usage!("--start has z = {} but the model is 2D", start.z);
-    }
     let traj = trajectory(&model, &start, &frames, &args.limits).context("rollout failed")?;
     write_trajectory(&args.output, format, &model, &frames, &traj, args.dt)?;
     let last = traj.positions.last().copied().unwrap_or(start);
-    println!(
+    let summary = format!(
         "{} steps, final phi {:.3}, end at ({}) -> {}",
         traj.positions.len().saturating_sub(1),
         traj.phi.last().copied().unwrap_or(0.0),
         (0..model.dim()).map(|k| format!("{:.4}", last[k])).collect::<Vec<_>>().join(", "),
         args.output.display()
     );
+    // Standard output holds the rollout itself then; the summary goes beside it.
+    if to_stdout {
+        eprintln!("{summary}");
+    } else {
+        println!("{summary}");
+    }
     Ok(())
 }

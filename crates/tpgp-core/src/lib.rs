@@ -37,5 +37,5 @@ pub mod testing;
 pub mod mcap;
 
 pub use demo::{DemoError, Demonstration};
-pub use error_message::error_message;
+pub use error_message::{MAX_WORD, error_message, shorten_words};
 pub use geometry::{Pose, PoseError};

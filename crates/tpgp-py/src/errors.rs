@@ -29,9 +29,40 @@ pub fn tpgp_error(py: Python<'_>, msg: impl Into<String>) -> PyErr {
     raise(py, &TPGP_ERROR, "TpgpError", msg.into())
 }
 
-/// The message of an error and its sources, each said once.
+/// Command-line options that core messages suggest, and the Python arguments that do the
+/// same (a Python user has no `--pose-topic`).
+const CLI_TO_PYTHON: [(&str, &str); 5] = [
+    ("--pose-topic", "pose_topic="),
+    ("--frame", "frames="),
+    ("--max-samples", "max_samples="),
+    ("--max-messages", "max_messages="),
+    ("--max-record-bytes", "max_record_bytes="),
+];
+
+/// `text` with each `tpgp` option of [`CLI_TO_PYTHON`] named as its Python argument. Only
+/// whole option names are replaced (`--frames-from` or a `ros2 bag` option stay as they are),
+/// and `tpgp: ` before one goes (it said "the tpgp command's option").
+pub fn python_names(text: &str) -> String {
+    let mut out = text.replace("(tpgp: --", "(--");
+    for (cli, py) in CLI_TO_PYTHON {
+        let mut result = String::with_capacity(out.len());
+        let mut rest = out.as_str();
+        while let Some(i) = rest.find(cli) {
+            let after = &rest[i + cli.len()..];
+            let whole = !after.starts_with(|c: char| c.is_ascii_alphanumeric() || c == '-');
+            result.push_str(&rest[..i]);
+            result.push_str(if whole { py } else { cli });
+            rest = after;
+        }
+        result.push_str(rest);
+        out = result;
+    }
+    out
+}
+
+/// The message of an error and its sources, each said once, with Python argument names.
 fn full_message(err: &(dyn Error + 'static)) -> String {
-    tpgp_core::error_message(err)
+    python_names(&tpgp_core::error_message(err))
 }
 
 /// Map a core error to `TpgpError`, or to `TpgpIOError` / `TpgpFileNotFoundError` when an
@@ -66,6 +97,26 @@ impl<T, E: Error + 'static> IntoPyResult<T> for Result<T, E> {
     }
     fn or_raise_in(self, py: Python<'_>, context: &str) -> PyResult<T> {
         self.map_err(|e| tpgp_error(py, format!("{context}: {}", full_message(&e))))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::python_names;
+
+    #[test]
+    fn cli_options_become_python_arguments() {
+        assert_eq!(
+            python_names("a.mcap: 2 possible trajectory topics; choose one with --pose-topic"),
+            "a.mcap: 2 possible trajectory topics; choose one with pose_topic="
+        );
+        assert_eq!(
+            python_names("over the limit (ReadLimits::max_samples); raise it (tpgp: --max-samples)"),
+            "over the limit (ReadLimits::max_samples); raise it (max_samples=)"
+        );
+        assert_eq!(python_names("pick them with --frame"), "pick them with frames=");
+        let kept = "use --frames-from, or record without `--compression-mode message`";
+        assert_eq!(python_names(kept), kept);
     }
 }
 

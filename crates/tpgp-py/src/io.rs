@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
-use tpgp_core::mcap::{ReadOptions, read_demonstrations};
+use tpgp_core::mcap::{ReadLimits, ReadOptions, read_demonstrations};
 
 use crate::demo::PyDemonstration;
 use crate::errors::IntoPyResult;
@@ -35,6 +35,10 @@ fn paths(obj: &Bound<'_, PyAny>) -> PyResult<Vec<PathBuf>> {
 ///     Task frames to use (``child_frame_id`` of the transforms), in this order; default: all.
 /// dim : int, optional
 ///     2 or 3; default: inferred from the data.
+/// max_samples, max_messages, max_record_bytes : int, optional
+///     Guards against huge or hostile recordings, as the CLI's ``--max-samples``,
+///     ``--max-messages`` and ``--max-record-bytes`` (same defaults): most trajectory samples
+///     in one demonstration, most messages decoded from one recording, largest MCAP record.
 ///
 /// Returns
 /// -------
@@ -43,16 +47,33 @@ fn paths(obj: &Bound<'_, PyAny>) -> PyResult<Vec<PathBuf>> {
 ///
 /// The GIL is released while reading.
 #[pyfunction]
-#[pyo3(name = "read_demonstrations", signature = (paths, pose_topic=None, frames=None, dim=None))]
+#[pyo3(
+    name = "read_demonstrations",
+    signature = (
+        paths,
+        pose_topic=None,
+        frames=None,
+        dim=None,
+        *,
+        max_samples=ReadLimits::DEFAULT_MAX_SAMPLES,
+        max_messages=ReadLimits::DEFAULT_MAX_MESSAGES,
+        max_record_bytes=ReadLimits::DEFAULT_MAX_RECORD_BYTES
+    )
+)]
+#[allow(clippy::too_many_arguments)] // the Python signature: keyword arguments with defaults
 pub fn py_read_demonstrations(
     py: Python<'_>,
     paths: &Bound<'_, PyAny>,
     pose_topic: Option<String>,
     frames: Option<Vec<String>>,
     dim: Option<usize>,
+    max_samples: usize,
+    max_messages: usize,
+    max_record_bytes: usize,
 ) -> PyResult<Vec<PyDemonstration>> {
     let inputs = self::paths(paths)?;
-    let options = ReadOptions { pose_topic, frames, dim, ..ReadOptions::default() };
+    let limits = ReadLimits { max_samples, max_messages, max_record_bytes };
+    let options = ReadOptions { pose_topic, frames, dim, limits };
     let recordings = py.detach(|| read_demonstrations(&inputs, &options)).or_raise(py)?;
     Ok(recordings
         .into_iter()

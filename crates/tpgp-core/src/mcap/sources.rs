@@ -25,9 +25,13 @@ pub(super) fn is_mcap(p: &Path) -> bool {
     p.extension().is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
 }
 
+/// Deepest folder level [`expand_inputs`] searches below a given folder (a guard against
+/// symbolic-link cycles).
+pub const MAX_SEARCH_DEPTH: usize = 16;
+
 /// Expand inputs into recordings: a `.mcap` file is one; a directory with `metadata.yaml` is
-/// one rosbag2 bag; any other directory contributes its `.mcap` files and its bag
-/// subdirectories, sorted by name.
+/// one rosbag2 bag; any other directory contributes the `.mcap` files and bags found in it
+/// and, recursively, in its subfolders, sorted by path.
 pub fn expand_inputs(inputs: &[PathBuf]) -> Result<Vec<Source>, McapError> {
     let mut out = Vec::new();
     for input in inputs {
@@ -37,24 +41,13 @@ pub fn expand_inputs(inputs: &[PathBuf]) -> Result<Vec<Source>, McapError> {
         } else if input.join("metadata.yaml").is_file() {
             out.push(Source { path: input.clone(), files: bag_files(input)? });
         } else {
-            let mut entries = Vec::new();
-            for entry in std::fs::read_dir(input).map_err(io_err(input, "cannot list directory"))? {
-                entries.push(entry.map_err(io_err(input, "cannot list directory"))?.path());
-            }
-            entries.sort();
             let before = out.len();
-            for p in entries {
-                if p.is_file() && is_mcap(&p) {
-                    out.push(Source { path: p.clone(), files: vec![p] });
-                } else if p.is_dir() && p.join("metadata.yaml").is_file() {
-                    let files = bag_files(&p)?;
-                    out.push(Source { path: p, files });
-                }
-            }
+            search_folder(input, 0, &mut out)?;
             if out.len() == before {
                 return Err(McapError::NoInputs {
                     path: input.clone(),
-                    what: "directory holds no .mcap files and no rosbag2 bags (metadata.yaml)"
+                    what: "directory holds no .mcap files and no rosbag2 bags (metadata.yaml), \
+                           nor do its subfolders"
                         .to_string(),
                 });
             }
@@ -67,4 +60,47 @@ pub fn expand_inputs(inputs: &[PathBuf]) -> Result<Vec<Source>, McapError> {
         });
     }
     Ok(out)
+}
+
+/// The recordings in `dir` and its subfolders (a bag's folder is one recording, not searched
+/// further), in path order.
+fn search_folder(dir: &Path, depth: usize, out: &mut Vec<Source>) -> Result<(), McapError> {
+    let mut entries = Vec::new();
+    for entry in std::fs::read_dir(dir).map_err(io_err(dir, "cannot list directory"))? {
+        entries.push(entry.map_err(io_err(dir, "cannot list directory"))?.path());
+    }
+    entries.sort();
+    for p in entries {
+        if p.is_file() && is_mcap(&p) {
+            out.push(Source { path: p.clone(), files: vec![p] });
+        } else if p.is_dir() && p.join("metadata.yaml").is_file() {
+            let files = bag_files(&p)?;
+            out.push(Source { path: p, files });
+        } else if p.is_dir() && depth < MAX_SEARCH_DEPTH {
+            search_folder(&p, depth + 1, out)?;
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn folders_are_searched_recursively() {
+        let dir = tempfile::tempdir().unwrap();
+        let root = dir.path();
+        let nested = root.join("day1/robot_a");
+        std::fs::create_dir_all(&nested).unwrap();
+        std::fs::create_dir_all(root.join("empty/deeper")).unwrap();
+        for p in [root.join("top.mcap"), nested.join("demo.mcap"), nested.join("notes.txt")] {
+            std::fs::write(p, b"").unwrap();
+        }
+        let found = expand_inputs(&[root.to_path_buf()]).unwrap();
+        let paths: Vec<_> = found.iter().map(|s| s.path.strip_prefix(root).unwrap()).collect();
+        assert_eq!(paths, [Path::new("day1/robot_a/demo.mcap"), Path::new("top.mcap")]);
+        let e = expand_inputs(&[root.join("empty")]).unwrap_err().to_string();
+        assert!(e.contains("empty") && e.contains("subfolders"), "{e}");
+    }
 }

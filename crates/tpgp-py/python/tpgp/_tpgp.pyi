@@ -219,6 +219,10 @@ def read_demonstrations(
     pose_topic: str | None = None,
     frames: Sequence[str] | None = None,
     dim: int | None = None,
+    *,
+    max_samples: int = ...,
+    max_messages: int = ...,
+    max_record_bytes: int = ...,
 ) -> list[Demonstration]: ...
 @final
 class TaskSet:
