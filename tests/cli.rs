@@ -446,3 +446,212 @@ fn bench_read_runs_on_a_small_log() {
         read_demonstration(&keep.join("bench_unchunked.mcap"), &ReadOptions::default()).unwrap();
     assert_eq!(r.frame_names, ["frame1", "frame2"]);
 }
+
+// ---------------------------------------------------------------------------------------------
+// Shell manners: pipes, one message per error, standard output, JSON, exit codes.
+
+#[test]
+fn closed_pipe_is_not_a_panic() {
+    use std::process::{Command, Stdio};
+    let dir = tempfile::tempdir().unwrap();
+    let mut child = Command::new(cli_support::tpgp_bin())
+        .current_dir(dir.path())
+        .args(["eval", s(model()), &data("two_frame/test")])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Close the reading end before tpgp has printed anything (reading and rolling out 20
+    // recordings comes first), as `tpgp eval ... | head -0` would.
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert_ne!(out.status.code(), Some(101), "{stderr}");
+    #[cfg(unix)]
+    {
+        use std::os::unix::process::ExitStatusExt;
+        // Ended by SIGPIPE as other Unix tools are (or, had it printed first, exit 0).
+        assert!(out.status.signal() == Some(13) || out.status.success(), "{:?}", out.status);
+    }
+}
+
+#[test]
+fn errors_are_said_once_and_long_names_shortened() {
+    let dir = tempfile::tempdir().unwrap();
+    let e =
+        fails(dir.path(), 1, &["rollout", "/no/such/model.json", "--start", "0,0", "-o", "r.csv"]);
+    assert!(e.contains("/no/such/model.json"), "{e}");
+    assert_eq!(e.matches("No such file or directory").count(), 1, "{e}");
+    assert_eq!(e.lines().count(), 1, "{e}");
+    let long = "n".repeat(100_000);
+    let spec = format!("{long}=1,2");
+    let e = fails(dir.path(), 2, &["rollout", s(model()), "--frame", &spec, "-o", "r.csv"]);
+    assert!(e.contains("no frame 'nnn") && e.contains("(100002 characters)"), "{e}");
+    assert!(e.len() < 1000, "{} bytes", e.len());
+    let bad = format!("{long}=1,x");
+    let e = fails(dir.path(), 2, &["rollout", s(model()), "--frame", &bad, "-o", "r.csv"]);
+    assert!(e.contains("characters)") && e.len() < 2000, "{} bytes: {}", e.len(), &e[..200]);
+    assert!(entries(dir.path()).is_empty());
+}
+
+#[test]
+fn start_must_match_the_model_dimension() {
+    let dir = tempfile::tempdir().unwrap();
+    let (m, demo) = (s(model()), data("two_frame/test/demo_000.mcap"));
+    let e = fails(
+        dir.path(),
+        2,
+        &["rollout", m, "--frames-from", &demo, "--start", "0,0,0", "-o", "r.csv"],
+    );
+    assert!(e.contains("--start has 3 values but the model is 2D"), "{e}");
+    assert!(entries(dir.path()).is_empty());
+}
+
+#[test]
+fn rollout_to_standard_output() {
+    let dir = tempfile::tempdir().unwrap();
+    let (m, demo) = (s(model()), data("two_frame/test/demo_000.mcap"));
+    let file = dir.path().join("r.csv");
+    ok(dir.path(), &["rollout", m, "--frames-from", &demo, "-o", s(&file)]);
+    let csv = tpgp(dir.path(), &["rollout", m, "--frames-from", &demo, "-o", "-"]);
+    assert!(csv.status.success());
+    // Standard output is the CSV the file would hold; the summary goes to standard error.
+    assert_eq!(String::from_utf8_lossy(&csv.stdout), std::fs::read_to_string(&file).unwrap());
+    assert!(String::from_utf8_lossy(&csv.stderr).contains("steps, final phi"));
+    let json =
+        ok(dir.path(), &["rollout", m, "--frames-from", &demo, "-o", "-", "--format", "json"]);
+    let doc: serde_json::Value = serde_json::from_str(&json).unwrap();
+    assert_eq!(doc["frame_names"], serde_json::json!(["frame1", "frame2"]));
+    let e = fails(
+        dir.path(),
+        2,
+        &["rollout", m, "--frames-from", &demo, "-o", "-", "--format", "mcap"],
+    );
+    assert!(e.contains("-o -") && e.contains("MCAP"), "{e}");
+    assert_eq!(entries(dir.path()), ["r.csv"]);
+}
+
+#[test]
+fn eval_fail_under_and_recursive_folders() {
+    let dir = tempfile::tempdir().unwrap();
+    let nested = dir.path().join("runs/day1");
+    std::fs::create_dir_all(&nested).unwrap();
+    for (i, to) in [(0, nested.join("a.mcap")), (1, dir.path().join("runs/b.mcap"))] {
+        std::fs::copy(data(&format!("two_frame/test/demo_00{i}.mcap")), to).unwrap();
+    }
+    let runs = dir.path().join("runs");
+    let m = s(model());
+    let text = ok(dir.path(), &["eval", m, s(&runs), "--fail-under", "1"]);
+    assert!(text.contains("day1/a.mcap") && text.contains("runs/b.mcap"), "{text}");
+    assert!(text.contains("2/2"), "{text}");
+    // The wrong goal order fails every recording: below --fail-under is exit 1, after the table.
+    let out =
+        tpgp(dir.path(), &["eval", m, s(&runs), "--goals", "frame2,frame1", "--fail-under", "0.5"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("0/2"));
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(e.contains("success rate 0.000 (0/2) is below --fail-under 0.5"), "{e}");
+    let e = fails(dir.path(), 2, &["eval", m, s(&runs), "--fail-under", "2"]);
+    assert!(e.contains("--fail-under"), "{e}");
+}
+
+#[test]
+fn inspect_json_describes_models_and_recordings() {
+    let dir = tempfile::tempdir().unwrap();
+    let demo = data("two_frame/test/demo_000.mcap");
+    let out = ok(dir.path(), &["inspect", "--json", s(model()), &demo]);
+    let doc: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let m = &doc["models"][0];
+    assert_eq!((m["method"].as_str(), m["dim"].as_u64()), (Some("tpgp"), Some(2)));
+    assert_eq!(m["frame_names"], serde_json::json!(["frame1", "frame2"]));
+    let r = &doc["recordings"][0];
+    assert_eq!(r["path"], demo.as_str());
+    let d = &r["demonstration"];
+    assert_eq!(d["trajectory_topic"], "/pose");
+    assert!(d["samples"].as_u64().unwrap() > 10, "{d}");
+    assert_eq!(d["frames"]["frame1"].as_array().unwrap().len(), 3, "{d}");
+}
+
+/// Frames named so that name order is the wrong goal order: `pick` is visited first, `drop`
+/// second (the shipped two-frame demonstrations with their frames renamed), and the model
+/// lists `drop` first.
+fn pick_drop_recordings(dir: &Path, split: &str, n: usize) -> Vec<PathBuf> {
+    (0..n)
+        .map(|i| {
+            let src = data(&format!("two_frame/{split}/demo_00{i}.mcap"));
+            let r = read_demonstration(Path::new(&src), &ReadOptions::default()).unwrap();
+            let d = &r.demo;
+            let poses: Vec<(u64, Vec<u8>)> = d
+                .times()
+                .iter()
+                .zip(d.positions())
+                .map(|(t, p)| {
+                    let ns = 1_000_000_000 + (t * 1e9).round() as i64;
+                    (
+                        ns as u64,
+                        encode_pose_stamped(ns, "world", [p.x, p.y, 0.0], [0.0, 0.0, 0.0, 1.0]),
+                    )
+                })
+                .collect();
+            let named =
+                vec![("pick".to_string(), d.frames()[0]), ("drop".to_string(), d.frames()[1])];
+            let tf = vec![(1, encode_tf_message(1, "world", &named))];
+            let path = dir.join(format!("{split}_{i}.mcap"));
+            build(&path, &[("/pose", "cdr", PS, poses), ("/tf_static", "cdr", TF, tf)]);
+            path
+        })
+        .collect()
+}
+
+#[test]
+fn eval_orders_goals_by_the_skill() {
+    let dir = tempfile::tempdir().unwrap();
+    let train = pick_drop_recordings(dir.path(), "train", 4);
+    let test = pick_drop_recordings(dir.path(), "test", 2);
+    let config = dir.path().join("config.json");
+    std::fs::write(
+        &config,
+        r#"{"phi_grid": 40, "align": {"samples": 40}, "gp": {"inducing": 15, "max_iter": 30},
+            "classifier": {"max_iter": 60}, "split": {"cross_fit": {"folds": 2}}}"#,
+    )
+    .unwrap();
+    let model = dir.path().join("m.json");
+    let mut args = vec![
+        "train",
+        "--frame",
+        "drop",
+        "--frame",
+        "pick",
+        "--config",
+        s(&config),
+        "-o",
+        s(&model),
+    ];
+    args.extend(train.iter().map(|p| s(p)));
+    ok(dir.path(), &args);
+    let shown = ok(dir.path(), &["inspect", "--json", s(&model)]);
+    let shown: serde_json::Value = serde_json::from_str(&shown).unwrap();
+    assert_eq!(shown["models"][0]["frame_names"], serde_json::json!(["drop", "pick"]));
+
+    let mut eval = vec!["eval", s(&model), "--json"];
+    eval.extend(test.iter().map(|p| s(p)));
+    let doc: serde_json::Value = serde_json::from_str(&ok(dir.path(), &eval)).unwrap();
+    assert_eq!(doc["goals"], serde_json::json!(["pick", "drop"]), "{doc}");
+    assert_eq!(doc["goal_order_from"], "the training data's visiting order");
+    let mut text = eval.clone();
+    text.retain(|a| *a != "--json");
+    let out = ok(dir.path(), &text);
+    assert!(out.starts_with("goals in order: pick, drop"), "{out}");
+    // --goals overrides, and the order decides success: the skill's order is --goals pick,drop.
+    let with = |goals: &str| {
+        let mut a = eval.clone();
+        a.extend(["--goals", goals]);
+        let d: serde_json::Value = serde_json::from_str(&ok(dir.path(), &a)).unwrap();
+        assert_eq!(d["goal_order_from"], "--goals");
+        d["mean"]["success_rate"].as_f64().unwrap()
+    };
+    let rate = doc["mean"]["success_rate"].as_f64().unwrap();
+    assert_eq!(rate, with("pick,drop"));
+    assert!(rate > with("drop,pick"), "the skill's order should succeed where name order fails");
+}

@@ -146,7 +146,10 @@ pub fn run(args: &EvalArgs, quiet: bool) -> anyhow::Result<()> {
 }
 
 /// The goal order `--goals` names, if given.
-fn given_goal_order(goals: &[String], frame_names: &[String]) -> anyhow::Result<Option<Vec<usize>>> {
+fn given_goal_order(
+    goals: &[String],
+    frame_names: &[String],
+) -> anyhow::Result<Option<Vec<usize>>> {
     if goals.is_empty() {
         return Ok(None);
     }

@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use clap::Args;
 use serde_json::{Value, json};
 use tpgp_core::mcap::{Inventory, Recording, expand_inputs, inspect_with, read_source};
+use tpgp_core::provenance::Provenance;
 use tpgp_lab::baseline::{AnyModel, Reproduction};
 
 use crate::ReadArgs;
@@ -70,6 +71,10 @@ fn print_model(path: &Path, model: &AnyModel) {
             if !aux.is_empty() {
                 println!("  auxiliary channels: {}", aux.join(", "));
             }
+            match &m.provenance {
+                Some(p) => print_provenance(p),
+                None => println!("  provenance: none recorded (trained by an older tpgp)"),
+            }
         }
         AnyModel::TpGmm(m) => {
             let g = &m.gmm;
@@ -91,6 +96,32 @@ fn print_model(path: &Path, model: &AnyModel) {
     }
 }
 
+/// Where a model came from: version, configuration and each recording.
+fn print_provenance(p: &Provenance) {
+    println!(
+        "  trained by tpgp {} on {} recording(s), {} bytes",
+        p.tpgp_version,
+        p.sources.len(),
+        p.source_bytes()
+    );
+    println!("  config: {}", serde_json::to_string(&p.config).unwrap_or_default());
+    for s in &p.sources {
+        println!(
+            "  source {}: {} samples over {:.3} s, {} in frame '{}'{}, frames {}",
+            s.path,
+            s.samples,
+            s.duration_s,
+            s.trajectory_topic,
+            s.trajectory_frame,
+            s.gripper_topic.as_ref().map_or(String::new(), |g| format!(", gripper on {g}")),
+            s.frame_names.join(", ")
+        );
+        for f in &s.files {
+            println!("    {} bytes, sha256 {}  {}", f.bytes, f.sha256, f.path);
+        }
+    }
+}
+
 /// What a model file holds, as `inspect --json` prints it.
 fn model_json(path: &Path, model: &AnyModel) -> Value {
     let mut doc = json!({
@@ -105,7 +136,8 @@ fn model_json(path: &Path, model: &AnyModel) -> Value {
             doc["max_steps"] = json!(m.max_steps);
             doc["phi_grid"] = json!(m.phi_grid);
             doc["c_phi"] = json!(m.c_phi());
-            doc["inducing"] = json!(m.local_policies.iter().map(|lp| lp.gp.num_inducing()).collect::<Vec<_>>());
+            doc["inducing"] =
+                json!(m.local_policies.iter().map(|lp| lp.gp.num_inducing()).collect::<Vec<_>>());
             doc["classifier_inducing"] = json!(m.classifier.inducing.len());
             doc["gains"] = json!(m.gains);
             doc["attractor_knots"] = json!(m.attractor.as_ref().map(|a| a.knots));
@@ -113,6 +145,7 @@ fn model_json(path: &Path, model: &AnyModel) -> Value {
                 "orientations": m.auxiliary.orientations.is_some(),
                 "gripper": m.auxiliary.gripper.is_some(),
             });
+            doc["provenance"] = json!(m.provenance);
         }
         AnyModel::TpGmm(m) => {
             let g = &m.gmm;
@@ -213,7 +246,8 @@ pub fn run(args: &InspectArgs) -> anyhow::Result<()> {
     }
     let mut recordings = Vec::new();
     let mut failures = 0;
-    let sources = if recording_paths.is_empty() { Vec::new() } else { expand_inputs(&recording_paths)? };
+    let sources =
+        if recording_paths.is_empty() { Vec::new() } else { expand_inputs(&recording_paths)? };
     for source in sources {
         let inv = inspect_with(&source, &options.limits)?;
         let read = read_source(&source, &options).map_err(|e| tpgp_core::error_message(&e));

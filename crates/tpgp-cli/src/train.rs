@@ -10,7 +10,8 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::{Args, ValueEnum};
 use tpgp_core::Demonstration;
-use tpgp_core::mcap::read_demonstrations_with;
+use tpgp_core::mcap::{Recording, read_demonstrations_with};
+use tpgp_core::provenance::Provenance;
 use tpgp_core::train::TrainConfig;
 use tpgp_core::tuning::{TunedConfig, train_tuned};
 use tpgp_lab::baseline::{Reproduction, TpGmmConfig, TpGmmModel};
@@ -164,12 +165,16 @@ fn check_model_output(args: &TrainArgs) -> anyhow::Result<()> {
     check_output(&args.output, &inputs(args))
 }
 
-/// Read the inputs as `tpgp train` does: recordings with the requested frames and dimension,
-/// and the seconds it took.
-fn read_inputs(
-    args: &TrainArgs,
-    quiet: bool,
-) -> anyhow::Result<(Vec<String>, Vec<Demonstration>, f64)> {
+/// The recordings `tpgp train` read: their frames, demonstrations and the seconds it took.
+struct Inputs {
+    frame_names: Vec<String>,
+    demos: Vec<Demonstration>,
+    recordings: Vec<Recording>,
+    read_s: f64,
+}
+
+/// Read the inputs as `tpgp train` does: recordings with the requested frames and dimension.
+fn read_inputs(args: &TrainArgs, quiet: bool) -> anyhow::Result<Inputs> {
     let options = args
         .read
         .options((!args.frames.is_empty()).then(|| args.frames.clone()), args.dim.map(usize::from));
@@ -184,7 +189,7 @@ fn read_inputs(
     let first = recordings.first().context("no demonstrations read")?;
     let frame_names = first.frame_names.clone();
     let demos = recordings.iter().map(|r| r.demo.clone()).collect();
-    Ok((frame_names, demos, clock.elapsed().as_secs_f64()))
+    Ok(Inputs { frame_names, demos, recordings, read_s: clock.elapsed().as_secs_f64() })
 }
 
 /// `tpgp train --method tpgmm`.
@@ -197,7 +202,7 @@ fn run_tpgmm(args: &TrainArgs, quiet: bool) -> anyhow::Result<()> {
         config.seed = s;
     }
     check_model_output(args)?;
-    let (frame_names, demos, read_s) = read_inputs(args, quiet)?;
+    let Inputs { frame_names, demos, read_s, .. } = read_inputs(args, quiet)?;
     let clock = Instant::now();
     let model = TpGmmModel::fit(&demos, &frame_names, &config, reproduction)
         .context("TP-GMM training failed")?;
@@ -247,7 +252,7 @@ pub fn run(args: &TrainArgs, quiet: bool) -> anyhow::Result<()> {
     }
     check_inducing(&config.train, args.max_inducing)?;
     check_model_output(args)?;
-    let (frame_names, demos, read_s) = read_inputs(args, quiet)?;
+    let Inputs { frame_names, demos, recordings, read_s } = read_inputs(args, quiet)?;
 
     let bar = progress::bar(0, "training", quiet);
     let result = train_tuned(&demos, &frame_names, &config, &mut |stage| {
@@ -256,7 +261,9 @@ pub fn run(args: &TrainArgs, quiet: bool) -> anyhow::Result<()> {
         bar.set_message(stage.name.to_string());
     });
     bar.finish_and_clear();
-    let (model, report, _) = result.context("training failed")?;
+    let (mut model, report, _) = result.context("training failed")?;
+    model.provenance =
+        Some(Box::new(Provenance::from_recordings(&recordings, serde_json::to_value(&config)?)?));
     model.save(&args.output, &inputs(args))?;
 
     let samples: usize = demos.iter().map(Demonstration::len).sum();

@@ -25,6 +25,7 @@ pub mod metrics;
 pub mod model;
 pub mod optim;
 pub mod policy;
+pub mod provenance;
 pub mod rollout;
 pub mod train;
 pub mod tuning;

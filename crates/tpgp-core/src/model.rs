@@ -179,6 +179,10 @@ pub struct Model {
     /// in files written before it existed and in paper-faithful models.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub attractor: Option<crate::attractor::Attractor>,
+    /// What the model was trained from and with; absent in files written before it existed
+    /// (optional, so the format version stays).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub provenance: Option<Box<crate::provenance::Provenance>>,
 }
 
 impl Model {

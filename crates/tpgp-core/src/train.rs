@@ -685,6 +685,8 @@ pub fn train_with_progress(
         max_steps: (config.max_steps_factor * config.phi_grid as f64).ceil() as usize,
         auxiliary,
         attractor,
+        // Set by whoever knows the sources (the CLI, the Python binding).
+        provenance: None,
     };
     Ok((model, report))
 }

@@ -17,6 +17,7 @@ use pyo3::types::{PyDict, PyFloat, PyList, PyTuple};
 use tpgp_core::geometry::Pose;
 
 use crate::errors::{IntoPyResult, type_error, value_error};
+use crate::pose_forms;
 
 /// A real array copied out of Python, in row-major order.
 pub struct FloatArray {
@@ -137,10 +138,20 @@ pub fn pose_layout(dim: usize) -> (usize, &'static str) {
     if dim == 2 { (3, "[x, y, yaw]") } else { (7, "[x, y, z, qx, qy, qz, qw]") }
 }
 
-fn pose(py: Python<'_>, obj: &Bound<'_, PyAny>, name: &str, dim: usize) -> PyResult<Pose> {
+/// One pose in any form of [`pose_forms`]: flat, a homogeneous matrix or an `(A, b)` pair.
+pub fn pose(py: Python<'_>, obj: &Bound<'_, PyAny>, name: &str, dim: usize) -> PyResult<Pose> {
+    if let Some((a, b)) = pose_forms::as_pair(obj) {
+        return pose_forms::from_pair(&a, &b, name, dim);
+    }
     let (len, layout) = pose_layout(dim);
-    let expected = format!("a {dim}D pose {layout} ({len} values)");
+    let expected = format!(
+        "a {dim}D pose {layout} ({len} values), a {n}x{n} homogeneous matrix or an (A, b) pair",
+        n = dim + 1
+    );
     let arr = float_array(obj, name, &expected)?;
+    if let Some(p) = pose_forms::from_matrix(&arr, name, dim) {
+        return p;
+    }
     if arr.shape.as_slice() != [len] {
         return Err(value_error(name, &expected, &format!("shape {}", shape_str(&arr.shape))));
     }
@@ -172,22 +183,67 @@ pub fn frames(py: Python<'_>, obj: &Bound<'_, PyAny>, name: &str, dim: usize) ->
         }
         return Ok(Frames { poses, names: Some(names) });
     }
-    let expected =
-        format!("a dict of frame name -> pose or an (m, {len}) array of {dim}D poses {layout}");
-    let arr = float_array(obj, name, &expected)?;
-    let [_, cols] = arr.shape.as_slice() else {
-        return Err(value_error(name, &expected, &format!("shape {}", shape_str(&arr.shape))));
+    let expected = format!(
+        "a dict of frame name -> pose or an (m, {len}) array of {dim}D poses {layout} (or \
+         (m, {n}, {n}) homogeneous matrices, or a sequence of poses in any form)",
+        n = dim + 1
+    );
+    let arr = match float_array(obj, name, &expected) {
+        Ok(arr) => arr,
+        // A sequence of poses in mixed or pair forms ((A, b) pairs) is no numeric array.
+        Err(e) => return pose_sequence(py, obj, name, dim).unwrap_or(Err(e)),
     };
-    if *cols != len {
-        return Err(value_error(name, &expected, &format!("shape {}", shape_str(&arr.shape))));
-    }
-    let poses = arr
-        .data
-        .chunks_exact(len)
-        .enumerate()
-        .map(|(k, row)| Pose::from_slice(dim, row).or_raise_in(py, &format!("{name}[{k}]")))
-        .collect::<PyResult<Vec<_>>>()?;
+    let poses = match arr.shape.as_slice() {
+        [_, cols] if *cols == len => arr
+            .data
+            .chunks_exact(len)
+            .enumerate()
+            .map(|(k, row)| Pose::from_slice(dim, row).or_raise_in(py, &format!("{name}[{k}]")))
+            .collect::<PyResult<Vec<_>>>()?,
+        [m, r, c] if r == c && (*r == 4 || (dim == 2 && *r == 3)) => {
+            let size = r * c;
+            (0..*m)
+                .map(|k| {
+                    let one = FloatArray {
+                        data: arr.data[k * size..(k + 1) * size].to_vec(),
+                        shape: vec![*r, *c],
+                    };
+                    let what = format!("{name}[{k}]");
+                    pose_forms::from_matrix(&one, &what, dim).unwrap_or_else(|| {
+                        Err(value_error(&what, "a homogeneous matrix", "another shape"))
+                    })
+                })
+                .collect::<PyResult<Vec<_>>>()?
+        }
+        shape => {
+            return pose_sequence(py, obj, name, dim).unwrap_or_else(|| {
+                Err(value_error(name, &expected, &format!("shape {}", shape_str(shape))))
+            });
+        }
+    };
     Ok(Frames { poses, names: None })
+}
+
+/// Frames given as a list or tuple of poses, each in any form; `None` for another object.
+fn pose_sequence(
+    py: Python<'_>,
+    obj: &Bound<'_, PyAny>,
+    name: &str,
+    dim: usize,
+) -> Option<PyResult<Frames>> {
+    let items: Vec<Bound<'_, PyAny>> = if let Ok(l) = obj.cast::<PyList>() {
+        l.iter().collect()
+    } else if let Ok(t) = obj.cast::<PyTuple>() {
+        t.iter().collect()
+    } else {
+        return None;
+    };
+    let poses = items
+        .iter()
+        .enumerate()
+        .map(|(k, item)| pose(py, item, &format!("{name}[{k}]"), dim))
+        .collect::<PyResult<Vec<_>>>();
+    Some(poses.map(|poses| Frames { poses, names: None }))
 }
 
 /// Frames for a model with `model_names`: a dict must name exactly those frames (any order);

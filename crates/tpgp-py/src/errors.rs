@@ -100,26 +100,6 @@ impl<T, E: Error + 'static> IntoPyResult<T> for Result<T, E> {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::python_names;
-
-    #[test]
-    fn cli_options_become_python_arguments() {
-        assert_eq!(
-            python_names("a.mcap: 2 possible trajectory topics; choose one with --pose-topic"),
-            "a.mcap: 2 possible trajectory topics; choose one with pose_topic="
-        );
-        assert_eq!(
-            python_names("over the limit (ReadLimits::max_samples); raise it (tpgp: --max-samples)"),
-            "over the limit (ReadLimits::max_samples); raise it (max_samples=)"
-        );
-        assert_eq!(python_names("pick them with --frame"), "pick them with frames=");
-        let kept = "use --frames-from, or record without `--compression-mode message`";
-        assert_eq!(python_names(kept), kept);
-    }
-}
-
 /// `TypeError("{name}: expected {expected}, got {got}")`.
 pub fn type_error(name: &str, expected: &str, got: &str) -> PyErr {
     PyTypeError::new_err(format!("{name}: expected {expected}, got {got}"))

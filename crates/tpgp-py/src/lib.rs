@@ -6,6 +6,7 @@
 
 use pyo3::prelude::*;
 
+mod batch;
 mod bench;
 mod convert;
 mod demo;
@@ -15,6 +16,7 @@ mod json;
 mod metrics;
 mod model;
 mod policy;
+mod pose_forms;
 mod synth;
 mod tpgmm;
 

@@ -9,11 +9,13 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use tpgp_core::demo::Demonstration;
 use tpgp_core::model::Model;
+use tpgp_core::provenance::Provenance;
 use tpgp_core::rollout::{RolloutOptions, Settle, Trajectory, rollout};
 use tpgp_core::train::TrainReport;
 use tpgp_core::tuning::{TunedConfig, train_tuned};
 use tpgp_lab::baseline::AnyModel;
 
+use crate::batch;
 use crate::convert;
 use crate::demo::PyDemonstration;
 use crate::errors::{IntoPyResult, tpgp_error};
@@ -220,8 +222,11 @@ fn train_tpgp(
     if let Some(seed) = seed {
         config.train.seed = seed;
     }
-    let (model, report, _) =
+    let (mut model, report, _) =
         py.detach(|| train_tuned(&demos, &names, &config, &mut |_| {})).or_raise(py)?;
+    let config =
+        serde_json::to_value(&config).map_err(|e| tpgp_error(py, format!("config: {e}")))?;
+    model.provenance = Some(Box::new(Provenance::new(config)));
     Ok(PyModel { model: Arc::new(model), report: Some(report) })
 }
 
@@ -379,18 +384,108 @@ impl PyModel {
         let dim = self.model.dim;
         let start = convert::point(start, "start", dim)?;
         let frames = convert::model_frames(py, frames, "frames", dim, &self.model.frame_names)?;
-        if !(settle_tolerance.is_finite() && settle_tolerance >= 0.0) {
-            return Err(crate::errors::value_error(
-                "settle_tolerance",
-                "a finite length >= 0",
-                &settle_tolerance.to_string(),
-            ));
-        }
-        let settle = settle.map(|max_steps| Settle { tolerance: settle_tolerance, max_steps });
-        let options = RolloutOptions { max_steps, settle };
+        let options = rollout_options(max_steps, settle, settle_tolerance)?;
         let model = Arc::clone(&self.model);
         let traj = py.detach(move || rollout(&model, &start, &frames, &options)).or_raise(py)?;
         PyRollout::new(py, dim, &self.model.frame_names, &traj)
+    }
+
+    /// Many rollouts at once: one per row of ``starts``, each with its own frames or all
+    /// with the same, as :meth:`rollout` does them one by one.
+    ///
+    /// Parameters
+    /// ----------
+    /// starts : array_like, shape (n, dim)
+    /// frames : frames for all (as :meth:`rollout` takes them), or one frames argument per
+    ///     start: a sequence of ``n`` dicts or arrays, or an array of shape ``(n, m, 3)`` /
+    ///     ``(n, m, 7)``.
+    /// max_steps, settle, settle_tolerance
+    ///     As for :meth:`rollout`, the same for every rollout.
+    ///
+    /// Returns
+    /// -------
+    /// list of Rollout
+    ///     In the order of ``starts``.
+    ///
+    /// The GIL is released while rolling out (all rollouts in one release).
+    #[pyo3(signature = (starts, frames, max_steps=None, settle=None, settle_tolerance=1e-3))]
+    fn rollout_batch(
+        &self,
+        py: Python<'_>,
+        starts: &Bound<'_, PyAny>,
+        frames: &Bound<'_, PyAny>,
+        max_steps: Option<usize>,
+        settle: Option<usize>,
+        settle_tolerance: f64,
+    ) -> PyResult<Vec<PyRollout>> {
+        let starts = batch::starts(starts, self.model.dim)?;
+        let frames = batch::frames_per_start(py, frames, starts.len(), &self.model)?;
+        let options = rollout_options(max_steps, settle, settle_tolerance)?;
+        let model = Arc::clone(&self.model);
+        let trajs = py
+            .detach(move || {
+                starts
+                    .iter()
+                    .zip(&frames)
+                    .enumerate()
+                    .map(|(i, (s, f))| rollout(&model, s, f, &options).map_err(|e| (i, e)))
+                    .collect::<Result<Vec<_>, _>>()
+            })
+            .map_err(|(i, e)| {
+                tpgp_error(py, format!("starts[{i}]: {}", tpgp_core::error_message(&e)))
+            })?;
+        trajs
+            .iter()
+            .map(|t| PyRollout::new(py, self.model.dim, &self.model.frame_names, t))
+            .collect()
+    }
+
+    /// Query one frame's local GP, scikit-learn style: its predicted displacement per
+    /// phi-grid step (frame coordinates, the explicit mean function included) at frame-local
+    /// positions ``x`` and progress ``phi``, and optionally its predictive standard deviation
+    /// (the square root of the variance the step weighs frames by).
+    ///
+    /// Parameters
+    /// ----------
+    /// frame : str or int
+    ///     A name in ``frame_names`` or its index.
+    /// x : array_like, shape (n, dim)
+    ///     Positions in the frame's coordinates.
+    /// phi : float or array_like, shape (n,)
+    /// return_std : bool, default False
+    ///
+    /// Returns
+    /// -------
+    /// mean : ndarray, shape (n, dim)
+    /// std : ndarray, shape (n,)
+    ///     Only with ``return_std=True``.
+    #[pyo3(signature = (frame, x, phi, return_std=false))]
+    fn predict<'py>(
+        &self,
+        py: Python<'py>,
+        frame: &Bound<'py, PyAny>,
+        x: &Bound<'py, PyAny>,
+        phi: &Bound<'py, PyAny>,
+        return_std: bool,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let m = &self.model;
+        let f = batch::frame_index(frame, &m.frame_names)?;
+        let (_, x) = convert::points(x, "x", Some(m.dim))?;
+        let phi = batch::phis(phi, x.len())?;
+        let (means, vars) = batch::predict(m, f, &x, &phi);
+        batch::predict_out(py, m.dim, means, &vars, return_std)
+    }
+
+    /// Where the model came from (None for a model trained before it was recorded): a dict
+    /// with ``tpgp_version``, ``config`` (the training configuration) and ``sources`` (for
+    /// ``tpgp train``: each recording's files with sizes and SHA-256, topics, frame ids,
+    /// samples and duration; empty for a model trained in Python).
+    #[getter]
+    fn provenance<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyAny>>> {
+        let Some(p) = &self.model.provenance else { return Ok(None) };
+        let value =
+            serde_json::to_value(p).map_err(|e| tpgp_error(py, format!("provenance: {e}")))?;
+        json::to_py(py, &value).map(Some)
     }
 
     /// A :class:`Policy` for stepping this model in a control loop.
@@ -406,6 +501,23 @@ impl PyModel {
             self.model.train_points()
         )
     }
+}
+
+/// Step options of :meth:`Model.rollout` and :meth:`Model.rollout_batch`.
+fn rollout_options(
+    max_steps: Option<usize>,
+    settle: Option<usize>,
+    settle_tolerance: f64,
+) -> PyResult<RolloutOptions> {
+    if !(settle_tolerance.is_finite() && settle_tolerance >= 0.0) {
+        return Err(crate::errors::value_error(
+            "settle_tolerance",
+            "a finite length >= 0",
+            &settle_tolerance.to_string(),
+        ));
+    }
+    let settle = settle.map(|max_steps| Settle { tolerance: settle_tolerance, max_steps });
+    Ok(RolloutOptions { max_steps, settle })
 }
 
 /// A generated trajectory: row ``i`` is the state before step ``i`` (row 0 the start, the last

@@ -192,5 +192,6 @@ pub fn random_model(
         max_steps: 2 * DEMO_LEN,
         auxiliary: Auxiliary { orientations: Some(orientations), gripper: Some(gripper) },
         attractor,
+        provenance: None,
     }
 }

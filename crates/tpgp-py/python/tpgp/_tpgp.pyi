@@ -114,6 +114,24 @@ class Model:
         settle: int | None = None,
         settle_tolerance: float = 1e-3,
     ) -> Rollout: ...
+    def rollout_batch(
+        self,
+        starts: ArrayLike,
+        frames: _Frames | Sequence[_Frames],
+        max_steps: int | None = None,
+        settle: int | None = None,
+        settle_tolerance: float = 1e-3,
+    ) -> list[Rollout]: ...
+    @overload
+    def predict(
+        self, frame: str | int, x: ArrayLike, phi: float | ArrayLike, return_std: Literal[False] = False
+    ) -> _FloatArray: ...
+    @overload
+    def predict(
+        self, frame: str | int, x: ArrayLike, phi: float | ArrayLike, return_std: Literal[True]
+    ) -> tuple[_FloatArray, _FloatArray]: ...
+    @property
+    def provenance(self) -> dict[str, Any] | None: ...
     def policy(self) -> Policy: ...
 
 @final
