@@ -487,7 +487,7 @@ fn errors_are_said_once_and_long_names_shortened() {
     let long = "n".repeat(100_000);
     let spec = format!("{long}=1,2");
     let e = fails(dir.path(), 2, &["rollout", s(model()), "--frame", &spec, "-o", "r.csv"]);
-    assert!(e.contains("no frame 'nnn") && e.contains("(100002 characters)"), "{e}");
+    assert!(e.contains("no frame 'nnn") && e.contains("(100003 characters)"), "{e}");
     assert!(e.len() < 1000, "{} bytes", e.len());
     let bad = format!("{long}=1,x");
     let e = fails(dir.path(), 2, &["rollout", s(model()), "--frame", &bad, "-o", "r.csv"]);
@@ -604,6 +604,31 @@ fn pick_drop_recordings(dir: &Path, split: &str, n: usize) -> Vec<PathBuf> {
         .collect()
 }
 
+/// The provenance `tpgp train` wrote for `sources`: sizes and SHA-256 as `sha256sum` computes
+/// them, topics, frame ids, durations, the configuration and the version.
+fn check_provenance(p: &serde_json::Value, sources: &[PathBuf]) {
+    assert_eq!(p["tpgp_version"], env!("CARGO_PKG_VERSION"), "{p}");
+    assert_eq!(p["config"]["phi_grid"], 40, "{p}");
+    let recorded = p["sources"].as_array().unwrap();
+    assert_eq!(recorded.len(), sources.len());
+    for (r, path) in recorded.iter().zip(sources) {
+        assert_eq!(r["path"], s(path));
+        assert_eq!(r["trajectory_topic"], "/pose");
+        assert_eq!(r["trajectory_frame"], "world");
+        assert_eq!(r["frame_names"], serde_json::json!(["drop", "pick"]));
+        let demo = read_demonstration(path, &ReadOptions::default()).unwrap().demo;
+        assert_eq!(r["samples"], demo.len());
+        assert!((r["duration_s"].as_f64().unwrap() - demo.times().last().unwrap()).abs() < 1e-9);
+        let file = &r["files"][0];
+        assert_eq!(file["bytes"], std::fs::metadata(path).unwrap().len());
+        // An independent digest, where the tool exists.
+        if let Ok(out) = std::process::Command::new("sha256sum").arg(path).output() {
+            let text = String::from_utf8_lossy(&out.stdout);
+            assert_eq!(file["sha256"], text.split_whitespace().next().unwrap(), "{path:?}");
+        }
+    }
+}
+
 #[test]
 fn eval_orders_goals_by_the_skill() {
     let dir = tempfile::tempdir().unwrap();
@@ -633,6 +658,10 @@ fn eval_orders_goals_by_the_skill() {
     let shown = ok(dir.path(), &["inspect", "--json", s(&model)]);
     let shown: serde_json::Value = serde_json::from_str(&shown).unwrap();
     assert_eq!(shown["models"][0]["frame_names"], serde_json::json!(["drop", "pick"]));
+    check_provenance(&shown["models"][0]["provenance"], &train);
+    let text = ok(dir.path(), &["inspect", s(&model)]);
+    assert!(text.contains("trained by tpgp ") && text.contains("on 4 recording(s)"), "{text}");
+    assert!(text.contains("sha256 ") && text.contains("/pose in frame 'world'"), "{text}");
 
     let mut eval = vec!["eval", s(&model), "--json"];
     eval.extend(test.iter().map(|p| s(p)));

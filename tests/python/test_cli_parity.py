@@ -111,4 +111,9 @@ def test_same_training_same_file(cli_model, workdir):
     model = tpgp.train(tpgp.read_demonstrations(DATA / "train"), config=FAST_CONFIG, seed=4)
     path = workdir / "py_same.model.json"
     model.save(path)
-    assert json.loads(path.read_text()) == json.loads(Path(cli_model).read_text())
+    py_doc, cli_doc = json.loads(path.read_text()), json.loads(Path(cli_model).read_text())
+    # Provenance says how each was made: the same configuration, files only for the CLI.
+    py_prov, cli_prov = py_doc["model"].pop("provenance"), cli_doc["model"].pop("provenance")
+    assert py_doc == cli_doc
+    assert py_prov["config"] == cli_prov["config"] and py_prov["config"]["seed"] == 4
+    assert py_prov["sources"] == [] and len(cli_prov["sources"]) == len(sorted((DATA / "train").glob("*.mcap")))

@@ -94,9 +94,9 @@ def test_rollout_batch_matches_one_by_one(trained, two_frame_set):
 
 def test_rollout_batch_releases_the_gil(trained, two_frame_set):
     d = two_frame_set.test[0]
-    starts = np.repeat(d.positions[:1], 200, axis=0)
+    starts = np.repeat(d.positions[:1], 500, axis=0)
     ticks, rollouts = ticks_during(lambda: trained.rollout_batch(starts, d.frames))
-    assert len(rollouts) == 200
+    assert len(rollouts) == 500
     assert ticks > 0
 
 
@@ -116,10 +116,12 @@ def test_predict_matches_the_step(trained, two_frame_set):
             step = policy.step(p, identity)
             np.testing.assert_allclose(step.variance[index], s**2, rtol=1e-6, atol=1e-14)
         np.testing.assert_array_equal(trained.predict(frame, x, phi=np.full(len(x), 0.3)), mean)
-    # Far from every training point the GP knows less.
-    _, near = trained.predict("frame1", d.positions[:1] - d.frame_poses[0][:2], 0.2, return_std=True)
-    _, far = trained.predict("frame1", [[500.0, 500.0]], 0.2, return_std=True)
-    assert far[0] > near[0]
+    # Far from every training point the GP knows less than at the frame's origin, where every
+    # demonstration passes at some progress.
+    phis = np.linspace(0.0, 1.0, 21)
+    _, near = trained.predict("frame1", np.zeros((len(phis), 2)), phis, return_std=True)
+    _, far = trained.predict("frame1", [[500.0, 500.0]], 0.5, return_std=True)
+    assert far[0] > 2 * near.min()
     with pytest.raises(ValueError, match="frame: unknown frame name 'cup'"):
         trained.predict("cup", x, 0.5)
     with pytest.raises(ValueError, match=r"phi: expected a \(3,\) float array"):

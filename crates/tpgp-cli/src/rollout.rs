@@ -47,7 +47,7 @@ pub struct RolloutArgs {
     pub read: ReadArgs,
     /// Output: .csv, .json or .mcap (Foxglove); `-` for standard output (CSV, or JSON with
     /// --format json).
-    #[arg(short, long, value_name = "OUT", allow_hyphen_values = true)]
+    #[arg(short, long, value_name = "OUT")]
     pub output: PathBuf,
     /// Output format (default: from the output's extension; CSV for `-o -`).
     #[arg(long, value_enum)]

@@ -4,7 +4,7 @@
 use numpy::PyArray1;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyList, PyTuple};
+use pyo3::types::{PyDict, PyTuple};
 use tpgp_core::geometry::Pose;
 use tpgp_core::model::Model;
 
@@ -51,7 +51,7 @@ pub fn frames_per_start(
             }
         }
         // A sequence of n frames arguments, each a dict or an array of its own.
-        if let Some(items) = sequence(obj) {
+        if let Some(items) = convert::sequence_items(obj) {
             let per_start = items.len() == n
                 && items.iter().all(|f| f.cast::<PyDict>().is_ok() || is_frames_array(f, m, len));
             if per_start {
@@ -65,13 +65,6 @@ pub fn frames_per_start(
     }
     let shared = convert::model_frames(py, obj, "frames", dim, names)?;
     Ok(vec![shared; n])
-}
-
-fn sequence<'py>(obj: &Bound<'py, PyAny>) -> Option<Vec<Bound<'py, PyAny>>> {
-    if let Ok(l) = obj.cast::<PyList>() {
-        return Some(l.iter().collect());
-    }
-    obj.cast::<PyTuple>().ok().map(|t| t.iter().collect())
 }
 
 /// Whether `obj` reads as the frames of one rollout in array form: `(m, len)` flat poses or

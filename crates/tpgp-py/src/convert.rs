@@ -224,6 +224,14 @@ pub fn frames(py: Python<'_>, obj: &Bound<'_, PyAny>, name: &str, dim: usize) ->
     Ok(Frames { poses, names: None })
 }
 
+/// The items of a list or tuple; `None` for another object (an array, a dict, a number).
+pub fn sequence_items<'py>(obj: &Bound<'py, PyAny>) -> Option<Vec<Bound<'py, PyAny>>> {
+    if let Ok(l) = obj.cast::<PyList>() {
+        return Some(l.iter().collect());
+    }
+    obj.cast::<PyTuple>().ok().map(|t| t.iter().collect())
+}
+
 /// Frames given as a list or tuple of poses, each in any form; `None` for another object.
 fn pose_sequence(
     py: Python<'_>,
@@ -231,13 +239,7 @@ fn pose_sequence(
     name: &str,
     dim: usize,
 ) -> Option<PyResult<Frames>> {
-    let items: Vec<Bound<'_, PyAny>> = if let Ok(l) = obj.cast::<PyList>() {
-        l.iter().collect()
-    } else if let Ok(t) = obj.cast::<PyTuple>() {
-        t.iter().collect()
-    } else {
-        return None;
-    };
+    let items = sequence_items(obj)?;
     let poses = items
         .iter()
         .enumerate()

@@ -8,10 +8,9 @@
 use nalgebra::{Matrix2, Matrix3, Rotation3, UnitQuaternion, Vector3};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::{PyList, PyTuple};
 use tpgp_core::geometry::Pose;
 
-use crate::convert::{FloatArray, float_array, shape_str};
+use crate::convert::{FloatArray, float_array, sequence_items, shape_str};
 use crate::errors::value_error;
 
 /// How far `R^T R` may be from the identity.
@@ -19,14 +18,7 @@ pub const ROTATION_TOL: f64 = 1e-6;
 
 /// An `(A, b)` pair: a tuple or list of two items whose first is not a number.
 pub fn as_pair<'py>(obj: &Bound<'py, PyAny>) -> Option<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
-    let items: Vec<Bound<'py, PyAny>> = if let Ok(t) = obj.cast::<PyTuple>() {
-        t.iter().collect()
-    } else if let Ok(l) = obj.cast::<PyList>() {
-        l.iter().collect()
-    } else {
-        return None;
-    };
-    match items.as_slice() {
+    match sequence_items(obj)?.as_slice() {
         [a, b] if a.extract::<f64>().is_err() => Some((a.clone(), b.clone())),
         _ => None,
     }
