@@ -206,7 +206,7 @@ impl Model {
 
 /// The TPGP model file format.
 /// Version 2 gathered the step's gains in one place ([`StepGains`]) and added the phi grid and
-/// the demonstrations' timing; version 1 files are upgraded on load ([`upgrade_v1`]).
+/// the demonstrations' timing; version 1 files are upgraded on load (`upgrade_v1`).
 pub const FORMAT: Format = Format {
     name: "tpgp-model",
     version: 2,

@@ -114,7 +114,7 @@ impl Policy {
         self.classifier.weights_into(phi, kernel, alpha);
     }
 
-    /// One control tick: see the [module documentation](self) for the seven parts.
+    /// One control tick: see the module documentation (`policy/step.rs`) for the seven parts.
     ///
     /// Never allocates, locks or panics; the work is bounded by the model's sizes. Invalid
     /// input (non-finite values, wrong number of frame poses, a workspace or output from a
