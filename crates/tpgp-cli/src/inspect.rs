@@ -198,6 +198,7 @@ fn recording_json(inv: &Inventory, read: &Result<Recording, String>) -> Value {
                 "gripper_topic": r.gripper_topic,
                 "frames": frames,
                 "duplicates_dropped": r.duplicates_dropped,
+                "notes": r.notes,
             })
         }
         Err(e) => json!({ "error": e }),
@@ -305,11 +306,8 @@ fn print_recording(inv: &Inventory, read: &Result<Recording, String>) {
                 let v: Vec<String> = v.iter().map(|x| format!("{x:.4}")).collect();
                 println!("  frame {name}: {}", v.join(", "));
             }
-            if r.duplicates_dropped > 0 {
-                println!(
-                    "  note: {} samples with repeated time stamps dropped",
-                    r.duplicates_dropped
-                );
+            for n in &r.notes {
+                println!("  note: {n}");
             }
         }
         Err(e) => println!("  not readable as a demonstration: {e}"),

@@ -186,6 +186,7 @@ fn read_inputs(args: &TrainArgs, quiet: bool) -> anyhow::Result<Inputs> {
         bar.set_message(path.display().to_string());
     })?;
     bar.finish_and_clear();
+    recordings.iter().for_each(crate::print_notes);
     let first = recordings.first().context("no demonstrations read")?;
     let frame_names = first.frame_names.clone();
     let demos = recordings.iter().map(|r| r.demo.clone()).collect();

@@ -27,7 +27,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
-/// Turns the contents of a file of an older version (given) into the current one's, in place.
+/// Turns the contents of a file of an older version (given) into the current version's.
 pub type Upgrade = fn(u64, &mut serde_json::Value) -> Result<(), String>;
 
 /// A kind of versioned JSON file.

@@ -31,20 +31,28 @@ pub fn tpgp_error(py: Python<'_>, msg: impl Into<String>) -> PyErr {
 
 /// Command-line options that core messages suggest, and the Python arguments that do the
 /// same (a Python user has no `--pose-topic`).
-const CLI_TO_PYTHON: [(&str, &str); 5] = [
-    ("--pose-topic", "pose_topic="),
+const CLI_TO_PYTHON: &[(&str, &str)] = &[
+    ("--frame NAME (repeat it)", "frames=[...]"),
     ("--frame", "frames="),
+    ("--pose-topic", "pose_topic="),
+    ("--pose-frame", "pose_frame="),
+    ("--gripper-topic", "gripper_topic="),
+    ("--gripper-joint", "gripper_joint="),
     ("--max-samples", "max_samples="),
     ("--max-messages", "max_messages="),
     ("--max-record-bytes", "max_record_bytes="),
+    ("--max-message-entries", "max_message_entries="),
+    ("--max-entries", "max_entries="),
+    ("--max-decoded-bytes", "max_decoded_bytes="),
 ];
 
 /// `text` with each `tpgp` option of [`CLI_TO_PYTHON`] named as its Python argument. Only
 /// whole option names are replaced (`--frames-from` or a `ros2 bag` option stay as they are),
-/// and `tpgp: ` before one goes (it said "the tpgp command's option").
+/// and `tpgp: ` before one goes (it said "the tpgp command's option"). For reader notes
+/// (Python warnings) too.
 pub fn python_names(text: &str) -> String {
     let mut out = text.replace("(tpgp: --", "(--");
-    for (cli, py) in CLI_TO_PYTHON {
+    for &(cli, py) in CLI_TO_PYTHON {
         let mut result = String::with_capacity(out.len());
         let mut rest = out.as_str();
         while let Some(i) = rest.find(cli) {
