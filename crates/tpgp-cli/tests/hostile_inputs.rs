@@ -123,6 +123,44 @@ fn cdr_tf_whose_count_fills_the_payload_is_refused() {
 }
 
 #[test]
+fn tf_messages_that_grow_the_recording_hit_the_recording_limit() {
+    // Issue 20 item 1: TF messages of many transforms each, every one under the per-message
+    // limit, grew memory with every message. The recording's total is bounded too.
+    let (_keep, dir) = out_dir();
+    let frames: Vec<(String, tpgp_core::Pose)> = (0..1000)
+        .map(|i| (format!("f{i}"), tpgp_core::Pose::planar(i as f64, 0.0, 0.0).unwrap()))
+        .collect();
+    let mut w = mcap::WriteOptions::new()
+        .compression(Some(mcap::Compression::Zstd))
+        .create(Cursor::new(Vec::new()))
+        .unwrap();
+    let ts =
+        w.add_schema("tf2_msgs/msg/TFMessage", "ros2msg", TF_MESSAGE_SCHEMA.as_bytes()).unwrap();
+    let tf = w.add_channel(ts, "/tf", "cdr", &BTreeMap::new()).unwrap();
+    for i in 0..30u32 {
+        let ns = T0 + i as i64 * 50_000_000;
+        let h = mcap::records::MessageHeader {
+            channel_id: tf,
+            sequence: i,
+            log_time: ns as u64,
+            publish_time: ns as u64,
+        };
+        w.write_to_known_channel(&h, &tpgp_core::mcap::encode_tf_message(ns, "world", &frames))
+            .unwrap();
+    }
+    w.finish().unwrap();
+    let file = dir.join("tf_growth.mcap");
+    std::fs::write(&file, w.into_inner().into_inner()).unwrap();
+    let out = tpgp(&["inspect", file.to_str().unwrap(), "--max-entries", "20000"]);
+    let text =
+        format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert!(!out.status.success(), "{text}");
+    for want in ["limit of 20000 values", "--max-entries", "topic /tf"] {
+        assert!(text.contains(want), "no '{want}' in {text}");
+    }
+}
+
+#[test]
 fn huge_record_in_a_small_chunk_hits_the_record_limit() {
     let (_keep, dir) = out_dir();
     // 80 MB of zeros on an unused topic compresses to a few KB.
@@ -168,6 +206,74 @@ fn flipped_bit_under_a_chunk_crc_is_refused() {
     let out = tpgp(&["inspect", file.to_str().unwrap(), "--no-crc-check", "--frame", "x"]);
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(!text.contains("CRC"), "{text}");
+}
+
+#[test]
+fn flipped_bit_in_a_compressed_chunk_is_refused() {
+    // Issue 20 item 4, "bad chunk, zstd and lz4 CRCs alike": a coordinate flipped inside the
+    // compressed bytes still unpacks (lz4 and zstd store such literals as they are), so only
+    // the chunk's CRC of the unpacked records catches it.
+    let (_keep, dir) = out_dir();
+    for (name, compression) in [("lz4", mcap::Compression::Lz4), ("zstd", mcap::Compression::Zstd)]
+    {
+        let mut w = mcap::WriteOptions::new()
+            .compression(Some(compression))
+            .create(Cursor::new(Vec::new()))
+            .unwrap();
+        let ps = w
+            .add_schema("geometry_msgs/msg/PoseStamped", "ros2msg", POSE_STAMPED_SCHEMA.as_bytes())
+            .unwrap();
+        let pose = w.add_channel(ps, "/pose", "cdr", &BTreeMap::new()).unwrap();
+        // Noise on another topic in the same chunk: with literals that no Huffman table
+        // shrinks, zstd stores them raw too.
+        let blob = w.add_schema("blob", "", b"").unwrap();
+        let noise = w.add_channel(blob, "/noise", "raw", &BTreeMap::new()).unwrap();
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let bytes: Vec<u8> = (0..8192)
+            .map(|_| {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                state as u8
+            })
+            .collect();
+        let h = mcap::records::MessageHeader {
+            channel_id: noise,
+            sequence: 0,
+            log_time: T0 as u64,
+            publish_time: T0 as u64,
+        };
+        w.write_to_known_channel(&h, &bytes).unwrap();
+        // Coordinates with distinct bytes, so that the compressor keeps them as literals.
+        let x = |i: i64| 1.0 + i as f64 * 0.123_456_789_1;
+        for i in 0..10 {
+            let ns = T0 + i * 50_000_000;
+            let data = encode_pose_stamped(ns, "world", [x(i), 0.5, 0.0], [0.0, 0.0, 0.0, 1.0]);
+            let h = mcap::records::MessageHeader {
+                channel_id: pose,
+                sequence: i as u32,
+                log_time: ns as u64,
+                publish_time: ns as u64,
+            };
+            w.write_to_known_channel(&h, &data).unwrap();
+        }
+        w.finish().unwrap();
+        let mut bytes = w.into_inner().into_inner();
+        let last = x(9).to_le_bytes();
+        let at = bytes
+            .windows(8)
+            .rposition(|w| w == last)
+            .unwrap_or_else(|| panic!("{name}: the last x is no literal"));
+        bytes[at + 7] ^= 0x20;
+        let file = dir.join(format!("chunk_crc_{name}.mcap"));
+        std::fs::write(&file, &bytes).unwrap();
+        refused(&file, &["CRC"]);
+        // Unchecked, the chunk unpacks and every message decodes (the read ends only at the
+        // missing task frames): only the CRC saw the damage.
+        let out = tpgp(&["inspect", file.to_str().unwrap(), "--no-crc-check"]);
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(text.contains("no task frames") && !text.contains("CRC"), "{name}: {text}");
+    }
 }
 
 #[test]

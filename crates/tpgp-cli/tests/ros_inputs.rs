@@ -38,7 +38,7 @@ fn python() -> Option<String> {
     None
 }
 
-const SCENARIOS: [&str; 9] = [
+const SCENARIOS: [&str; 12] = [
     "sqlite",
     "sqlite_file_zstd",
     "sqlite_message_zstd",
@@ -48,6 +48,9 @@ const SCENARIOS: [&str; 9] = [
     "odometry",
     "pose_frame",
     "joint_gripper",
+    "pose_cov",
+    "transform",
+    "ros1",
 ];
 
 /// The recordings, made once per test run; `None` when there is no Python to make them.
@@ -148,6 +151,37 @@ fn odometry_is_a_trajectory() {
     check_against_truth(&bag, &ReadOptions::default(), &truth(dir, "odometry/bag"));
     let (inspect, _) = ok(&["inspect", s(&bag)]);
     assert!(inspect.contains("trajectory: /odom"), "{inspect}");
+}
+
+#[test]
+fn pose_with_covariance_and_transform_stamped_are_trajectories() {
+    let Some(dir) = recordings() else { return };
+    for (scenario, topic) in [("pose_cov", "/amcl_pose"), ("transform", "/ee")] {
+        let bag = dir.join(scenario).join("bag");
+        check_against_truth(&bag, &ReadOptions::default(), &truth(dir, &format!("{scenario}/bag")));
+        let (inspect, _) = ok(&["inspect", s(&bag)]);
+        assert!(inspect.contains(&format!("trajectory: {topic} in frame 'world'")), "{inspect}");
+    }
+}
+
+#[test]
+fn bool_gripper_on_the_default_topic() {
+    let Some(dir) = recordings() else { return };
+    let bag = dir.join("pose_cov/bag");
+    let r = read_demonstration(&bag, &ReadOptions::default()).unwrap();
+    let g = r.demo.gripper().expect("a gripper channel from std_msgs/Bool");
+    assert_eq!((g[0], g[19], g[20], g[39]), (0.0, 0.0, 1.0, 1.0));
+}
+
+#[test]
+fn ros1_bag_is_refused_naming_the_converter() {
+    let Some(dir) = recordings() else { return };
+    let out = tpgp(&["inspect", s(&dir.join("ros1/demo.bag"))]);
+    let text =
+        format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert!(!out.status.success());
+    assert!(text.contains("is a ROS 1 bag") && text.contains("rosbags-convert"), "{text}");
+    assert_eq!(text.matches("ROS 1").count(), 1, "said once: {text}");
 }
 
 #[test]

@@ -19,6 +19,10 @@ Scenarios (each writes OUT_DIR/SCENARIO/...):
     moving         rosbags MCAP bag: `pick` published on /tf, drifting 1.8 m in x
     map            rosbags MCAP bags in frame `map`
     odometry       rosbags sqlite3 bag: nav_msgs/Odometry on /odom
+    pose_cov       rosbags sqlite3 bag: PoseWithCovarianceStamped on /amcl_pose and a
+                   std_msgs/Bool gripper on /gripper (closed from sample 20 on)
+    transform      rosbags MCAP bag: geometry_msgs/TransformStamped on /ee (child tool0)
+    ros1           a ROS 1 bag written by rosbags (to be refused naming the converter)
 """
 
 import json
@@ -113,8 +117,31 @@ class Rosbags:
         )
 
 
+TOPICS = {
+    "pose": ("/pose", "geometry_msgs/msg/PoseStamped"),
+    "odometry": ("/odom", "nav_msgs/msg/Odometry"),
+    "pose_cov": ("/amcl_pose", "geometry_msgs/msg/PoseWithCovarianceStamped"),
+    "transform": ("/ee", "geometry_msgs/msg/TransformStamped"),
+}
+
+
+def trajectory_message(rb, kind, ns, frame, x, y):
+    t = rb.t
+    if kind == "odometry":
+        return rb.odometry(ns, frame, x, y)
+    if kind == "pose_cov":
+        cov = __import__("numpy").zeros(36)
+        return t["geometry_msgs/msg/PoseWithCovarianceStamped"](
+            header=rb.header(ns, frame),
+            pose=t["geometry_msgs/msg/PoseWithCovariance"](pose=rb.pose(x, y), covariance=cov),
+        )
+    if kind == "transform":
+        return rb.transform(ns, frame, "tool0", (x, y, 0.0), (0.0, 0.0, 0.0, 1.0))
+    return t["geometry_msgs/msg/PoseStamped"](header=rb.header(ns, frame), pose=rb.pose(x, y))
+
+
 def write_bag(path, seed, storage="sqlite3", compression=None, world="world", moving=False,
-              odometry=False):
+              kind="pose", bool_gripper=False):
     from rosbags.rosbag2 import StoragePlugin, Writer
 
     rb = Rosbags()
@@ -128,12 +155,10 @@ def write_bag(path, seed, storage="sqlite3", compression=None, world="world", mo
         writer.set_compression(mode, CompressionFormat.ZSTD)
     with writer:
         ts = rb.ts
-        if odometry:
-            pose_conn = writer.add_connection("/odom", "nav_msgs/msg/Odometry", typestore=ts)
-        else:
-            pose_conn = writer.add_connection(
-                "/pose", "geometry_msgs/msg/PoseStamped", typestore=ts
-            )
+        topic, msgtype = TOPICS[kind]
+        pose_conn = writer.add_connection(topic, msgtype, typestore=ts)
+        if bool_gripper:
+            grip = writer.add_connection("/gripper", "std_msgs/msg/Bool", typestore=ts)
         static = writer.add_connection("/tf_static", "tf2_msgs/msg/TFMessage", typestore=ts)
         statics = [
             rb.transform(T0, world, name, f[:2] + (0.0,), quat_z(f[2]))
@@ -145,19 +170,43 @@ def write_bag(path, seed, storage="sqlite3", compression=None, world="world", mo
             dyn = writer.add_connection("/tf", "tf2_msgs/msg/TFMessage", typestore=ts)
         for i, (x, y) in enumerate(pts):
             ns = T0 + i * DT_NS
-            if odometry:
-                msg, kind = rb.odometry(ns, world, x, y), "nav_msgs/msg/Odometry"
-            else:
-                msg = rb.t["geometry_msgs/msg/PoseStamped"](
-                    header=rb.header(ns, world), pose=rb.pose(x, y)
-                )
-                kind = "geometry_msgs/msg/PoseStamped"
-            writer.write(pose_conn, ns, ts.serialize_cdr(msg, kind))
+            msg = trajectory_message(rb, kind, ns, world, x, y)
+            writer.write(pose_conn, ns, ts.serialize_cdr(msg, msgtype))
+            if bool_gripper:
+                closed = rb.t["std_msgs/msg/Bool"](data=i >= N // 2)
+                writer.write(grip, ns, ts.serialize_cdr(closed, "std_msgs/msg/Bool"))
             if moving:
                 p = frames["pick"]
                 drift = 1.8 * i / (N - 1)
                 t = rb.transform(ns, world, "pick", (p[0] + drift, p[1], 0.0), quat_z(p[2]))
                 writer.write(dyn, ns, ts.serialize_cdr(rb.tf([t]), "tf2_msgs/msg/TFMessage"))
+    return pts, frames
+
+
+def write_ros1(path, seed):
+    """A ROS 1 bag through rosbags' rosbag1 writer (PoseStamped on /pose)."""
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    t = ts.types
+    pts, frames = skill(seed)
+    with Writer(path) as writer:
+        conn = writer.add_connection("/pose", "geometry_msgs/msg/PoseStamped", typestore=ts)
+        for i, (x, y) in enumerate(pts):
+            ns = T0 + i * DT_NS
+            sec, nsec = stamp(ns)
+            msg = t["geometry_msgs/msg/PoseStamped"](
+                header=t["std_msgs/msg/Header"](
+                    seq=i, stamp=t["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec),
+                    frame_id="world",
+                ),
+                pose=t["geometry_msgs/msg/Pose"](
+                    position=t["geometry_msgs/msg/Point"](x=x, y=y, z=0.0),
+                    orientation=t["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+                ),
+            )
+            writer.write(conn, ns, ts.serialize_ros1(msg, "geometry_msgs/msg/PoseStamped"))
     return pts, frames
 
 
@@ -273,7 +322,13 @@ def main():
             for i in range(4):
                 made[f"bag_{i}"] = write_bag(d / f"bag_{i}", i, storage="mcap", world="map")
         elif scenario == "odometry":
-            made["bag"] = write_bag(d / "bag", 0, odometry=True)
+            made["bag"] = write_bag(d / "bag", 0, kind="odometry")
+        elif scenario == "pose_cov":
+            made["bag"] = write_bag(d / "bag", 0, kind="pose_cov", bool_gripper=True)
+        elif scenario == "transform":
+            made["bag"] = write_bag(d / "bag", 0, storage="mcap", kind="transform")
+        elif scenario == "ros1":
+            made["demo.bag"] = write_ros1(d / "demo.bag", 0)
         elif scenario == "pose_frame":
             made["demo.mcap"] = write_pose_frame(d / "demo.mcap", 0)
         elif scenario == "joint_gripper":

@@ -513,3 +513,149 @@ fn oversized_bag_metadata_is_refused_unread() {
     let e = expand_inputs(&[bag]).unwrap_err().to_string();
     assert!(e.contains("metadata.yaml is 17825792 bytes"), "{e}");
 }
+
+/// One `/tf` message per pose time, `child` of `parent` at `at(i)`.
+fn tf_moving(
+    parent: &str,
+    child: &str,
+    n: usize,
+    at: impl Fn(usize) -> [f64; 3],
+) -> Vec<(u64, Vec<u8>)> {
+    (0..n)
+        .map(|i| {
+            let ns = 1_000_000_000 + i as i64 * 10_000_000;
+            let t = RawTransform {
+                stamp_ns: Some(ns),
+                parent: parent.to_string(),
+                child: child.to_string(),
+                translation: at(i),
+                rotation: Some(ID),
+            };
+            (ns as u64, cdr::encode_tf_message(ns, &[t]))
+        })
+        .collect()
+}
+
+#[test]
+fn default_frames_leave_out_the_world_and_the_robot() {
+    // Issue 19: a realistic TF tree (map, odom, the robot's base and camera) beside two task
+    // frames. Only the task frames are taken, and what was left out is said.
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("tree.mcap");
+    let tree = tf_static(&[
+        ("map", "odom", [0.0; 3]),
+        ("odom", "base_footprint", [0.1, 0.0, 0.0]),
+        ("base_footprint", "base_link", [0.0, 0.0, 0.1]),
+        ("base_link", "camera_link", [0.2, 0.0, 0.3]),
+        ("map", "pick", [1.0, 1.0, 0.0]),
+        ("map", "drop", [2.0, -1.0, 0.0]),
+    ]);
+    build(
+        &file,
+        &[
+            ("/tf_static", "cdr", TF, "ros2msg", tree),
+            ("/pose", "cdr", PS, "ros2msg", poses(10, "map", ID)),
+        ],
+    );
+    let r = read(&file).unwrap();
+    let mut names = r.frame_names.clone();
+    names.sort();
+    assert_eq!(names, ["drop", "pick"]);
+    let note =
+        r.notes.iter().find(|n| n.contains("left out")).expect("a note on the frames left out");
+    for f in ["base_footprint", "camera_link", "--frame"] {
+        assert!(note.contains(f), "{note}");
+    }
+}
+
+#[test]
+fn fifty_static_links_are_refused_naming_frame() {
+    // Issue 20 item 9: every static child frame was a task frame (50 URDF links took 18 s).
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("links.mcap");
+    let names: Vec<String> = (0..50).map(|i| format!("link_{i}")).collect();
+    let links: Vec<(&str, &str, [f64; 3])> = names
+        .iter()
+        .enumerate()
+        .map(|(i, n)| ("world", n.as_str(), [i as f64, 0.0, 0.0]))
+        .collect();
+    build(
+        &file,
+        &[
+            ("/tf_static", "cdr", TF, "ros2msg", tf_static(&links)),
+            ("/pose", "cdr", PS, "ros2msg", poses(10, "world", ID)),
+        ],
+    );
+    let e = read(&file).unwrap_err();
+    assert!(matches!(e, McapError::TooManyFrames { count: 50, .. }), "{e}");
+    assert!(e.to_string().contains("--frame NAME"), "{e}");
+    // Named, two of them are read.
+    let options = ReadOptions {
+        frames: Some(vec!["link_3".into(), "link_7".into()]),
+        ..ReadOptions::default()
+    };
+    assert_eq!(read_demonstration(&file, &options).unwrap().frame_names, ["link_3", "link_7"]);
+}
+
+#[test]
+fn dropped_samples_gaps_and_identical_demos_are_noted() {
+    let dir = tempfile::tempdir().unwrap();
+    let frames = tf_static(&[("world", "a", [1.0, 0.0, 0.0])]);
+    // Sample 3 sent twice with its stamp (a duplicate the reader drops), and a 0.5 s pause
+    // (50 periods) between samples 6 and 7.
+    let mut p = poses(12, "world", ID);
+    p.insert(4, p[3].clone());
+    for (t, data) in p.iter_mut().skip(8) {
+        let ns = *t as i64 + 490_000_000;
+        *t = ns as u64;
+        let i = ((ns - 1_000_000_000 - 490_000_000) / 10_000_000) as f64;
+        *data = cdr::encode_pose_stamped(ns, "world", [i * 0.1, 0.0, 0.0], ID);
+    }
+    let demos = dir.path().join("demos");
+    std::fs::create_dir(&demos).unwrap();
+    let a = demos.join("a.mcap");
+    build(&a, &[("/tf_static", "cdr", TF, "ros2msg", frames), ("/pose", "cdr", PS, "ros2msg", p)]);
+    std::fs::copy(&a, demos.join("b.mcap")).unwrap();
+    let rs = read_demonstrations(&[demos], &ReadOptions::default()).unwrap();
+    assert_eq!(rs.len(), 2);
+    let r = &rs[0];
+    assert_eq!((r.duplicates_dropped, r.demo.len()), (1, 12));
+    let has = |r: &Recording, s: &str| r.notes.iter().any(|n| n.contains(s));
+    assert!(
+        has(r, "1 of 13 samples on /pose repeat the previous sample's time stamp"),
+        "{:?}",
+        r.notes
+    );
+    assert!(has(r, "a gap of 0.500 s between samples 6 and 7"), "{:?}", r.notes);
+    assert!(!has(r, "same demonstration"), "{:?}", r.notes);
+    assert!(has(&rs[1], "holds the same demonstration as"), "{:?}", rs[1].notes);
+}
+
+#[test]
+fn a_frame_moving_with_the_trajectory_is_noted_as_attached() {
+    // A camera on the arm, published on /tf at the arm's position plus a fixed offset, named
+    // as a task frame: it is said to look attached to the robot.
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("attached.mcap");
+    let cam = tf_moving("world", "wrist_cam", 10, |i| [i as f64 * 0.1 + 0.05, 0.2, 0.0]);
+    let tree = tf_static(&[("world", "goal", [3.0, 0.0, 0.0])]);
+    build(
+        &file,
+        &[
+            ("/tf_static", "cdr", TF, "ros2msg", tree),
+            ("/tf", "cdr", TF, "ros2msg", cam),
+            ("/pose", "cdr", PS, "ros2msg", poses(10, "world", ID)),
+        ],
+    );
+    let options = ReadOptions {
+        frames: Some(vec!["goal".into(), "wrist_cam".into()]),
+        ..ReadOptions::default()
+    };
+    let r = read_demonstration(&file, &options).unwrap();
+    assert!(
+        r.notes.iter().any(|n| n.contains("frame 'wrist_cam' moves with the trajectory")),
+        "{:?}",
+        r.notes
+    );
+    assert!(!r.notes.iter().any(|n| n.contains("'goal'")), "{:?}", r.notes);
+}
