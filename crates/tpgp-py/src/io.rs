@@ -8,7 +8,7 @@ use pyo3::types::PyDict;
 use tpgp_core::mcap::{ReadLimits, ReadOptions, read_demonstrations, read_scene};
 
 use crate::demo::PyDemonstration;
-use crate::errors::IntoPyResult;
+use crate::errors::{IntoPyResult, python_names};
 
 /// One path or a sequence of them.
 fn paths(obj: &Bound<'_, PyAny>) -> PyResult<Vec<PathBuf>> {
@@ -108,7 +108,7 @@ pub fn py_read_demonstrations(
     let warn = py.import("warnings")?.getattr("warn")?;
     for r in &recordings {
         for n in &r.notes {
-            warn.call1((format!("{}: {n}", r.source.display()),))?;
+            warn.call1((python_names(&format!("{}: {n}", r.source.display())),))?;
         }
     }
     Ok(recordings
