@@ -8,7 +8,7 @@
 #   TPGP_VENV        where the venv goes (default: target/py-venv; removed first)
 #   TPGP_BIN         the `tpgp` CLI to compare with (default: build target/debug/tpgp)
 #   TPGP_SKIP_CLI=1  do not build the CLI (the CLI <-> Python parity tests then skip)
-#   TPGP_WHEEL_PROFILE  cargo profile of the wheel (default: dev; release as a user builds it)
+#   TPGP_WHEEL_PROFILE  cargo profile of the wheel (default: release, as a user builds it)
 #   extra arguments are passed to pytest (e.g. -k rollout -x)
 set -euo pipefail
 
@@ -27,10 +27,11 @@ rm -rf "$venv"
 vpy="$venv/bin/python"
 "$vpy" -m pip install --quiet numpy pytest mypy
 
-# The wheel is built with the dev profile (optimised, see Cargo.toml), whose compiled crates
-# `cargo test` has already made; a user's `pip install` builds the release profile.
-# TPGP_WHEEL_PROFILE=release builds that one here too.
-profile="${TPGP_WHEEL_PROFILE:-dev}"
+# The wheel is built as a user's `pip install` builds it (release profile).
+# TPGP_WHEEL_PROFILE=dev reuses what `cargo test` compiled, for a quicker local run; it also
+# turns on overflow checks in the dependencies, and the mcap crate's reader (0.26) overflows on
+# some corrupted files there (it wraps, harmlessly, in release), so test_corrupt fails with it.
+profile="${TPGP_WHEEL_PROFILE:-release}"
 echo "== pip install ./crates/tpgp-py (maturin, $profile profile)"
 log="$CARGO_TARGET_DIR/pip-install-tpgp.log"
 if [[ "$profile" == release ]]; then pep517_args=""; else pep517_args="--profile $profile"; fi

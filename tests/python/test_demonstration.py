@@ -93,7 +93,7 @@ def test_bad_position_dtypes(demo_arrays, bad):
 
 def test_bad_frames(demo_arrays):
     positions, frames = demo_arrays
-    with pytest.raises(ValueError, match=r"frames\['pick'\]: expected a 2D pose \[x, y, yaw\] \(3 values\), got shape \(7,\)"):
+    with pytest.raises(ValueError, match=r"frames\['pick'\]: expected a 2D pose \[x, y, yaw\] \(3 values\), .*got shape \(7,\)"):
         tpgp.Demonstration(positions, {"pick": np.zeros(7), "place": frames["place"]})
     with pytest.raises(ValueError, match=r"frames: expected a dict of frame name -> pose or an \(m, 3\) array"):
         tpgp.Demonstration(positions, np.zeros(3))

@@ -160,7 +160,7 @@ def test_rollout_argument_errors(trained):
         trained.rollout([0.0, 0.0], [frames["frame1"]])
     with pytest.raises(ValueError, match=r"frames\['frame1'\]: expected a 2D pose"):
         trained.rollout([0.0, 0.0], {"frame1": [0.0] * 7, "frame2": frames["frame2"]})
-    with pytest.raises(tpgp.TpgpError, match="not finite"):
+    with pytest.raises(tpgp.TpgpError, match="expected a finite number"):
         trained.rollout([np.nan, 0.0], frames)
 
 

@@ -123,5 +123,5 @@ def test_3d_model_with_auxiliary_channels():
     assert s.orientation.shape == (4,) and isinstance(s.gripper, float)
     np.testing.assert_allclose(s.orientation, r.orientations[0], atol=1e-12)
     assert s.gripper == r.gripper[0]
-    with pytest.raises(ValueError, match=r"frames\['object'\]: expected a 3D pose \[x, y, z, qx, qy, qz, qw\] \(7 values\), got shape \(3,\)"):
+    with pytest.raises(ValueError, match=r"frames\['object'\]: expected a 3D pose \[x, y, z, qx, qy, qz, qw\] \(7 values\), .*got shape \(3,\)"):
         policy.step(d.positions[0], {"object": [0.0, 0.0, 0.0], "place": d.frames["place"]})

@@ -115,6 +115,19 @@ class Model:
         settle: int | None = None,
         settle_tolerance: float = 1e-3,
     ) -> Rollout: ...
+    def rollout_batch(
+        self,
+        starts: ArrayLike,
+        frames: Any,
+        max_steps: int | None = None,
+        settle: int | None = None,
+        settle_tolerance: float = 1e-3,
+    ) -> list[Rollout]: ...
+    def predict(
+        self, frame: int | str, x: ArrayLike, phi: ArrayLike, return_std: bool = False
+    ) -> Any: ...
+    @property
+    def provenance(self) -> dict[str, Any] | None: ...
     def policy(self) -> Policy: ...
 
 @final
@@ -224,12 +237,12 @@ def read_demonstrations(
     pose_frame: str | None = None,
     gripper_topic: str | None = None,
     gripper_joint: str | None = None,
-    max_samples: int = 1000000,
-    max_messages: int = 10000000,
-    max_record_bytes: int = 67108864,
-    max_message_entries: int = 100000,
-    max_entries: int = 2000000,
-    max_decoded_bytes: int = 17179869184,
+    max_samples: int = ...,
+    max_messages: int = ...,
+    max_record_bytes: int = ...,
+    max_message_entries: int = ...,
+    max_entries: int = ...,
+    max_decoded_bytes: int = ...,
     check_crcs: bool = True,
 ) -> list[Demonstration]: ...
 def read_scene(
