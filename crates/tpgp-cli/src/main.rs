@@ -3,7 +3,6 @@
 //!
 //! Exit codes: 0 success, 1 runtime error (bad file, failed training, ...), 2 usage error.
 
-mod alloc_counter;
 mod bench;
 mod bench_paper;
 mod bench_step;
@@ -16,6 +15,10 @@ mod progress;
 mod rollout;
 mod synth;
 mod train;
+
+// `tpgp bench` reports allocations per call.
+#[global_allocator]
+static GLOBAL: tpgp_core::testing::CountingAlloc = tpgp_core::testing::CountingAlloc;
 
 use std::process::ExitCode;
 
@@ -167,16 +170,45 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     }
 }
 
+/// Die quietly, as other Unix tools do, when whoever reads our output goes away
+/// (`tpgp eval ... | head -1`). Rust ignores SIGPIPE, so every `println!` to a closed pipe
+/// would panic instead (exit 101).
+#[cfg(unix)]
+#[allow(unsafe_code)]
+fn default_sigpipe() {
+    // SAFETY: called first thing in main, before any other thread exists; SIG_DFL is a valid
+    // disposition for SIGPIPE and no handler of ours is replaced.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
+
+#[cfg(not(unix))]
+fn default_sigpipe() {}
+
+/// What clap's `Error::exit` does (help and version to stdout with exit 0, usage errors to
+/// stderr with exit 2), with over-long words of a usage error shortened as in every other
+/// error message.
+fn clap_exit(e: &clap::Error) -> ExitCode {
+    let text = e.render().to_string();
+    if e.use_stderr() {
+        eprint!("{}", tpgp_core::shorten_words(&text, tpgp_core::MAX_WORD));
+    } else {
+        print!("{text}");
+    }
+    ExitCode::from(u8::try_from(e.exit_code()).unwrap_or(2))
+}
+
 fn main() -> ExitCode {
+    default_sigpipe();
     let cli = match Cli::try_parse() {
         Ok(c) => c,
-        // clap prints help/version to stdout (exit 0) and usage errors to stderr (exit 2).
-        Err(e) => e.exit(),
+        Err(e) => return clap_exit(&e),
     };
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", tpgp_core::error_message(e.as_ref()));
             if e.downcast_ref::<UsageError>().is_some() {
                 ExitCode::from(2)
             } else {

@@ -29,20 +29,48 @@ pub fn tpgp_error(py: Python<'_>, msg: impl Into<String>) -> PyErr {
     raise(py, &TPGP_ERROR, "TpgpError", msg.into())
 }
 
-/// The message of an error followed by those of its sources that it does not already quote
-/// (thiserror messages often leave the underlying `io::Error` to the source chain).
-fn full_message(err: &(dyn Error + 'static)) -> String {
-    let mut msg = err.to_string();
-    let mut source = err.source();
-    while let Some(s) = source {
-        let text = s.to_string();
-        if !msg.contains(&text) {
-            msg.push_str(": ");
-            msg.push_str(&text);
+/// Command-line options that core messages suggest, and the Python arguments that do the
+/// same (a Python user has no `--pose-topic`).
+const CLI_TO_PYTHON: &[(&str, &str)] = &[
+    ("--frame NAME (repeat it)", "frames=[...]"),
+    ("--frame", "frames="),
+    ("--pose-topic", "pose_topic="),
+    ("--pose-frame", "pose_frame="),
+    ("--gripper-topic", "gripper_topic="),
+    ("--gripper-joint", "gripper_joint="),
+    ("--max-samples", "max_samples="),
+    ("--max-messages", "max_messages="),
+    ("--max-record-bytes", "max_record_bytes="),
+    ("--max-message-entries", "max_message_entries="),
+    ("--max-entries", "max_entries="),
+    ("--max-decoded-bytes", "max_decoded_bytes="),
+];
+
+/// `text` with each `tpgp` option of [`CLI_TO_PYTHON`] named as its Python argument. Only
+/// whole option names are replaced (`--frames-from` or a `ros2 bag` option stay as they are),
+/// and `tpgp: ` before one goes (it said "the tpgp command's option"). For reader notes
+/// (Python warnings) too.
+pub fn python_names(text: &str) -> String {
+    let mut out = text.replace("(tpgp: --", "(--");
+    for &(cli, py) in CLI_TO_PYTHON {
+        let mut result = String::with_capacity(out.len());
+        let mut rest = out.as_str();
+        while let Some(i) = rest.find(cli) {
+            let after = &rest[i + cli.len()..];
+            let whole = !after.starts_with(|c: char| c.is_ascii_alphanumeric() || c == '-');
+            result.push_str(&rest[..i]);
+            result.push_str(if whole { py } else { cli });
+            rest = after;
         }
-        source = s.source();
+        result.push_str(rest);
+        out = result;
     }
-    msg
+    out
+}
+
+/// The message of an error and its sources, each said once, with Python argument names.
+fn full_message(err: &(dyn Error + 'static)) -> String {
+    python_names(&tpgp_core::error_message(err))
 }
 
 /// Map a core error to `TpgpError`, or to `TpgpIOError` / `TpgpFileNotFoundError` when an

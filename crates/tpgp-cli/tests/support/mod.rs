@@ -1,40 +1,18 @@
-//! Running the `tpgp` binary from the end-to-end tests.
-//!
-//! The binary belongs to another package of the workspace, so Cargo does not hand its path to
-//! these tests: it is built once here, with the profile the tests themselves run under.
-//! `TPGP_BIN` points at a prebuilt binary instead.
+//! Running the `tpgp` binary from the CLI's integration tests.
 
 #![allow(dead_code)] // each test binary uses its own subset
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-use std::sync::OnceLock;
 
 /// The repository root.
 pub fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("tests/ has a parent").to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
-/// Path of the `tpgp` binary, building it on first use.
+/// Path of the `tpgp` binary Cargo built for these tests.
 pub fn tpgp_bin() -> &'static Path {
-    static BIN: OnceLock<PathBuf> = OnceLock::new();
-    BIN.get_or_init(|| {
-        if let Some(p) = std::env::var_os("TPGP_BIN") {
-            return PathBuf::from(p);
-        }
-        let exe = std::env::current_exe().expect("test executable path");
-        // <target>/<profile dir>/deps/<test> -> <target>/<profile dir>/tpgp
-        let profile_dir = exe.parent().and_then(Path::parent).expect("target layout");
-        let release = profile_dir.file_name().is_some_and(|n| n == "release");
-        let mut cmd = Command::new(env!("CARGO"));
-        cmd.current_dir(root()).args(["build", "--quiet", "-p", "tpgp-cli", "--bin", "tpgp"]);
-        cmd.args(if release { vec!["--release"] } else { vec!["--profile", "test"] });
-        let status = cmd.status().expect("run cargo build");
-        assert!(status.success(), "cargo build of tpgp failed");
-        let bin = profile_dir.join(format!("tpgp{}", std::env::consts::EXE_SUFFIX));
-        assert!(bin.is_file(), "{} missing after build", bin.display());
-        bin
-    })
+    Path::new(env!("CARGO_BIN_EXE_tpgp"))
 }
 
 /// Run `tpgp ARGS` in `dir`.
@@ -79,17 +57,24 @@ pub fn entries(dir: &Path) -> Vec<String> {
     v
 }
 
-/// A Python interpreter that can `import mcap`, if there is one (`TPGP_PYTHON` first).
+/// A Python interpreter that can `import mcap`, if there is one (see [`python_with`]).
+pub fn python_with_mcap() -> Option<String> {
+    python_with("mcap.reader", "the `mcap` package")
+}
+
+/// A Python interpreter that can import `modules` (comma-separated), if there is one:
+/// `TPGP_PYTHON` first, then the tools venv `scripts/test.sh` makes, then `python3`, `python`.
 ///
 /// With `TPGP_REQUIRE_PYTHON_MCAP=1` its absence fails the test instead of skipping.
-pub fn python_with_mcap() -> Option<String> {
+pub fn python_with(modules: &str, what: &str) -> Option<String> {
+    let venv = root().join("target/tools-venv/bin/python").to_string_lossy().into_owned();
     let candidates: Vec<String> = std::env::var("TPGP_PYTHON")
         .into_iter()
-        .chain(["python3".to_string(), "python".to_string()])
+        .chain([venv, "python3".to_string(), "python".to_string()])
         .collect();
     for py in candidates {
         let ok = Command::new(&py)
-            .args(["-c", "import mcap.reader"])
+            .args(["-c", &format!("import {modules}")])
             .output()
             .is_ok_and(|o| o.status.success());
         if ok {
@@ -98,8 +83,9 @@ pub fn python_with_mcap() -> Option<String> {
     }
     assert!(
         std::env::var("TPGP_REQUIRE_PYTHON_MCAP").is_err(),
-        "TPGP_REQUIRE_PYTHON_MCAP is set but no python with the mcap package was found"
+        "TPGP_REQUIRE_PYTHON_MCAP is set but no python with {what} was found \
+         (scripts/test.sh installs it into target/tools-venv)"
     );
-    eprintln!("note: no python with the `mcap` package; skipping the independent-reader check");
+    eprintln!("note: no python with {what}; skipping the tests that need it");
     None
 }
