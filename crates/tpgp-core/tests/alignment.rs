@@ -345,7 +345,8 @@ fn frame_visited_by_few_demos_is_unvisited() {
             with_frames(&s.demo, vec![f[0], f[1], f[0]])
         })
         .collect();
-    let b = align(&all, &AlignConfig::default()).unwrap();
+    // Arrival knots only (the departure knots of dwells would add their own).
+    let b = align(&all, &AlignConfig { departure: false, ..AlignConfig::default() }).unwrap();
     assert_eq!(b.knot_phi[2], b.knot_phi[0]);
     // Two knots at the same phi: each warp keeps one.
     assert!(b.warps.iter().all(|w| w.knots().len() == 4));
@@ -359,7 +360,8 @@ fn out_of_order_demo_drops_a_knot_and_stays_monotone() {
     let mut demos: Vec<_> = set.iter().map(|s| s.demo.clone()).collect();
     let f = demos[0].frames().to_vec();
     demos[0] = with_frames(&demos[0], vec![f[1], f[0], f[2]]);
-    let config = AlignConfig { band: 1.0, ..AlignConfig::default() };
+    // Arrival knots only, so the count below is of those.
+    let config = AlignConfig { band: 1.0, departure: false, ..AlignConfig::default() };
     let a = align(&demos, &config).unwrap();
     let (p0, p1) = (a.knot_phi[0].unwrap(), a.knot_phi[1].unwrap());
     assert!(p0 < p1);

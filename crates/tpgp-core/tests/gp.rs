@@ -400,8 +400,9 @@ fn warm_refit_leaves_the_other_data_out_of_inducing_inputs_and_hyperparameters()
     assert_eq!(plain.inducing, full.inducing);
     assert_eq!(plain.lengthscales, full.lengthscales);
     let warm = full.refit_warm(xa, ya, &SparseGpConfig { max_iter: 40, ..cfg.clone() }).unwrap();
-    // No inducing input where only the left-out data lie.
-    assert!(warm.inducing.iter().all(|&z| z < 2.0), "{:?}", warm.inducing);
+    // No inducing input where only the left-out data lie (the optimiser moves them freely,
+    // a little past [0, 1], but none towards [4, 5], where the full fit's are).
+    assert!(warm.inducing.iter().all(|&z| z < 3.0), "{:?}", warm.inducing);
     // The slow part alone has a longer lengthscale; the warm refit finds about the one a cold
     // fit on that part finds.
     let cold = SparseGp::fit(xa, ya, 1, 1, &cfg).unwrap();
