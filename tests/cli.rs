@@ -13,6 +13,7 @@ use std::sync::OnceLock;
 use cli_support::{entries, fails, ok, python_with_mcap, root, tpgp};
 use tpgp_core::Pose;
 use tpgp_core::mcap::{ReadOptions, encode_pose_stamped, encode_tf_message, read_demonstration};
+use tpgp_core::model::Model;
 
 fn data(rel: &str) -> String {
     root().join("data").join(rel).display().to_string()
@@ -60,17 +61,20 @@ fn train_rollout_eval_on_shipped_data() {
     ok(dir.path(), &["rollout", s(model), "--frames-from", &demo, "-o", s(&csv)]);
     let text = std::fs::read_to_string(&csv).unwrap();
     let mut lines = text.lines();
-    assert_eq!(lines.next(), Some("step,phi,x,y,alpha_frame1,alpha_frame2"));
+    assert_eq!(lines.next(), Some("step,t,phi,x,y,alpha_frame1,alpha_frame2"));
     let rows: Vec<Vec<f64>> =
         lines.map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
     assert!(rows.len() > 10);
-    // First row is the start, phi 0; the weights are a distribution.
+    // First row is the start, phi 0; the weights are a distribution; t is the step times the
+    // demonstrations' sample period (the default rate).
     let start = recording.demo.positions()[0];
     assert_eq!(rows[0][0], 0.0);
-    assert_eq!(rows[0][1], 0.0);
-    assert!((rows[0][2] - start.x).abs() < 1e-12 && (rows[0][3] - start.y).abs() < 1e-12);
-    for r in &rows {
-        assert!(((r[4] + r[5]) - 1.0).abs() < 1e-9, "{r:?}");
+    assert_eq!(rows[0][2], 0.0);
+    assert!((rows[0][3] - start.x).abs() < 1e-12 && (rows[0][4] - start.y).abs() < 1e-12);
+    let period = Model::load(model).unwrap().timing.sample_period;
+    for (i, r) in rows.iter().enumerate() {
+        assert!(((r[5] + r[6]) - 1.0).abs() < 1e-9, "{r:?}");
+        assert!((r[1] - i as f64 * period).abs() < 1e-9, "t of row {i}: {r:?}");
     }
 
     let json_out = dir.path().join("r.json");

@@ -111,7 +111,7 @@ fn rollout_writes_the_library_reproduction() {
     let text = std::fs::read_to_string(&csv).unwrap();
     let mut lines = text.lines();
     // No relevance weights: the alpha columns are left out.
-    assert_eq!(lines.next(), Some("step,phi,x,y"));
+    assert_eq!(lines.next(), Some("step,t,phi,x,y"));
     let rows: Vec<Vec<f64>> =
         lines.map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
 
@@ -123,8 +123,8 @@ fn rollout_writes_the_library_reproduction() {
     let last = (rows.len() - 1) as f64;
     for (i, (row, p)) in rows.iter().zip(&want).enumerate() {
         assert_eq!(row[0], i as f64);
-        assert!((row[1] - i as f64 / last).abs() < 1e-15, "phi at row {i}");
-        assert!((row[2] - p.x).abs() < 1e-12 && (row[3] - p.y).abs() < 1e-12, "row {i}");
+        assert!((row[2] - i as f64 / last).abs() < 1e-15, "phi at row {i}");
+        assert!((row[3] - p.x).abs() < 1e-12 && (row[4] - p.y).abs() < 1e-12, "row {i}");
     }
 
     // The same with the frames and start given on the command line, as JSON.

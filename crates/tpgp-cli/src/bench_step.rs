@@ -4,7 +4,8 @@
 //! depends on the model's sizes, not on whether it was trained. States are training positions
 //! and phi plus noise, with the frames moved a little every call (a moving object). Every call
 //! is timed on its own with `std::time::Instant`; allocations are counted by the CLI's
-//! counting global allocator around the timed calls.
+//! counting global allocator around the timed calls. `step-far` times states far outside the
+//! data, `step-cold` calls after walking a buffer larger than the last-level cache.
 
 use std::time::Instant;
 
@@ -122,6 +123,63 @@ fn summary(times: &mut [u64], allocs: u64) -> String {
     )
 }
 
+/// States outside the data: each pool state moved 10 data extents away in a direction of its
+/// own, where every kernel value underflows and the step is the variance term, the attractor and
+/// the speed limit.
+fn far_states(pool: &[(Vector3<f64>, Vec<Pose>, f64)], dim: usize, seed: u64) -> Vec<State> {
+    let centre = pool.iter().map(|s| s.0).sum::<Vector3<f64>>() / pool.len().max(1) as f64;
+    let extent = pool.iter().map(|s| (s.0 - centre).norm()).fold(0.0, f64::max).max(1e-9);
+    let mut noise = Noise(seed ^ 0xfa2);
+    pool.iter()
+        .map(|(p, frames, phi)| {
+            let z = if dim == 3 { noise.next() } else { 0.0 };
+            let dir = Vector3::new(noise.next(), noise.next(), z);
+            let dir = dir.try_normalize(1e-9).unwrap_or_else(Vector3::x);
+            (p + dir * 10.0 * extent, frames.clone(), *phi)
+        })
+        .collect()
+}
+
+type State = (Vector3<f64>, Vec<Pose>, f64);
+
+/// Bytes walked between the calls of `step-cold`: more than the last-level cache of the
+/// machines this runs on, so every call starts from cold caches.
+const EVICT_BYTES: usize = 64 << 20;
+
+/// Time `calls` steps over `pool` (after `warmup` untimed ones), running `between` untimed
+/// before each timed call; the summary line's fields.
+fn time_steps(
+    policy: &Policy,
+    pool: &[State],
+    (calls, warmup): (usize, usize),
+    mut between: impl FnMut(),
+) -> anyhow::Result<String> {
+    let mut ws = policy.workspace();
+    let mut out = policy.output();
+    let mut times = vec![0u64; calls];
+    for (p, frames, phi) in pool.iter().cycle().take(warmup) {
+        policy.step(&mut ws, &StepInput { position: *p, frames, phi: *phi }, &mut out)?;
+    }
+    let mut failed = None;
+    let mut allocs = 0;
+    for (t, (p, frames, phi)) in times.iter_mut().zip(pool.iter().cycle()) {
+        between();
+        let input = StepInput { position: *p, frames, phi: *phi };
+        let before = allocations();
+        let start = Instant::now();
+        let r = policy.step(&mut ws, &input, &mut out);
+        *t = start.elapsed().as_nanos() as u64;
+        allocs += allocations() - before;
+        if let Err(e) = r {
+            failed = Some(e);
+        }
+    }
+    if let Some(e) = failed {
+        bail!("step failed on a benchmark state: {e}");
+    }
+    Ok(summary(&mut times, allocs))
+}
+
 fn bench_config(args: &BenchStepArgs, c: Config) -> anyhow::Result<()> {
     let seed = args.seed;
     let mut model = random_model(c.dim, c.frames, c.inducing, c.train_points, seed);
@@ -132,29 +190,20 @@ fn bench_config(args: &BenchStepArgs, c: Config) -> anyhow::Result<()> {
         "dim={} frames={} inducing={} train_points={}",
         c.dim, c.frames, c.inducing, c.train_points
     );
-
-    let mut ws = policy.workspace();
-    let mut out = policy.output();
-    let mut times = vec![0u64; args.calls];
-    for (p, frames, phi) in pool.iter().cycle().take(args.warmup) {
-        policy.step(&mut ws, &StepInput { position: *p, frames, phi: *phi }, &mut out)?;
-    }
-    let mut failed = None;
-    let before = allocations();
-    for (t, (p, frames, phi)) in times.iter_mut().zip(pool.iter().cycle()) {
-        let input = StepInput { position: *p, frames, phi: *phi };
-        let start = Instant::now();
-        let r = policy.step(&mut ws, &input, &mut out);
-        *t = start.elapsed().as_nanos() as u64;
-        if let Err(e) = r {
-            failed = Some(e);
+    let sizes = (args.calls, args.warmup);
+    println!("step {label} {}", time_steps(&policy, &pool, sizes, || {})?);
+    let far = far_states(&pool, c.dim, seed);
+    println!("step-far {label} {}", time_steps(&policy, &far, sizes, || {})?);
+    let mut evict = vec![0u8; EVICT_BYTES];
+    let mut round = 0u8;
+    let cold = time_steps(&policy, &pool, sizes, || {
+        round = round.wrapping_add(1);
+        for line in evict.chunks_mut(64) {
+            line[0] = line[0].wrapping_add(round);
         }
-    }
-    let allocs = allocations() - before;
-    if let Some(e) = failed {
-        bail!("step failed on a benchmark state: {e}");
-    }
-    println!("step {label} {}", summary(&mut times, allocs));
+        std::hint::black_box(&evict);
+    })?;
+    println!("step-cold {label} {cold}");
 
     let mut times = vec![0u64; args.naive_calls];
     for (p, frames, phi) in pool.iter().cycle().take(args.warmup.min(args.naive_calls)) {
@@ -224,8 +273,9 @@ fn bench_rollout(args: &BenchStepArgs, c: Config) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Run `tpgp bench step`: one `step` and one `step-naive` line per configuration, then one
-/// `rollout` line for the first configuration.
+/// Run `tpgp bench step`: `step`, `step-far` (states 10 data extents outside the data),
+/// `step-cold` (caches evicted before every call) and `step-naive` lines per configuration,
+/// then one `rollout` line for the first configuration.
 pub fn run(args: &BenchStepArgs) -> anyhow::Result<()> {
     if args.calls == 0 || args.naive_calls == 0 {
         bail!(

@@ -43,13 +43,13 @@ fn has_alpha(traj: &Trajectory) -> bool {
     !traj.alpha.is_empty()
 }
 
-/// The CSV text: `step,phi,x,y[,z],alpha_<frame>...[,gripper][,qx,qy,qz,qw]`, one row per
-/// step, the first row the start. A TP-GMM trajectory has no alpha columns (phi is its
-/// progress).
+/// The CSV text: `step,t,phi,x,y[,z],alpha_<frame>...[,gripper][,qx,qy,qz,qw]`, one row per
+/// step, the first row the start; `t` in seconds (the step times the control period). A
+/// TP-GMM trajectory has no alpha columns (phi is its progress).
 pub fn csv(model: &AnyModel, traj: &Trajectory) -> String {
     let dim = model.dim();
     let frame_names = if has_alpha(traj) { model.frame_names() } else { &[] };
-    let mut out = String::from("step,phi,x,y");
+    let mut out = String::from("step,t,phi,x,y");
     if dim == 3 {
         out.push_str(",z");
     }
@@ -66,7 +66,8 @@ pub fn csv(model: &AnyModel, traj: &Trajectory) -> String {
     }
     out.push('\n');
     for (i, p) in traj.positions.iter().enumerate() {
-        let _ = write!(out, "{i},{}", traj.phi.get(i).copied().unwrap_or(f64::NAN));
+        let t = i as f64 * traj.period;
+        let _ = write!(out, "{i},{t},{}", traj.phi.get(i).copied().unwrap_or(f64::NAN));
         for k in 0..dim {
             let _ = write!(out, ",{}", p[k]);
         }
@@ -116,6 +117,7 @@ pub fn json_value(model: &AnyModel, frames: &[Pose], traj: &Trajectory) -> serde
         "frame_names": model.frame_names(),
         "frames": frames,
         "steps": traj.positions.len().saturating_sub(1),
+        "period": traj.period,
         "phi": traj.phi,
         "positions": positions,
         "alpha": alpha,
@@ -132,7 +134,6 @@ pub fn write_trajectory(
     model: &AnyModel,
     frames: &[Pose],
     traj: &Trajectory,
-    dt: f64,
 ) -> anyhow::Result<()> {
     let text = match format {
         Format::Csv => csv(model, traj),
@@ -143,7 +144,7 @@ pub fn write_trajectory(
                 orientations: traj.orientations.as_deref(),
                 frames,
                 frame_names: model.frame_names(),
-                dt,
+                dt: traj.period,
                 world_frame: "world",
                 start_ns: 1_700_000_000_000_000_000,
             };

@@ -40,9 +40,10 @@ pub struct RolloutArgs {
     pub start: Option<Vector3<f64>>,
     #[command(flatten)]
     pub limits: StepLimits,
-    /// Seconds per step, for the time stamps of an MCAP output.
-    #[arg(long, default_value_t = 0.01)]
-    pub dt: f64,
+    /// Control rate in Hz: one step every 1/HZ seconds, the skill lasting as long as it was
+    /// demonstrated (default: the demonstrations' rate; a TP-GMM plan: 100, for the stamps).
+    #[arg(long, value_name = "HZ")]
+    pub rate: Option<f64>,
     #[command(flatten)]
     pub read: ReadArgs,
     /// Output: .csv, .json or .mcap (Foxglove).
@@ -132,6 +133,7 @@ impl StepLimits {
             settle: self
                 .settle
                 .map(|max_steps| Settle { tolerance: self.settle_tolerance, max_steps }),
+            period: None,
         })
     }
 }
@@ -145,12 +147,30 @@ pub fn trajectory(
     frames: &[Pose],
     limits: &StepLimits,
 ) -> anyhow::Result<Trajectory> {
-    let options = limits.options_for(model)?;
+    trajectory_at(model, start, frames, limits, None)
+}
+
+/// [`trajectory`] at control period `period` seconds (default one phi-grid step per row; a
+/// TP-GMM plan takes it for its rows' spacing).
+pub fn trajectory_at(
+    model: &AnyModel,
+    start: &Vector3<f64>,
+    frames: &[Pose],
+    limits: &StepLimits,
+    period: Option<f64>,
+) -> anyhow::Result<Trajectory> {
+    let options = RolloutOptions { period, ..limits.options_for(model)? };
     match model {
         AnyModel::Tpgp(m) => Ok(rollout(m, start, frames, &options)?),
-        AnyModel::TpGmm(m) => tpgmm_trajectory(m, start, frames),
+        AnyModel::TpGmm(m) => {
+            let traj = tpgmm_trajectory(m, start, frames)?;
+            Ok(Trajectory { period: period.unwrap_or(TPGMM_PERIOD), ..traj })
+        }
     }
 }
+
+/// Seconds between the rows of a TP-GMM plan when no rate is given (it stores no timing).
+const TPGMM_PERIOD: f64 = 0.01;
 
 /// A TP-GMM reproduction as a [`Trajectory`]: phi is the progress of each row; no relevance,
 /// variances, gripper or orientations.
@@ -187,10 +207,17 @@ pub fn run(args: &RolloutArgs) -> anyhow::Result<()> {
     let inputs: Vec<&Path> =
         std::iter::once(args.model.as_path()).chain(args.frames_from.as_deref()).collect();
     crate::train::check_output(&args.output, &inputs)?;
-    if !(args.dt.is_finite() && args.dt > 0.0) {
-        usage!("--dt must be a positive number of seconds, got {}", args.dt);
+    if let Some(rate) = args.rate {
+        if !(rate.is_finite() && rate > 0.0) {
+            usage!("--rate must be a positive number of Hz, got {rate}");
+        }
     }
     let model = load_any(&args.model)?;
+    let period = match (&model, args.rate) {
+        (_, Some(rate)) => Some(1.0 / rate),
+        (AnyModel::Tpgp(m), None) => Some(m.timing.sample_period),
+        (AnyModel::TpGmm(_), None) => None,
+    };
     args.limits.options_for(&model)?;
     let (frames, recorded_start) = match &args.frames_from {
         Some(demo) => {
@@ -214,12 +241,19 @@ pub fn run(args: &RolloutArgs) -> anyhow::Result<()> {
     if model.dim() == 2 && start.z != 0.0 {
         usage!("--start has z = {} but the model is 2D", start.z);
     }
-    let traj = trajectory(&model, &start, &frames, &args.limits).context("rollout failed")?;
-    write_trajectory(&args.output, format, &model, &frames, &traj, args.dt)?;
+    let traj =
+        trajectory_at(&model, &start, &frames, &args.limits, period).context("rollout failed")?;
+    write_trajectory(&args.output, format, &model, &frames, &traj)?;
     let last = traj.positions.last().copied().unwrap_or(start);
+    let steps = traj.positions.len().saturating_sub(1);
+    let demonstrated = match &model {
+        AnyModel::Tpgp(m) => format!(" (demonstrations: {:.2} s median)", m.timing.duration()),
+        AnyModel::TpGmm(_) => String::new(),
+    };
     println!(
-        "{} steps, final phi {:.3}, end at ({}) -> {}",
-        traj.positions.len().saturating_sub(1),
+        "{steps} steps at {:.0} Hz, {:.2} s{demonstrated}, final phi {:.3}, end at ({}) -> {}",
+        1.0 / traj.period,
+        steps as f64 * traj.period,
         traj.phi.last().copied().unwrap_or(0.0),
         (0..model.dim()).map(|k| format!("{:.4}", last[k])).collect::<Vec<_>>().join(", "),
         args.output.display()

@@ -27,6 +27,10 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
+/// Turns the contents of a file of an older version (given) into the current version's, in
+/// place, or says why it cannot.
+pub type Upgrade = fn(u64, &mut serde_json::Value) -> Result<(), String>;
+
 /// A kind of versioned JSON file.
 #[derive(Debug, Clone, Copy)]
 pub struct Format {
@@ -37,7 +41,7 @@ pub struct Format {
     /// The oldest version this build reads; older versions than `version` go through `upgrade`.
     pub oldest: u32,
     /// Turns the contents of a file of an older version (given) into this version's, in place.
-    pub upgrade: Option<fn(u64, &mut serde_json::Value) -> Result<(), String>>,
+    pub upgrade: Option<Upgrade>,
     /// What errors call it ("tpgp model", "TP-GMM model").
     pub describe: &'static str,
 }

@@ -78,6 +78,12 @@ pub struct StepGains {
     /// via-point: with frames farther apart than in training it outweighs the next goal's and
     /// holds the robot back (docs/generalisation.md).
     pub relevance_floor: f64,
+    /// The speed limit as a multiple of the demonstrations' top speed
+    /// ([`Timing::top_speed`]): no step moves farther than `speed_margin * top_speed * dt`
+    /// ([`Model::speed_limit`]), whatever the state. Why: the attractor's pull grows with the
+    /// distance and far from the data the variance term alone asks for p_v prior standard
+    /// deviations per grid step, so an unbounded step could jump metres in one tick.
+    pub speed_margin: f64,
 }
 
 impl Default for StepGains {
@@ -92,6 +98,7 @@ impl Default for StepGains {
             pull: 0.07,
             feedforward: 0.4,
             relevance_floor: 0.0,
+            speed_margin: 1.5,
         }
     }
 }
@@ -120,6 +127,10 @@ pub struct Timing {
     pub sample_period: f64,
     /// Each training demonstration's duration, last stamp minus first (s).
     pub durations: Vec<f64>,
+    /// The demonstrations' top speed (world units per second), measured over intervals of at
+    /// least one phi-grid period so that sensor noise does not count as speed: with
+    /// [`StepGains::speed_margin`] it gives the step's speed limit ([`Model::speed_limit`]).
+    pub top_speed: f64,
 }
 
 impl Timing {
@@ -147,7 +158,9 @@ pub(crate) fn median(values: &[f64]) -> f64 {
 /// Auxiliary channels per training sample (row n as in [`LocalPolicy::inputs`]).
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct Auxiliary {
-    /// Orientation quaternion `[qx, qy, qz, qw]` of each training sample.
+    /// Orientation quaternion `[qx, qy, qz, qw]` of each training sample relative to each
+    /// frame, frame by frame: entry `m N + n` is sample n's orientation in frame m,
+    /// `R_m^-1 q_n` (so rotating a frame rotates what the step commands there).
     pub orientations: Option<Vec<[f64; 4]>>,
     /// Gripper value of each training sample.
     pub gripper: Option<Vec<f64>>,
@@ -198,14 +211,21 @@ impl Model {
     pub fn grid_period(&self) -> f64 {
         self.timing.duration() * self.c_phi()
     }
+    /// The step's speed limit (world units per second): the demonstrations' top speed times
+    /// [`StepGains::speed_margin`].
+    pub fn speed_limit(&self) -> f64 {
+        self.timing.top_speed * self.gains.speed_margin
+    }
 }
 
 /// The TPGP model file format.
 /// Version 2 gathered the step's gains in one place ([`StepGains`]) and added the phi grid and
-/// the demonstrations' timing; version 1 files are upgraded on load ([`upgrade_v1`]).
+/// the demonstrations' timing; version 3 added the top speed ([`Timing::top_speed`]) and keeps
+/// orientations relative to each frame ([`Auxiliary::orientations`]). Older files are upgraded
+/// on load.
 pub const FORMAT: Format = Format {
     name: "tpgp-model",
-    version: 2,
+    version: 3,
     oldest: 1,
     upgrade: Some(upgrade),
     describe: "tpgp model",
@@ -248,17 +268,64 @@ impl Model {
 /// Bring the `model` object of a file of version `from` to [`FORMAT_VERSION`], in place.
 fn upgrade(from: u64, model: &mut serde_json::Value) -> Result<(), String> {
     match from {
-        1 => upgrade_v1(model),
+        1 => upgrade_v1(model).and_then(|()| upgrade_v2(model)),
+        2 => upgrade_v2(model),
         v => Err(format!("no upgrade from model file version {v}")),
     }
+}
+
+/// Turn the `model` object of a version 2 file into a version 3 one, in place: the top speed,
+/// which version 2 did not store, is the fastest motion of the training samples on the phi
+/// grid (rows of `phi_grid` consecutive samples per demonstration) at one grid period per grid
+/// step. Version 2 orientations were world quaternions: such a file is refused, to be retrained.
+fn upgrade_v2(model: &mut serde_json::Value) -> Result<(), String> {
+    #[derive(Deserialize)]
+    struct Grid {
+        dim: usize,
+        phi_grid: usize,
+        local_policies: Vec<Rows>,
+        timing: Durations,
+    }
+    #[derive(Deserialize)]
+    struct Rows {
+        inputs: Vec<f64>,
+    }
+    #[derive(Deserialize)]
+    struct Durations {
+        durations: Vec<f64>,
+    }
+    if model.get("auxiliary").and_then(|a| a.get("orientations")).is_some_and(|o| !o.is_null()) {
+        return Err("a file with world orientations (format version 1 or 2): this tpgp keeps \
+                    them relative to the frames; retrain the model (tpgp train)"
+            .into());
+    }
+    let grid: Grid = serde_json::from_value(model.clone()).map_err(|e| e.to_string())?;
+    let (d, rows) = (grid.dim + 1, grid.phi_grid.max(2));
+    let inputs = grid.local_policies.first().map_or(&[][..], |l| &l.inputs[..]);
+    let period = median(&grid.timing.durations) / (rows - 1) as f64;
+    let mut top = 0.0f64;
+    for demo in inputs.chunks(rows * d) {
+        for pair in demo.chunks_exact(d).collect::<Vec<_>>().windows(2) {
+            let step: f64 = (0..grid.dim).map(|i| (pair[1][i] - pair[0][i]).powi(2)).sum();
+            top = top.max(step.sqrt() / period);
+        }
+    }
+    if !(top.is_finite() && top > 0.0) || inputs.len() % (rows * d) != 0 {
+        return Err("cannot derive the top speed of an older file whose training inputs are not \
+                    whole demonstrations on the phi grid; retrain the model (tpgp train)"
+            .into());
+    }
+    if let Some(serde_json::Value::Object(t)) = model.get_mut("timing") {
+        t.insert("top_speed".into(), serde_json::json!(top));
+    }
+    Ok(())
 }
 
 /// Turn the `model` object of a version 1 file into a version 2 one, in place: c_phi (one
 /// phi-grid step) gives the grid size, the attractor's gain, relevance floor and feedforward
 /// move to the step gains (0 where absent, as version 1 read them), and the timing, which
 /// version 1 did not store, is taken as [`Timing::LEGACY_GRID_PERIOD`] per grid step (tpgp's
-/// old `rollout --dt` default). Version 1 orientations were world quaternions of the training
-/// samples, which this version no longer replays: such a file is refused, to be retrained.
+/// old `rollout --dt` default). [`upgrade_v2`] then takes it to version 3.
 fn upgrade_v1(model: &mut serde_json::Value) -> Result<(), String> {
     use serde_json::{Value, json};
     let Some(m) = model.as_object_mut() else { return Err("`model` is not an object".into()) };
@@ -289,11 +356,6 @@ fn upgrade_v1(model: &mut serde_json::Value) -> Result<(), String> {
         gains.insert("pull".into(), pull);
         gains.insert("relevance_floor".into(), floor);
         gains.insert("feedforward".into(), feedforward);
-    }
-    if m.get("auxiliary").and_then(|a| a.get("orientations")).is_some_and(|o| !o.is_null()) {
-        return Err("a version 1 file with orientations: version 1 replayed world orientations, \
-                    this tpgp keeps them relative to the frames; retrain the model (tpgp train)"
-            .into());
     }
     let grid_steps = (phi_grid - 1) as f64;
     m.insert("phi_grid".into(), json!(phi_grid));

@@ -21,7 +21,12 @@ use nalgebra::{UnitQuaternion, Vector3};
 
 use crate::geometry::Pose;
 use crate::model::{InvalidModel, Model};
-use crate::policy::{Policy, StepError, StepInput, StepOutput, Workspace};
+use crate::policy::{Policy, PolicyError, StepError, StepInput, StepOutput, Workspace};
+
+/// Most values a collected rollout may hold (rows times the values of a row, counting each
+/// row's two per-frame vectors as 6 values of bookkeeping): about 100 MB, whatever a model or
+/// an option asks for. At 1 kHz a 3D two-frame skill may run about 8 minutes.
+pub const MAX_ROLLOUT_VALUES: usize = 10_000_000;
 
 /// Errors from rolling out a model.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -45,25 +50,71 @@ pub enum RolloutError {
     /// A step was refused (non-finite input, wrong number of poses, ...).
     #[error("step: {0}")]
     Step(#[from] StepError),
+    /// The control period is out of range.
+    #[error(
+        "control period is {dt} s; expected a number > 0 and at most the skill's duration, {max} s"
+    )]
+    Period {
+        /// The period asked for.
+        dt: f64,
+        /// The median demonstration's duration.
+        max: f64,
+    },
+    /// The step cap and settle steps allow a rollout longer than [`MAX_ROLLOUT_VALUES`] holds.
+    #[error(
+        "a rollout of up to {rows} rows (step cap, hold and settle steps) of {per_row} values \
+         each exceeds the limit of {max} values; lower the step cap, the settle steps or the rate"
+    )]
+    TooLong {
+        /// Rows the options allow.
+        rows: u128,
+        /// Values per row.
+        per_row: usize,
+        /// [`MAX_ROLLOUT_VALUES`].
+        max: usize,
+    },
+}
+
+impl From<PolicyError> for RolloutError {
+    fn from(e: PolicyError) -> Self {
+        match e {
+            PolicyError::Model(m) => RolloutError::Model(m),
+            PolicyError::Period { dt, max } => RolloutError::Period { dt, max },
+        }
+    }
 }
 
 /// The settle phase: once phi reaches 1, hold it there and keep stepping until the displacement
 /// is small, so a rollout that arrives late still converges instead of stopping short.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Settle {
-    /// Stop settling when the step is shorter than this (world units).
+    /// Stop settling when the step is shorter than this (world units per phi-grid step, so
+    /// that it means the same speed at every control rate).
     pub tolerance: f64,
-    /// At most this many settle steps.
+    /// At most this many settle steps (ticks).
     pub max_steps: usize,
 }
 
 /// Options of an offline rollout.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct RolloutOptions {
-    /// Step cap (default: the model's `max_steps`).
+    /// Step cap in ticks (default: the model's `max_steps`, converted to ticks of the period).
     pub max_steps: Option<usize>,
     /// Optional settle phase after phi reaches 1.
     pub settle: Option<Settle>,
+    /// Control period dt in seconds ([`Policy::with_period`]); default one phi-grid step per
+    /// tick ([`Policy::new`]).
+    pub period: Option<f64>,
+}
+
+impl RolloutOptions {
+    /// The policy these options step: [`Policy::with_period`] or [`Policy::new`].
+    pub fn policy(&self, model: &Model) -> Result<Policy, RolloutError> {
+        Ok(match self.period {
+            Some(dt) => Policy::with_period(model, dt)?,
+            None => Policy::new(model)?,
+        })
+    }
 }
 
 /// A generated trajectory: row `i` is the state before step `i` (row 0 is the start).
@@ -81,6 +132,8 @@ pub struct Trajectory {
     pub gripper: Option<Vec<f64>>,
     /// Orientation command per row, when the model has one.
     pub orientations: Option<Vec<UnitQuaternion<f64>>>,
+    /// Seconds between rows (the control period); row i is at time i times this.
+    pub period: f64,
 }
 
 impl Trajectory {
@@ -152,12 +205,13 @@ pub fn rollout_moving(
     min_steps: usize,
     options: &RolloutOptions,
 ) -> Result<Trajectory, RolloutError> {
+    let policy = options.policy(model)?;
+    check_size(&policy, model, min_steps, options)?;
     let mut poses = vec![Pose::identity(); model.frames()];
     frames_at(0, &mut poses);
-    let policy = Policy::new(model)?;
     let mut ws = policy.workspace();
     let mut out = policy.output();
-    let mut traj = Trajectory::default();
+    let mut traj = Trajectory { period: policy.period(), ..Trajectory::default() };
     let on_row = |p: &Vector3<f64>, phi: f64, o: &StepOutput| traj.push(*p, phi, o);
     let run = Run { start: *start, min_steps, options: *options };
     drive(&policy, (&mut ws, &mut out), &mut poses, frames_at, &run, on_row)?;
@@ -229,13 +283,32 @@ pub fn drive(
             let d = row(&p, phi)?.0;
             p += d;
             steps += 1;
-            if d.norm() < settle.tolerance {
+            if d.norm() < settle.tolerance * policy.grid_steps_per_tick() {
                 break;
             }
         }
     }
     row(&p, phi)?;
     Ok(RolloutSummary { steps, position: p, phi, finished })
+}
+
+/// Refuse options whose longest rollout would hold more than [`MAX_ROLLOUT_VALUES`].
+fn check_size(
+    policy: &Policy,
+    model: &Model,
+    min_steps: usize,
+    options: &RolloutOptions,
+) -> Result<(), RolloutError> {
+    let cap = options.max_steps.unwrap_or(policy.max_steps()) as u128;
+    let settle = options.settle.map_or(0, |s| s.max_steps) as u128;
+    let rows = cap.max(min_steps as u128) + settle + 1;
+    let aux = usize::from(model.auxiliary.gripper.is_some())
+        + 4 * usize::from(model.auxiliary.orientations.is_some());
+    let per_row = model.dim + 1 + 2 * model.frames() + aux + 6;
+    if rows * per_row as u128 > MAX_ROLLOUT_VALUES as u128 {
+        return Err(RolloutError::TooLong { rows, per_row, max: MAX_ROLLOUT_VALUES });
+    }
+    Ok(())
 }
 
 /// A 2D model's start and frames must lie in the plane (z = 0, yaw-only rotations).

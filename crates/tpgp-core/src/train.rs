@@ -417,13 +417,52 @@ fn denormalise(lp: &mut LocalPolicy, dim: usize, scale: f64) {
 }
 
 /// The demonstrations' timing: the median interval between consecutive stamps over all of
-/// them, and each one's duration.
-fn timing(demos: &[Demonstration]) -> Timing {
+/// them, each one's duration, and the top speed over intervals of at least one grid period
+/// (the median duration over `phi_grid - 1` steps) so that noise between close samples does
+/// not count as speed.
+fn timing(demos: &[Demonstration], phi_grid: usize) -> Timing {
     let intervals: Vec<f64> =
         demos.iter().flat_map(|d| d.times().windows(2).map(|w| w[1] - w[0])).collect();
-    let durations =
+    let durations: Vec<f64> =
         demos.iter().map(|d| d.times().last().copied().unwrap_or(0.0) - d.times()[0]).collect();
-    Timing { sample_period: median(&intervals), durations }
+    let window = median(&durations) / (phi_grid.max(2) - 1) as f64;
+    let mut top_speed = 0.0f64;
+    for d in demos {
+        let (t, p) = (d.times(), d.positions());
+        let mut j = 0;
+        for i in 0..t.len() {
+            while j < t.len() && t[j] - t[i] < window {
+                j += 1;
+            }
+            if j == t.len() {
+                break;
+            }
+            top_speed = top_speed.max((p[j] - p[i]).norm() / (t[j] - t[i]));
+        }
+    }
+    Timing { sample_period: median(&intervals), durations, top_speed }
+}
+
+/// The policy set's grid orientations relative to each frame, frame by frame
+/// ([`Auxiliary::orientations`]): `R_m^-1 q` with demonstration i's pose of frame m.
+fn frame_orientations(
+    frames: usize,
+    policy_set: &[usize],
+    grid: &[GridDemo],
+    demos: &[Demonstration],
+) -> Vec<[f64; 4]> {
+    let mut out = Vec::new();
+    for m in 0..frames {
+        for &i in policy_set {
+            let inverse = demos[i].frames()[m].rotation.inverse();
+            for q in grid[i].orientations.iter().flatten() {
+                let world = nalgebra::Quaternion::new(q[3], q[0], q[1], q[2]);
+                let local = inverse * nalgebra::UnitQuaternion::new_unchecked(world);
+                out.push([local.i, local.j, local.k, local.w]);
+            }
+        }
+    }
+    out
 }
 
 /// Default frame names `frame1`, `frame2`, ... for `n` frames.
@@ -655,9 +694,9 @@ pub fn train_with_progress(
         gripper: demos[0].gripper().map(|_| {
             policy_grid.iter().flat_map(|g| g.gripper.clone().unwrap_or_default()).collect()
         }),
-        orientations: demos[0].orientations().map(|_| {
-            policy_grid.iter().flat_map(|g| g.orientations.clone().unwrap_or_default()).collect()
-        }),
+        orientations: demos[0]
+            .orientations()
+            .map(|_| frame_orientations(frames, &policy_set, &grid, demos)),
     };
     if config.normalise {
         for lp in &mut local_policies {
@@ -681,7 +720,11 @@ pub fn train_with_progress(
         classifier,
         gains,
         phi_grid: config.phi_grid,
-        timing: timing(demos),
+        // Speeds in the original units, as every other length of the model.
+        timing: Timing {
+            top_speed: timing(demos, config.phi_grid).top_speed * data_scale,
+            ..timing(demos, config.phi_grid)
+        },
         max_steps: (config.max_steps_factor * config.phi_grid as f64).ceil() as usize,
         auxiliary,
         attractor,

@@ -8,6 +8,11 @@ use crate::attractor::{AttractorError, CompiledAttractor};
 use crate::mean::MeanError;
 use crate::model::{MAX_STEPS, Model};
 
+/// Largest accepted p_v, p_phi, confidence exponent and speed margin.
+const MAX_GAIN: f64 = 1000.0;
+/// Largest accepted top speed, in data extents per grid period.
+const MAX_CROSSINGS: f64 = 100.0;
+
 /// Relative asymmetry accepted in a GP's variance matrix (symmetric in exact arithmetic).
 pub(crate) const SYMMETRY_TOL: f64 = 1e-6;
 
@@ -311,17 +316,19 @@ impl Model {
         finite("classifier.inducing", &c.inducing)?;
         finite("classifier.coefficients", &c.coefficients)?;
         const POSITIVE: &str = "a finite value > 0";
-        const AT_LEAST_ZERO: &str = "a finite value >= 0";
         const SHARE: &str = "a value in 0..=1";
         setting("classifier.lengthscale", c.lengthscale, f64::MIN_POSITIVE, f64::MAX, POSITIVE)?;
         finite("classifier.signal_var", &[c.signal_var])?;
+        // Gains far beyond any useful value are a corrupted file, not a tuning choice: the
+        // defaults are p_v 2, p_phi 10, confidence 1, pull 0.07 and speed_margin 1.5.
         let g = &self.gains;
-        setting("gains.p_v", g.p_v, 0.0, f64::MAX, AT_LEAST_ZERO)?;
-        setting("gains.p_phi", g.p_phi, 0.0, f64::MAX, AT_LEAST_ZERO)?;
-        setting("gains.confidence", g.confidence, 0.0, f64::MAX, AT_LEAST_ZERO)?;
-        setting("gains.pull", g.pull, 0.0, f64::MAX, AT_LEAST_ZERO)?;
+        setting("gains.p_v", g.p_v, 0.0, MAX_GAIN, "a value in 0..=1000")?;
+        setting("gains.p_phi", g.p_phi, 0.0, MAX_GAIN, "a value in 0..=1000")?;
+        setting("gains.confidence", g.confidence, 0.0, MAX_GAIN, "a value in 0..=1000")?;
+        setting("gains.pull", g.pull, 0.0, 1.0, SHARE)?;
         setting("gains.feedforward", g.feedforward, 0.0, 1.0, SHARE)?;
         setting("gains.relevance_floor", g.relevance_floor, 0.0, 1.0, SHARE)?;
+        setting("gains.speed_margin", g.speed_margin, 1e-3, MAX_GAIN, "a value in 0.001..=1000")?;
         if g.k_corr == 0 {
             return Err(InvalidModel::ZeroKCorr);
         }
@@ -336,12 +343,27 @@ impl Model {
         for &value in &t.durations {
             setting("timing.durations", value, f64::MIN_POSITIVE, f64::MAX, POSITIVE)?;
         }
+        // A skill that crosses its own data many times over in one grid period is no skill:
+        // bound the top speed by the data's extent (the largest frame-local coordinate).
+        let extent = self
+            .local_policies
+            .iter()
+            .flat_map(|lp| lp.inputs.chunks_exact(d + 1).flat_map(|r| &r[..d]))
+            .fold(0.0f64, |a, v| a.max(v.abs()));
+        let fastest = MAX_CROSSINGS * extent.max(f64::MIN_POSITIVE) / self.grid_period();
+        if !(t.top_speed.is_finite() && t.top_speed > 0.0 && t.top_speed <= fastest) {
+            return Err(InvalidModel::Setting {
+                what: "timing.top_speed",
+                value: t.top_speed,
+                expected: "a value > 0 and at most 100 times the data's extent per grid period",
+            });
+        }
         // A rollout keeps one row per step: a hostile step cap must not exhaust memory.
         if self.max_steps > MAX_STEPS {
             return Err(InvalidModel::MaxSteps { got: self.max_steps, max: MAX_STEPS });
         }
         if let Some(o) = &self.auxiliary.orientations {
-            len("auxiliary.orientations", o.len(), n)?;
+            len("auxiliary.orientations", o.len(), frames * n)?;
             finite("auxiliary.orientations", o.as_flattened())?;
         }
         if let Some(gr) = &self.auxiliary.gripper {

@@ -64,7 +64,7 @@ fn blended_step_agrees_with_the_reference_and_the_closed_form() {
             }
             assert!((out.phi() - want.phi).abs() <= 1e-9, "{task}");
             // alpha'_m / alpha'_n = alpha_m / alpha_n * (S_m / Sigma_m)^beta / (S_n / Sigma_n)^beta
-            model.classifier.weights(phi, &mut classifier);
+            model.classifier.weights(phi.clamp(0.0, 1.0), &mut classifier);
             let precision = |m: usize| {
                 let gp = &model.local_policies[m].gp;
                 let prior = gp.output_scale * gp.output_scale * gp.signal_var;
@@ -99,7 +99,7 @@ fn zero_confidence_is_the_paper_blending_and_files_keep_the_exponent() {
     let mut classifier = vec![0.0; model.frames()];
     for (p, frames, phi) in states(Task::TwoFrame) {
         policy.step(&mut ws, &StepInput { position: p, frames: &frames, phi }, &mut out).unwrap();
-        model.classifier.weights(phi, &mut classifier);
+        model.classifier.weights(phi.clamp(0.0, 1.0), &mut classifier);
         assert_eq!(out.alpha(), &classifier[..], "beta = 0 must not touch the weights");
     }
     // Version 2 files write every gain (version 1 files without it load as 0, the paper's

@@ -89,12 +89,14 @@ fn the_model_file_keeps_the_mean_and_rejects_a_broken_one() {
 fn far_from_the_data_the_local_policy_follows_its_mean() {
     let mut model = trained(Task::TwoFrame);
     model.gains.p_v = 0.0;
-    let frames = [tpgp_core::Pose::identity(), tpgp_core::Pose::planar(1e4, 1e4, 0.3).unwrap()];
+    // The local policies unclipped: the largest speed margin accepted.
+    model.gains.speed_margin = 1000.0;
+    let frames = [tpgp_core::Pose::identity(), tpgp_core::Pose::planar(100.0, 100.0, 0.3).unwrap()];
     // All relevance on frame 1 at phi = 0.2, where it leads.
     let policy = Policy::new(&model).unwrap();
     let mut ws = policy.workspace();
     let mut out = policy.output();
-    let far = Vector3::new(400.0, -300.0, 0.0);
+    let far = Vector3::new(40.0, -30.0, 0.0);
     let phi = 0.2;
     policy.step(&mut ws, &StepInput { position: far, frames: &frames, phi }, &mut out).unwrap();
     let mean1 = model.local_policies[0].mean.as_ref().unwrap().eval(&[far.x, far.y], phi);
@@ -105,7 +107,12 @@ fn far_from_the_data_the_local_policy_follows_its_mean() {
     let d2 = frames[1].vector_to_world(&Vector3::new(mean2[0], mean2[1], 0.0));
     for k in 0..2 {
         let want = a[0] * mean1[k] + a[1] * d2[k];
-        assert!((out.displacement()[k] - want).abs() < 1e-9 * (1.0 + want.abs()));
+        assert!(
+            (out.displacement()[k] - want).abs() < 1e-9 * (1.0 + want.abs()),
+            "{} vs {want}, limit {}",
+            out.displacement()[k],
+            policy.speed_limit() * policy.period()
+        );
     }
     // And the frame-1 mean points back towards frame 1's origin during its approach.
     assert!(mean1[0] * far.x + mean1[1] * far.y < 0.0, "{mean1:?}");

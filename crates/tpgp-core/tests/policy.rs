@@ -8,7 +8,9 @@ use tpgp_core::model::InvalidModel;
 use tpgp_core::model::Model;
 use tpgp_core::policy::{Policy, StepError, StepInput};
 use tpgp_core::rollout::{RolloutOptions, Run, drive};
-use tpgp_core::testing::{random_frames, random_model, random_training_positions, step_naive};
+use tpgp_core::testing::{
+    random_frames, random_model, random_training_positions, step_naive, step_naive_with,
+};
 
 /// A random state around the training data: a training position and phi plus noise, with
 /// the frames moved a little from where the training data was seen (or far, sometimes).
@@ -147,11 +149,13 @@ fn assert_close(what: &str, a: f64, b: f64) {
 
 #[test]
 fn step_matches_reference() {
-    for (dim, frames, inducing, n) in
-        [(2, 2, 40, 1500), (3, 3, 61, 2500), (2, 1, 30, 500), (3, 2, 3, 300)]
+    // At one grid step per tick, and at control periods of a third, a hundredth and 2.5 grid
+    // steps (every rate of the step scales with dt).
+    for (dim, frames, inducing, n, ticks) in
+        [(2, 2, 40, 1500, 1.0), (3, 3, 61, 2500, 0.37), (2, 1, 30, 500, 0.01), (3, 2, 3, 300, 2.5)]
     {
         let model = random_model(dim, frames, inducing, n, 21);
-        let policy = Policy::new(&model).unwrap();
+        let policy = Policy::with_period(&model, ticks * model.grid_period()).unwrap();
         let mut ws = policy.workspace();
         let mut out = policy.output();
         let base = random_frames(dim, frames, 21);
@@ -161,12 +165,15 @@ fn step_matches_reference() {
         for _ in 0..2000 {
             let (p, poses, phi) = random_state(&mut rng, &model, &base, &train);
             let input = StepInput { position: p, frames: &poses, phi };
+            let previous_gripper = out.gripper();
             policy.step(&mut ws, &input, &mut out).unwrap();
-            let want = step_naive(&model, &input).unwrap();
+            let want = step_naive_with(&model, &input, policy.period(), previous_gripper).unwrap();
             for i in 0..3 {
                 assert_close("displacement", out.displacement()[i], want.displacement[i]);
             }
             assert_close("phi", out.phi(), want.phi);
+            assert_close("std", out.std(), want.std);
+            assert_eq!(out.out_of_distribution(), want.out_of_distribution);
             assert_eq!(out.alpha(), &want.alpha[..]);
             for m in 0..frames {
                 assert_close("variance", out.variance()[m], want.variance[m]);
@@ -174,7 +181,10 @@ fn step_matches_reference() {
                 assert_eq!(out.phi_corr()[m], want.phi_corr[m]);
             }
             assert_eq!(out.nearest_training_point(), want.nearest);
-            assert_eq!(out.orientation(), want.orientation);
+            let (q, want_q) = (out.orientation().unwrap(), want.orientation.unwrap());
+            for (a, b) in q.iter().zip(&want_q) {
+                assert_close("orientation", *a, *b);
+            }
             assert_eq!(out.gripper(), want.gripper);
             if dim == 2 {
                 assert_eq!(out.displacement().z, 0.0);
@@ -219,8 +229,12 @@ fn step_matches_reference_far_from_the_data() {
                 let input = StepInput { position: p, frames: &poses, phi };
                 policy.step(&mut ws, &input, &mut out).unwrap();
                 let want = step_naive(&model, &input).unwrap();
+                // The attractor's pull is `pull (x* - p)`: coordinates of size |p| round to
+                // about 1e-16 |p| each, so the two agree to 1e-12 of the position's size.
+                let tol = 1e-12 * (1.0 + p.norm());
                 for i in 0..3 {
-                    assert_close("displacement", out.displacement()[i], want.displacement[i]);
+                    let (a, b) = (out.displacement()[i], want.displacement[i]);
+                    assert!((a - b).abs() <= tol, "displacement {a} vs {b} (tolerance {tol:e})");
                 }
                 assert_close("phi", out.phi(), want.phi);
                 for m in 0..frames {
@@ -392,7 +406,7 @@ fn rollout_is_the_step_loop() {
     let capped = |max_steps| Run {
         start,
         min_steps: 0,
-        options: RolloutOptions { max_steps: Some(max_steps), settle: None },
+        options: RolloutOptions { max_steps: Some(max_steps), ..RolloutOptions::default() },
     };
     let on_row = |p: &Vector3<f64>, phi: f64, o: &tpgp_core::policy::StepOutput| {
         seen.push((*p, phi, o.phi()))
@@ -443,6 +457,8 @@ fn monotone_progress_bounds_each_frames_vote_and_the_paper_does_not() {
         let mut rng = ChaCha8Rng::seed_from_u64(37);
         for _ in 0..2000 {
             let (p, poses, phi) = random_state(&mut rng, &model, &base, &train);
+            // Progress lives in [0, 1] (the step clamps it), and so does the test.
+            let phi = phi.clamp(0.0, 1.0);
             let input = StepInput { position: p, frames: &poses, phi };
             policy.step(&mut ws, &input, &mut out).unwrap();
             let want = step_naive(&model, &input).unwrap();
@@ -456,7 +472,7 @@ fn monotone_progress_bounds_each_frames_vote_and_the_paper_does_not() {
                 }
                 sum += out.alpha()[m] * if monotone { vote.max(-1.0) } else { vote };
             }
-            assert_close("eq. 18", out.phi(), phi + model.c_phi() * (1.0 + sum));
+            assert_close("eq. 18", out.phi(), (phi + model.c_phi() * (1.0 + sum)).clamp(0.0, 1.0));
             if monotone {
                 // Every vote -1 gives an increment c_phi (1 - sum alpha), zero up to rounding.
                 assert!(out.phi() >= phi - 1e-15, "phi went back from {phi} to {}", out.phi());

@@ -77,7 +77,8 @@ fn states(
 fn check(dim: usize, frames: usize, inducing: usize, n: usize, confidence: f64) {
     let mut model = random_model(dim, frames, inducing, n, 3);
     model.gains.confidence = confidence;
-    let policy = Policy::new(&model).unwrap();
+    // At a controller's period (a 50th of a grid step), orientation and gripper channels on.
+    let policy = Policy::with_period(&model, model.grid_period() / 50.0).unwrap();
     let mut ws = policy.workspace();
     let mut out = policy.output();
     let states = states(dim, frames, n, 3, 10_000);

@@ -3,15 +3,18 @@
 //! random models), and the offline rollout is exactly what a controller calling `Policy::step`
 //! every tick gets.
 
+use std::sync::OnceLock;
+
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use tpgp_core::metrics::{frechet, ordered_success};
 use tpgp_core::model::Model;
 use tpgp_core::policy::{Policy, StepInput, StepOutput, Workspace};
 use tpgp_core::rollout::{RolloutOptions, rollout};
-use tpgp_core::testing::step_naive;
+use tpgp_core::testing::step_naive_with;
 use tpgp_core::train::{TrainConfig, train};
-use tpgp_lab::synth::{Task, generate};
+use tpgp_lab::synth::{Task, TaskSet, generate};
 
 /// Relative agreement with the reference for the well-conditioned outputs (mean, alpha, phi).
 const TOL: f64 = 1e-11;
@@ -72,7 +75,7 @@ fn check_step(
     out: &mut StepOutput,
     input: &StepInput<'_>,
 ) {
-    let want = step_naive(model, input).unwrap();
+    let want = step_naive_with(model, input, policy.period(), out.gripper()).unwrap();
     policy.step(ws, input, out).unwrap();
     let p_v = model.gains.p_v;
     let mut disp_tol = TOL * (1.0 + want.displacement.norm());
@@ -109,20 +112,34 @@ fn check_step(
     assert_eq!(out.phi_corr(), &want.phi_corr[..]);
     assert_eq!(out.nearest_training_point(), want.nearest);
     assert_eq!(out.gripper(), want.gripper);
-    assert_eq!(out.orientation(), want.orientation);
+    let pairs = out.orientation().into_iter().flatten().zip(want.orientation.into_iter().flatten());
+    for (a, b) in pairs {
+        close("orientation", a, b, TOL);
+    }
+}
+
+/// A small model of `task` (4 demonstrations) and its set, trained once per test binary.
+fn trained(task: Task) -> &'static (Model, TaskSet) {
+    static TWO_FRAME: OnceLock<(Model, TaskSet)> = OnceLock::new();
+    static PICK_PLACE: OnceLock<(Model, TaskSet)> = OnceLock::new();
+    let cell = if task == Task::PickPlace { &PICK_PLACE } else { &TWO_FRAME };
+    cell.get_or_init(|| {
+        let set = generate(task, 4, 3, 21).unwrap();
+        let mut config = TrainConfig::default();
+        config.gp.max_iter = 40;
+        config.gp.inducing = 40;
+        // The unblended weights: the tolerances above bound the variance's rounding, and
+        // blending carries that rounding into alpha (to the power beta) and everything alpha
+        // weighs. tests/blending.rs compares the blended step (the default) with its own
+        // tolerance.
+        config.gains.confidence = 0.0;
+        (train(&set.train, &set.frame_names, &config).unwrap().0, set)
+    })
 }
 
 fn check(task: Task) {
-    let set = generate(task, 4, 3, 21).unwrap();
-    let mut config = TrainConfig::default();
-    config.gp.max_iter = 40;
-    config.gp.inducing = 40;
-    // The unblended weights: the tolerances above bound the variance's rounding, and blending
-    // carries that rounding into alpha (to the power beta) and everything alpha weighs.
-    // tests/blending.rs compares the blended step (the default) with its own tolerance.
-    config.gains.confidence = 0.0;
-    let (model, _) = train(&set.train, &set.frame_names, &config).unwrap();
-    let policy = Policy::new(&model).unwrap();
+    let (model, set) = trained(task);
+    let policy = Policy::new(model).unwrap();
     let mut ws = policy.workspace();
     let mut out = policy.output();
     let mut rng = ChaCha8Rng::seed_from_u64(5);
@@ -138,7 +155,7 @@ fn check(task: Task) {
             }
             let phi = (i as f64 / demo.len() as f64 + rng.random_range(-0.05..0.05)).max(0.0);
             let input = StepInput { position: p, frames: demo.frames(), phi };
-            check_step(&model, &policy, &mut ws, &mut out, &input);
+            check_step(model, &policy, &mut ws, &mut out, &input);
         }
         // Far from the data: far outside the workspace (in units of the largest spatial
         // lengthscale, up to where every kernel value underflows) and at progress values
@@ -160,12 +177,12 @@ fn check(task: Task) {
             let p = demo.positions()[i * 13 % demo.len()] + dir * (far * reach);
             for phi in [-0.5, 0.3, 1.7] {
                 let input = StepInput { position: p, frames: demo.frames(), phi };
-                check_step(&model, &policy, &mut ws, &mut out, &input);
+                check_step(model, &policy, &mut ws, &mut out, &input);
             }
         }
         // The offline rollout and a controller's loop of steps: the same path, bit for bit.
         let start = demo.positions()[0];
-        let reference = rollout(&model, &start, demo.frames(), &RolloutOptions::default()).unwrap();
+        let reference = rollout(model, &start, demo.frames(), &RolloutOptions::default()).unwrap();
         let (mut path, mut p, mut phi) = (vec![start], start, 0.0);
         while phi < 1.0 && path.len() <= model.max_steps {
             let input = StepInput { position: p, frames: demo.frames(), phi };
@@ -187,4 +204,34 @@ fn policy_matches_reference_rollout_2d() {
 #[test]
 fn policy_matches_reference_rollout_3d_with_gripper() {
     check(Task::PickPlace);
+}
+
+/// The time base: a rollout at 1 kHz lasts the median demonstration's duration (within 10 %),
+/// goes the same way as one at the demonstrations' own rate (discrete Frechet within 2 % of
+/// the path's length) and reaches every goal; on the training configurations, so that only
+/// the rate differs.
+#[test]
+fn a_rollout_lasts_as_long_and_goes_the_same_way_at_any_rate() {
+    let (model, set) = trained(Task::TwoFrame);
+    let duration = model.timing.duration();
+    for demo in &set.train[..2] {
+        let start = demo.positions()[0];
+        let at = |dt: f64| {
+            let options = RolloutOptions { period: Some(dt), ..RolloutOptions::default() };
+            rollout(model, &start, demo.frames(), &options).unwrap()
+        };
+        let (own, fast) = (at(model.timing.sample_period), at(0.001));
+        let lasted = (fast.positions.len() - 1) as f64 * 0.001;
+        assert!(
+            (lasted - duration).abs() <= 0.1 * duration,
+            "1 kHz rollout lasted {lasted} s, the demonstrations {duration} s"
+        );
+        let length: f64 = own.positions.windows(2).map(|w| (w[1] - w[0]).norm()).sum();
+        let apart = frechet(&own.positions, &fast.positions);
+        assert!(apart <= 0.02 * length, "Frechet {apart} over a path of {length}");
+        let goals = set.world_goals(demo.frames());
+        for path in [&own.positions, &fast.positions] {
+            assert!(ordered_success(path, &goals, set.tolerance), "a goal was missed");
+        }
+    }
 }

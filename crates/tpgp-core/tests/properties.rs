@@ -13,7 +13,7 @@ use tpgp_core::model::Model;
 use tpgp_core::policy::{Policy, StepError, StepInput};
 use tpgp_core::testing::random_model;
 use tpgp_core::train::{TrainConfig, train};
-use tpgp_lab::synth::{Task, generate};
+use tpgp_lab::synth::{Task, TaskSet, generate};
 
 fn vec3(range: f64, dim: usize) -> impl Strategy<Value = Vector3<f64>> {
     (-range..range, -range..range, -range..range)
@@ -87,10 +87,15 @@ proptest! {
 }
 
 /// A small model trained on the two-frame task (debug-build sizes), built once.
+fn trained_set() -> &'static TaskSet {
+    static SET: OnceLock<TaskSet> = OnceLock::new();
+    SET.get_or_init(|| generate(Task::TwoFrame, 3, 0, 31).unwrap())
+}
+
 fn trained_model() -> &'static Model {
     static MODEL: OnceLock<Model> = OnceLock::new();
     MODEL.get_or_init(|| {
-        let set = generate(Task::TwoFrame, 3, 0, 31).unwrap();
+        let set = trained_set();
         let mut c = TrainConfig::default();
         c.gp.inducing = 20;
         c.gp.max_iter = 20;
@@ -128,7 +133,11 @@ fn check_step(policy: &Policy, position: Vector3<f64>, frames: &[Pose], phi: f64
             Ok(()) => {
                 let d = out.displacement();
                 assert!(d.iter().all(|v| v.is_finite()), "displacement {d:?}");
-                assert!(out.phi().is_finite(), "phi {}", out.phi());
+                // The limits: no tick beyond the speed limit times dt, phi in [0, 1].
+                let most = policy.speed_limit() * policy.period();
+                assert!(d.norm() <= most * (1.0 + 1e-12), "step {} > limit {most}", d.norm());
+                assert!((0.0..=1.0).contains(&out.phi()), "phi {}", out.phi());
+                assert!(out.std().is_finite() && out.std() >= 0.0, "std {}", out.std());
                 let sum: f64 = out.alpha().iter().sum();
                 assert!((sum - 1.0).abs() < 1e-12, "alpha {:?}", out.alpha());
                 assert!(out.alpha().iter().all(|a| (0.0..=1.0).contains(a)));
@@ -178,6 +187,27 @@ proptest! {
     ) {
         let policy = Policy::new(trained_model()).unwrap();
         check_step(&policy, p, &poses, phi);
+    }
+
+    /// From random states up to 10 times the data's extent away from the training frames'
+    /// data, at control rates from 10 Hz to 10 kHz: every step within the speed limit times
+    /// dt, every output finite (check_step).
+    #[test]
+    fn steps_stay_within_the_limits_far_from_the_data(
+        offset in vec3(1.0, 2),
+        reach in 0.0..10.0f64,
+        phi in phi(),
+        rate in 10.0..10_000.0f64,
+        demo in 0usize..3,
+    ) {
+        let model = trained_model();
+        let policy = Policy::with_period(model, 1.0 / rate).unwrap();
+        let demo = &trained_set().train[demo];
+        let positions = demo.positions();
+        let centre = positions.iter().sum::<Vector3<f64>>() / positions.len() as f64;
+        let extent = positions.iter().map(|p| (p - centre).norm()).fold(0.0, f64::max);
+        let p = centre + offset.try_normalize(1e-9).unwrap_or(Vector3::x()) * reach * extent;
+        check_step(&policy, Vector3::new(p.x, p.y, 0.0), demo.frames(), phi);
     }
 }
 

@@ -59,7 +59,7 @@ pub fn bench_rollout(
     let start = convert::point(start, "start", dim)?;
     let frames = convert::model_frames(py, frames, "frames", dim, &model.frame_names)?;
     let settle = settle.map(|max_steps| Settle { tolerance: settle_tolerance, max_steps });
-    let options = RolloutOptions { max_steps, settle };
+    let options = RolloutOptions { max_steps, settle, period: None };
     let t0 = Instant::now();
     for _ in 0..repeats {
         black_box(rollout(&model, &start, &frames, &options).or_raise(py)?);

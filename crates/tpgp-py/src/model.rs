@@ -357,7 +357,10 @@ impl PyModel {
     ///     until a step is shorter than ``settle_tolerance`` (a rollout that arrives late then
     ///     still converges). Default: no settle phase.
     /// settle_tolerance : float, default 1e-3
-    ///     Step length (world units) that ends the settle phase.
+    ///     Step length (world units per phi-grid step) that ends the settle phase.
+    /// rate : float, optional
+    ///     Control rate in Hz (default: the demonstrations' rate); the skill lasts as long at
+    ///     any rate, with ``rate * duration`` rows.
     ///
     /// Returns
     /// -------
@@ -366,7 +369,8 @@ impl PyModel {
     ///     rollout stopped.
     ///
     /// The GIL is released while rolling out.
-    #[pyo3(signature = (start, frames, max_steps=None, settle=None, settle_tolerance=1e-3))]
+    #[pyo3(signature = (start, frames, max_steps=None, settle=None, settle_tolerance=1e-3, rate=None))]
+    #[allow(clippy::too_many_arguments)]
     fn rollout(
         &self,
         py: Python<'_>,
@@ -375,6 +379,7 @@ impl PyModel {
         max_steps: Option<usize>,
         settle: Option<usize>,
         settle_tolerance: f64,
+        rate: Option<f64>,
     ) -> PyResult<PyRollout> {
         let dim = self.model.dim;
         let start = convert::point(start, "start", dim)?;
@@ -387,15 +392,20 @@ impl PyModel {
             ));
         }
         let settle = settle.map(|max_steps| Settle { tolerance: settle_tolerance, max_steps });
-        let options = RolloutOptions { max_steps, settle };
+        let period = Some(crate::policy::period(rate, &self.model)?);
+        let options = RolloutOptions { max_steps, settle, period };
         let model = Arc::clone(&self.model);
         let traj = py.detach(move || rollout(&model, &start, &frames, &options)).or_raise(py)?;
         PyRollout::new(py, dim, &self.model.frame_names, &traj)
     }
 
-    /// A :class:`Policy` for stepping this model in a control loop.
-    fn policy(&self, py: Python<'_>) -> PyResult<PyPolicy> {
-        PyPolicy::new(py, Arc::clone(&self.model))
+    /// A :class:`Policy` for stepping this model in a control loop called ``rate`` times a
+    /// second (default: the demonstrations' rate, ``1 / timing.sample_period``): every rate of
+    /// the step scales with the period, so the skill lasts as long as demonstrated.
+    #[pyo3(signature = (rate=None))]
+    fn policy(&self, py: Python<'_>, rate: Option<f64>) -> PyResult<PyPolicy> {
+        let period = crate::policy::period(rate, &self.model)?;
+        PyPolicy::new(py, Arc::clone(&self.model), period)
     }
 
     fn __repr__(&self) -> String {

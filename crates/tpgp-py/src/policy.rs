@@ -26,10 +26,20 @@ pub struct PyPolicy {
     phi: f64,
 }
 
+/// The control period for `rate` Hz (default: the demonstrations' rate); a rate that is not a
+/// positive number is a ValueError.
+pub fn period(rate: Option<f64>, model: &Model) -> PyResult<f64> {
+    match rate {
+        None => Ok(model.timing.sample_period),
+        Some(r) if r.is_finite() && r > 0.0 => Ok(1.0 / r),
+        Some(r) => Err(crate::errors::value_error("rate", "a number of Hz > 0", &r.to_string())),
+    }
+}
+
 impl PyPolicy {
-    /// Build the core policy (validates the model).
-    pub fn new(py: Python<'_>, model: Arc<Model>) -> PyResult<Self> {
-        let policy = Policy::new(&model).or_raise(py)?;
+    /// Build the core policy for control period `period` (validates the model).
+    pub fn new(py: Python<'_>, model: Arc<Model>, period: f64) -> PyResult<Self> {
+        let policy = Policy::with_period(&model, period).or_raise(py)?;
         let workspace = policy.workspace();
         let output = policy.output();
         Ok(Self { model, policy, workspace, output, phi: 0.0 })
@@ -61,6 +71,12 @@ impl PyPolicy {
     #[getter]
     fn done(&self) -> bool {
         self.phi >= 1.0
+    }
+
+    /// The control period (s) one :meth:`step` covers.
+    #[getter]
+    fn period(&self) -> f64 {
+        self.policy.period()
     }
 
     /// Spatial dimension of the model.
@@ -127,6 +143,8 @@ pub struct PyStep {
     phi: f64,
     alpha: Vec<f64>,
     variance: Vec<f64>,
+    std: f64,
+    out_of_distribution: bool,
     orientation: Option<[f64; 4]>,
     gripper: Option<f64>,
 }
@@ -140,6 +158,8 @@ impl PyStep {
             phi: out.phi(),
             alpha: out.alpha().to_vec(),
             variance: out.variance().to_vec(),
+            std: out.std(),
+            out_of_distribution: out.out_of_distribution(),
             orientation: out.orientation(),
             gripper: out.gripper(),
         }
@@ -172,13 +192,27 @@ impl PyStep {
         PyArray1::from_slice(py, &self.variance)
     }
 
-    /// Orientation ``[qx, qy, qz, qw]`` replayed from the nearest training sample, or None.
+    /// Blended predictive standard deviation (world units): how unsure the skill is here.
+    #[getter]
+    fn std(&self) -> f64 {
+        self.std
+    }
+
+    /// True when the blended variance is above half the blended prior variance: the state is
+    /// far from the demonstrations; slow down or stop.
+    #[getter]
+    fn out_of_distribution(&self) -> bool {
+        self.out_of_distribution
+    }
+
+    /// Commanded orientation ``[qx, qy, qz, qw]`` (each frame's demonstrated orientation
+    /// relative to it, blended by relevance), or None.
     #[getter]
     fn orientation<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArray1<f64>>> {
         self.orientation.map(|q| PyArray1::from_slice(py, &q))
     }
 
-    /// Gripper value replayed from the nearest training sample, or None.
+    /// Gripper command (the open or the closed demonstrated value, with hysteresis), or None.
     #[getter]
     fn gripper(&self) -> Option<f64> {
         self.gripper

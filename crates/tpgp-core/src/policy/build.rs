@@ -3,9 +3,9 @@
 
 use faer::traits::pulp::Arch;
 
-use super::Policy;
 use super::kdtree::KdTree;
 use super::simd::ROW_BLOCK;
+use super::{Policy, PolicyError};
 use crate::attractor::CompiledAttractor;
 use crate::mean::LinearMean;
 use crate::model::{InvalidModel, Model};
@@ -103,35 +103,73 @@ fn build_frame(model: &Model, frame: usize, n: usize) -> FramePolicy {
 }
 
 impl Policy {
-    /// Validate `model` ([`Model::validate`], the one check) and precompute everything a step
-    /// needs (scaled inducing inputs, one k-d tree per frame over the lengthscale-scaled
-    /// training inputs, the attractor's inverted covariances). Each call of
-    /// [`Policy::step`] then advances one phi-grid step.
+    /// A policy stepping one phi-grid step per call ([`Model::grid_period`] seconds): the
+    /// paper's rollout, and the cheapest offline one. A controller uses
+    /// [`Policy::with_period`] with its own period. See [`Policy::with_period`] for the rest.
     pub fn new(model: &Model) -> Result<Policy, InvalidModel> {
         model.validate()?;
+        Ok(Self::build(model, model.grid_period()))
+    }
+
+    /// A policy for a controller that calls [`Policy::step`] every `dt` seconds (0.001 at
+    /// 1 kHz). The time base is fixed at construction, not per call, so that the step's
+    /// scaling is precomputed and one policy is one skill at one rate. Every rate of the step
+    /// scales with dt: one tick covers dt / [`Model::grid_period`] phi-grid steps of
+    /// displacement, progress, progress correction, attractor pull and variance correction
+    /// (one Euler step of length dt of the skill's dynamics), so the skill lasts as long at
+    /// any rate as when it was demonstrated, and no tick moves farther than
+    /// [`Model::speed_limit`] times dt.
+    ///
+    /// Validates `model` ([`Model::validate`], the one check) and precomputes everything a
+    /// step needs (scaled inducing inputs, one k-d tree per frame over the lengthscale-scaled
+    /// training inputs, the attractor's inverted covariances).
+    pub fn with_period(model: &Model, dt: f64) -> Result<Policy, PolicyError> {
+        model.validate()?;
+        let max = model.timing.duration();
+        if !(dt.is_finite() && dt > 0.0 && dt <= max) {
+            return Err(PolicyError::Period { dt, max });
+        }
+        Ok(Self::build(model, dt))
+    }
+
+    /// Build from a validated model for period `dt`.
+    fn build(model: &Model, dt: f64) -> Policy {
         let dim = model.dim;
         let n = model.train_points();
         let frames: Vec<FramePolicy> =
             (0..model.frames()).map(|f| build_frame(model, f, n)).collect();
         // Scratch for k and Q k, padded to whole row blocks.
         let max_inducing = frames.iter().map(|f| padded(f.inducing)).max().unwrap_or(0);
-        Ok(Policy {
+        let grid_period = model.grid_period();
+        let tick = dt / grid_period;
+        let gripper = model.auxiliary.gripper.clone();
+        let levels = gripper.as_ref().map_or((0.0, 0.0), |g| {
+            g.iter().fold((f64::MAX, f64::MIN), |(lo, hi), v| (lo.min(*v), hi.max(*v)))
+        });
+        Policy {
             dim,
             frames,
             classifier: model.classifier.clone(),
             gains: model.gains,
             c_phi: model.c_phi(),
+            period: dt,
+            tick,
+            max_step: model.speed_limit() * dt,
+            max_correction: model.speed_limit() * grid_period,
             k_corr: model.gains.k_corr.min(n),
             max_inducing,
             train_points: n,
-            max_steps: model.max_steps,
+            // The model's cap in grid steps, in ticks; bounded because validation bounds both.
+            max_steps: (model.max_steps as f64 / tick).ceil().min(1e15) as usize,
             orientations: model.auxiliary.orientations.clone(),
-            gripper: model.auxiliary.gripper.clone(),
+            gripper,
+            gripper_levels: levels,
             arch: Arch::new(),
-            attractor: match &model.attractor {
-                Some(a) => Some(CompiledAttractor::new(a, model.frames(), dim)?),
-                None => None,
-            },
-        })
+            // Validation compiled it once already; it cannot fail here.
+            attractor: model
+                .attractor
+                .as_ref()
+                .and_then(|a| CompiledAttractor::new(a, model.frames(), dim).ok()),
+        }
     }
 }

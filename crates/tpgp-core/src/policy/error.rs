@@ -1,5 +1,27 @@
-//! Why a step was refused. (A model a policy cannot be built from is an
-//! [`crate::model::InvalidModel`]: the model's one validator says why.)
+//! Why a policy could not be built or a step was refused. (A model a policy cannot be built
+//! from is an [`crate::model::InvalidModel`]: the model's one validator says why.)
+
+use crate::model::InvalidModel;
+
+/// Why [`super::Policy::with_period`] refused to build a policy.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum PolicyError {
+    /// The model is invalid.
+    #[error("invalid model: {0}")]
+    Model(#[from] InvalidModel),
+    /// The control period is not a positive number of seconds within the skill's duration.
+    #[error(
+        "control period is {dt} s; expected a number > 0 and at most the skill's duration, \
+         {max} s (1 kHz is 0.001)"
+    )]
+    Period {
+        /// The offending period.
+        dt: f64,
+        /// The largest accepted: the median demonstration's duration.
+        max: f64,
+    },
+}
 
 /// Why one step was refused. The workspace stays usable after any of these; the output's
 /// contents are then unspecified.

@@ -33,8 +33,16 @@
 //!    v_m = p_phi (phi_corr_m - phi) (eq. 18); with `gains.monotone_phi` (the default
 //!    training's, not the paper's) v_m is raised to at least -1, so phi never decreases and a
 //!    frame whose data are all far from x cannot hold the progress back against the others;
-//! 7. when the model has them, orientation and gripper of the training sample nearest to x in
-//!    the most relevant frame (section VI).
+//! 7. time and limits: every rate above is per phi-grid step; one tick covers
+//!    dt / [`Model::grid_period`] grid steps of them ([`Policy::with_period`]; [`Policy::new`]
+//!    steps one grid step per call), phi is clamped to [0, 1] (in and out), each frame's
+//!    variance correction to the speed limit times the grid period, and the displacement to
+//!    the speed limit times dt ([`Model::speed_limit`]);
+//! 8. confidence: the blended predictive standard deviation and an out-of-distribution flag
+//!    ([`StepOutput::std`], [`StepOutput::out_of_distribution`]);
+//! 9. when the model has them, orientation blended from each frame's demonstrated
+//!    orientations relative to it ([`StepOutput::orientation`]) and a gripper command voted by
+//!    the most correlated samples with hysteresis ([`StepOutput::gripper`]).
 //!
 //! # Example
 //! ```
@@ -43,13 +51,17 @@
 //!
 //! let model = random_model(2, 2, 30, 400, 1);
 //! let frames = random_frames(2, 2, 1);
-//! let policy = Policy::new(&model).unwrap();
+//! // A controller at 1 kHz: every rate of the step scales with the period.
+//! let policy = Policy::with_period(&model, 0.001).unwrap();
 //! let mut ws = policy.workspace();
 //! let mut out = policy.output();
 //! let mut p = Vector3::new(0.1, -0.2, 0.0);
 //! let mut phi = 0.0;
 //! for _ in 0..10 {
 //!     policy.step(&mut ws, &StepInput { position: p, frames: &frames, phi }, &mut out).unwrap();
+//!     if out.out_of_distribution() {
+//!         // far from every demonstration: a controller may slow down or stop here
+//!     }
 //!     p += out.displacement();
 //!     phi = out.phi();
 //! }
@@ -66,8 +78,8 @@ mod step;
 /// on the same nalgebra version itself.
 pub use nalgebra::Vector3;
 
-pub use error::StepError;
-pub use step::{StepInput, StepOutput};
+pub use error::{PolicyError, StepError};
+pub use step::{GRIPPER_HYSTERESIS, OUT_OF_DISTRIBUTION_SHARE, StepInput, StepOutput};
 
 use faer::traits::pulp::Arch;
 
@@ -89,15 +101,28 @@ pub struct Policy {
     frames: Vec<FramePolicy>,
     classifier: Classifier,
     gains: StepGains,
-    /// Progress per step without correction.
+    /// Progress per phi-grid step without correction.
     c_phi: f64,
+    /// The control period dt (s): the time one call of [`Policy::step`] covers.
+    period: f64,
+    /// Phi-grid steps per tick, dt over the grid period: every rate in the step is per grid
+    /// step and is scaled by it.
+    tick: f64,
+    /// Longest step of one tick, the speed limit times dt.
+    max_step: f64,
+    /// Longest variance correction of one frame per grid step: the speed limit times the
+    /// grid period (far from data sqrt(Sigma) is the prior's, which says nothing of speed).
+    max_correction: f64,
     /// `min(gains.k_corr, N)`.
     k_corr: usize,
     max_inducing: usize,
     train_points: usize,
     max_steps: usize,
+    /// Frame-relative orientations, `frames x N` ([`crate::model::Auxiliary::orientations`]).
     orientations: Option<Vec<[f64; 4]>>,
     gripper: Option<Vec<f64>>,
+    /// The gripper's open and closed values (smallest and largest demonstrated).
+    gripper_levels: (f64, f64),
     /// SIMD level of this CPU, detected once at construction.
     arch: Arch,
     /// The pull towards the demonstrated positions, when the model has one.
@@ -119,6 +144,11 @@ pub struct Workspace {
     relevance_kernel: Vec<f64>,
     /// Each frame's displacement rotated to the world, before blending.
     frame_displacement: Vec<Vector3<f64>>,
+    /// Each frame's orientation prediction in the world and how consistent its neighbours
+    /// are (length of their sign-aligned mean quaternion, 0..=1).
+    frame_orientation: Vec<([f64; 4], f64)>,
+    /// Each frame's gripper vote, the mean of its most correlated samples' values.
+    gripper_vote: Vec<f64>,
 }
 
 impl Policy {
@@ -134,15 +164,30 @@ impl Policy {
     pub fn train_points(&self) -> usize {
         self.train_points
     }
-    /// The model's default step cap for a rollout.
+    /// The model's default step cap for a rollout, in ticks of this policy's period (the
+    /// model's cap is in phi-grid steps).
     pub fn max_steps(&self) -> usize {
         self.max_steps
+    }
+    /// The control period dt (s) one step covers.
+    pub fn period(&self) -> f64 {
+        self.period
+    }
+    /// Phi-grid steps one tick covers: the period over [`Model::grid_period`] (1 for
+    /// [`Policy::new`]).
+    pub fn grid_steps_per_tick(&self) -> f64 {
+        self.tick
+    }
+    /// The speed limit (world units per second): no step moves farther than this times dt.
+    pub fn speed_limit(&self) -> f64 {
+        self.max_step / self.period
     }
     /// The step gains.
     pub fn gains(&self) -> StepGains {
         self.gains
     }
-    /// The progress of one uncorrected step, c_phi.
+    /// The progress of one uncorrected phi-grid step, c_phi (one tick advances phi by
+    /// c_phi dt / grid period).
     pub fn c_phi(&self) -> f64 {
         self.c_phi
     }
@@ -156,6 +201,8 @@ impl Policy {
             nearest: vec![0; self.frames.len()],
             relevance_kernel: vec![0.0; self.classifier.inducing.len()],
             frame_displacement: vec![Vector3::zeros(); self.frames.len()],
+            frame_orientation: vec![([0.0; 4], 0.0); self.frames.len()],
+            gripper_vote: vec![0.0; self.frames.len()],
         }
     }
 
@@ -169,6 +216,8 @@ impl Policy {
             variance: vec![0.0; m],
             phi_corr: vec![0.0; m],
             nearest: 0,
+            std: 0.0,
+            out_of_distribution: false,
             orientation: None,
             gripper: None,
         }
@@ -184,6 +233,8 @@ impl Policy {
         if got != expected
             || ws.relevance_kernel.len() != self.classifier.inducing.len()
             || ws.frame_displacement.len() != self.frames.len()
+            || ws.frame_orientation.len() != self.frames.len()
+            || ws.gripper_vote.len() != self.frames.len()
         {
             return Err(StepError::Mismatch { what: "workspace", got, expected });
         }

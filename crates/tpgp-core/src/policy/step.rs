@@ -32,18 +32,41 @@ pub struct StepOutput {
     pub(super) variance: Vec<f64>,
     pub(super) phi_corr: Vec<f64>,
     pub(super) nearest: usize,
+    pub(super) std: f64,
+    pub(super) out_of_distribution: bool,
     pub(super) orientation: Option<[f64; 4]>,
     pub(super) gripper: Option<f64>,
 }
+
+/// Share of the prior variance above which a state counts as out of distribution
+/// ([`StepOutput::out_of_distribution`]): there the local GPs know less than half of what they
+/// know at their data, and the step is mostly the variance correction and the attractor.
+pub const OUT_OF_DISTRIBUTION_SHARE: f64 = 0.5;
+
+/// Gripper hysteresis: the command changes only when the vote (0 = open, 1 = closed, see
+/// [`StepOutput::gripper`]) crosses 0.5 by more than this, so it cannot flip every tick.
+pub const GRIPPER_HYSTERESIS: f64 = 0.25;
 
 impl StepOutput {
     /// Displacement for this tick in the world frame (eq. 17; z = 0 for a 2D model).
     pub fn displacement(&self) -> Vector3<f64> {
         self.displacement
     }
-    /// The new progress phi (eq. 18); pass it to the next step.
+    /// The new progress phi (eq. 18), in [0, 1]; pass it to the next step.
     pub fn phi(&self) -> f64 {
         self.phi
+    }
+    /// Blended predictive standard deviation of the displacement, `sqrt(sum_m alpha_m
+    /// Sigma_m)` with the (blended) relevance weights, in world units: how unsure the skill is
+    /// here. A controller can slow down as it grows.
+    pub fn std(&self) -> f64 {
+        self.std
+    }
+    /// True when the blended variance is above [`OUT_OF_DISTRIBUTION_SHARE`] of the blended
+    /// prior variance: the state is far from every demonstration in the frames that matter
+    /// now, and a controller may want to stop or hand over.
+    pub fn out_of_distribution(&self) -> bool {
+        self.out_of_distribution
     }
     /// Relevance weight of each frame at the input phi.
     pub fn alpha(&self) -> &[f64] {
@@ -61,11 +84,21 @@ impl StepOutput {
     pub fn nearest_training_point(&self) -> usize {
         self.nearest
     }
-    /// Orientation `[qx, qy, qz, qw]` of that sample, when the model has orientations.
+    /// Commanded orientation `[qx, qy, qz, qw]` in the world, when the model has
+    /// orientations: per frame, the sign-aligned mean of the `k_corr` most correlated training
+    /// samples' orientations relative to that frame, rotated by the frame's current pose; then
+    /// the frames' predictions averaged (sign-aligned, normalised) with weights alpha_m times
+    /// the consistency of their samples (the mean's length), so the frame whose
+    /// demonstrations agree on the orientation decides it, as in a product of Gaussians.
     pub fn orientation(&self) -> Option<[f64; 4]> {
         self.orientation
     }
-    /// Gripper value of that sample, when the model has a gripper channel.
+    /// Gripper command, when the model has a gripper channel: the smallest or the largest
+    /// demonstrated value, never one in between. The vote is the relevance-weighted mean over
+    /// frames of the `k_corr` most correlated samples' values, scaled to 0..=1; the command
+    /// changes only when the vote passes 0.5 by [`GRIPPER_HYSTERESIS`]. The step reads the
+    /// previous command from this output (the one state a step keeps, so the gripper cannot
+    /// chatter): reuse one output across ticks; a fresh one starts at the vote's side of 0.5.
     pub fn gripper(&self) -> Option<f64> {
         self.gripper
     }
@@ -114,7 +147,7 @@ impl Policy {
         self.classifier.weights_into(phi, kernel, alpha);
     }
 
-    /// One control tick: see the [module documentation](self) for the seven parts.
+    /// One control tick: see the [module documentation](crate::policy) for its parts.
     ///
     /// Never allocates, locks or panics; the work is bounded by the model's sizes. Invalid
     /// input (non-finite values, wrong number of frame poses, a workspace or output from a
@@ -128,7 +161,9 @@ impl Policy {
         self.check_scratch(ws, out)?;
         self.check_input(input)?;
         let dim = self.dim;
-        let phi = input.phi;
+        // Progress lives in [0, 1]: the classifier, the attractor and phi_corr know nothing
+        // beyond it.
+        let phi = input.phi.clamp(0.0, 1.0);
         let g = &self.gains;
         self.relevance(phi, &mut ws.relevance_kernel, &mut out.alpha);
 
@@ -154,7 +189,7 @@ impl Policy {
             if let Some(mean) = &fp.mean {
                 mean.add_to(&x[..dim], phi, &mut pred.mean);
             }
-            let v = variance_correction(dim, g.p_v, pred.variance, &pred.grad);
+            let v = variance_correction(dim, g.p_v, pred.variance, &pred.grad, self.max_correction);
             let mut local_d = Vector3::zeros();
             for i in 0..dim {
                 local_d[i] = pred.mean[i] + v[i];
@@ -169,6 +204,15 @@ impl Policy {
             let phi_corr = sum / found.max(1) as f64;
             out.phi_corr[m] = phi_corr;
             ws.nearest[m] = ws.heap.first().map_or(0, |nb| nb.index);
+            let neighbours = &ws.heap[..found];
+            if let Some(o) = &self.orientations {
+                let local = &o[m * self.train_points..(m + 1) * self.train_points];
+                ws.frame_orientation[m] = frame_orientation(pose, local, neighbours);
+            }
+            if let Some(gr) = &self.gripper {
+                let total: f64 = neighbours.iter().map(|nb| gr[nb.index]).sum();
+                ws.gripper_vote[m] = total / found.max(1) as f64;
+            }
         }
         if g.confidence > 0.0 {
             for ((a, fp), v) in out.alpha.iter_mut().zip(&self.frames).zip(&out.variance) {
@@ -188,10 +232,12 @@ impl Policy {
             }
             dphi_sum += out.alpha[m] * g.p_phi * self.c_phi * lag;
         }
-        let new_phi = phi + (self.c_phi + dphi_sum);
+        // One tick is `tick` grid steps of every rate (Policy::with_period).
+        displacement *= self.tick;
+        let new_phi = (phi + self.tick * (self.c_phi + dphi_sum)).clamp(0.0, 1.0);
         if let Some(a) = &self.attractor {
             let gains = AttractorGains {
-                pull: g.pull,
+                pull: g.pull * self.tick,
                 feedforward: g.feedforward,
                 relevance_floor: g.relevance_floor,
             };
@@ -201,18 +247,34 @@ impl Policy {
         if dim == 2 {
             displacement.z = 0.0;
         }
+        let length = displacement.norm();
+        if length > self.max_step {
+            displacement *= self.max_step / length;
+        }
 
-        // Auxiliary channels from the most relevant frame (first on ties).
+        let (mut var, mut prior) = (0.0, 0.0);
+        for ((a, v), fp) in out.alpha.iter().zip(&out.variance).zip(&self.frames) {
+            var += a * v;
+            prior += a * fp.prior_variance();
+        }
+        out.std = var.max(0.0).sqrt();
+        out.out_of_distribution = var > OUT_OF_DISTRIBUTION_SHARE * prior;
+
+        // The training sample nearest in the most relevant frame (first on ties).
         let mut best = 0;
         for (m, a) in out.alpha.iter().enumerate() {
             if *a > out.alpha[best] {
                 best = m;
             }
         }
-        let nearest = ws.nearest.get(best).copied().unwrap_or(0);
-        out.nearest = nearest;
-        out.orientation = self.orientations.as_ref().and_then(|o| o.get(nearest).copied());
-        out.gripper = self.gripper.as_ref().and_then(|gr| gr.get(nearest).copied());
+        out.nearest = ws.nearest.get(best).copied().unwrap_or(0);
+        if self.orientations.is_some() {
+            out.orientation = Some(blend_orientations(&out.alpha, &ws.frame_orientation));
+        }
+        if self.gripper.is_some() {
+            let vote: f64 = out.alpha.iter().zip(&ws.gripper_vote).map(|(a, v)| a * v).sum();
+            out.gripper = Some(self.gripper_command(vote, out.gripper));
+        }
 
         if let Some(&value) = displacement.iter().find(|v| !v.is_finite()) {
             return Err(StepError::NonFiniteResult { what: "displacement", value });
@@ -272,9 +334,77 @@ pub(crate) fn confidence_log_weight(alpha: f64, prior: f64, variance: f64, beta:
     alpha.ln() + beta * (prior / variance.max(prior * 1e-12)).ln()
 }
 
-/// v = -p_v sqrt(var) g / |g| (eq. 10 with the true gradient), zero when |g| is negligible.
+impl Policy {
+    /// The gripper's command for `vote` (blended mean of sample values) given the previous
+    /// command ([`StepOutput::gripper`]).
+    fn gripper_command(&self, vote: f64, previous: Option<f64>) -> f64 {
+        let (open, closed) = self.gripper_levels;
+        let range = closed - open;
+        if range <= 0.0 {
+            return open;
+        }
+        let u = (vote - open) / range;
+        let was_closed = match previous {
+            Some(p) => p == closed,
+            None => u >= 0.5,
+        };
+        let threshold =
+            if was_closed { 0.5 - GRIPPER_HYSTERESIS } else { 0.5 + GRIPPER_HYSTERESIS };
+        if u > threshold { closed } else { open }
+    }
+}
+
+/// One frame's orientation prediction in the world: the sign-aligned mean of the neighbours'
+/// frame-relative quaternions `local`, normalised and rotated by the frame's rotation, with the
+/// mean's length before normalising (1 when they all agree).
+fn frame_orientation(
+    pose: &Pose,
+    local: &[[f64; 4]],
+    neighbours: &[super::kdtree::Neighbour],
+) -> ([f64; 4], f64) {
+    let mut sum = [0.0; 4];
+    let Some(first) = neighbours.first().map(|nb| local[nb.index]) else { return (sum, 0.0) };
+    for nb in neighbours {
+        let q = local[nb.index];
+        let sign = if dot4(&q, &first) < 0.0 { -1.0 } else { 1.0 };
+        for (s, v) in sum.iter_mut().zip(&q) {
+            *s += sign * v;
+        }
+    }
+    let norm = dot4(&sum, &sum).sqrt();
+    if norm <= f64::MIN_POSITIVE {
+        return (first, 0.0);
+    }
+    let q = nalgebra::Quaternion::new(sum[3], sum[0], sum[1], sum[2]) / norm;
+    let world = pose.rotation.into_inner() * q;
+    ([world.i, world.j, world.k, world.w], norm / neighbours.len() as f64)
+}
+
+/// The relevance- and consistency-weighted, sign-aligned mean of the frames' orientations,
+/// normalised (the frame of largest weight sets the sign).
+fn blend_orientations(alpha: &[f64], frames: &[([f64; 4], f64)]) -> [f64; 4] {
+    let weight = |m: usize| alpha[m] * frames[m].1;
+    let lead = (0..frames.len()).fold(0, |b, m| if weight(m) > weight(b) { m } else { b });
+    let reference = frames[lead].0;
+    let mut sum = [0.0; 4];
+    for (m, (q, _)) in frames.iter().enumerate() {
+        let w = if dot4(q, &reference) < 0.0 { -weight(m) } else { weight(m) };
+        for (s, v) in sum.iter_mut().zip(q) {
+            *s += w * v;
+        }
+    }
+    let norm = dot4(&sum, &sum).sqrt();
+    if norm > f64::MIN_POSITIVE && norm.is_finite() { sum.map(|v| v / norm) } else { reference }
+}
+
+fn dot4(a: &[f64; 4], b: &[f64; 4]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3]
+}
+
+/// v = -p_v sqrt(var) g / |g| (eq. 10 with the true gradient), zero when |g| is negligible,
+/// its length at most `max` (far from data sqrt(var) is the prior's).
 #[inline]
-fn variance_correction(dim: usize, p_v: f64, variance: f64, grad: &[f64; 3]) -> [f64; 3] {
+fn variance_correction(dim: usize, p_v: f64, variance: f64, grad: &[f64; 3], max: f64) -> [f64; 3] {
     let c = grad.iter().take(dim).fold(0.0f64, |c, g| c.max(g.abs()));
     let mut v = [0.0; 3];
     if !c.is_finite() || c <= MIN_GRADIENT {
@@ -286,9 +416,9 @@ fn variance_correction(dim: usize, p_v: f64, variance: f64, grad: &[f64; 3]) -> 
         *hi = gi / c;
         norm2 += *hi * *hi;
     }
-    let (sigma, norm) = (variance.sqrt(), norm2.sqrt());
+    let (length, norm) = ((p_v * variance.sqrt()).min(max), norm2.sqrt());
     for (vi, hi) in v.iter_mut().zip(&h).take(dim) {
-        *vi = -p_v * sigma * hi / norm;
+        *vi = -length * hi / norm;
     }
     v
 }

@@ -5,5 +5,5 @@
 mod naive;
 mod random;
 
-pub use naive::{NaiveStep, step_naive};
+pub use naive::{NaiveStep, step_naive, step_naive_with};
 pub use random::{random_frames, random_model, random_training_positions};

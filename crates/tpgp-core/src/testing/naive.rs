@@ -31,9 +31,13 @@ pub struct NaiveStep {
     pub neighbours: Vec<Vec<usize>>,
     /// Nearest training index in the most relevant frame.
     pub nearest: usize,
-    /// Orientation of that sample.
+    /// Blended predictive standard deviation.
+    pub std: f64,
+    /// Blended variance above the documented share of the blended prior.
+    pub out_of_distribution: bool,
+    /// Commanded orientation.
     pub orientation: Option<[f64; 4]>,
-    /// Gripper value of that sample.
+    /// Gripper command.
     pub gripper: Option<f64>,
 }
 
@@ -43,6 +47,17 @@ pub struct NaiveStep {
 /// `model` must be one [`crate::policy::Policy::new`] accepts (this helper does not validate it and
 /// may panic otherwise); input is checked for finiteness and frame count.
 pub fn step_naive(model: &Model, input: &StepInput<'_>) -> Result<NaiveStep, StepError> {
+    step_naive_with(model, input, model.grid_period(), None)
+}
+
+/// [`step_naive`] for a control period `dt` (s) and the previous gripper command (what the
+/// policy reads from the output it is given).
+pub fn step_naive_with(
+    model: &Model,
+    input: &StepInput<'_>,
+    dt: f64,
+    previous_gripper: Option<f64>,
+) -> Result<NaiveStep, StepError> {
     let dim = model.dim;
     let frames = model.frames();
     if input.frames.len() != frames {
@@ -54,9 +69,11 @@ pub fn step_naive(model: &Model, input: &StepInput<'_>) -> Result<NaiveStep, Ste
     if !input.phi.is_finite() {
         return Err(StepError::NonFinitePhi { value: input.phi });
     }
-    let phi = input.phi;
+    let phi = input.phi.clamp(0.0, 1.0);
     let g = model.gains;
     let c_phi = model.c_phi();
+    let tick = dt / model.grid_period();
+    let n_train = model.train_points();
     let mut alpha = vec![0.0; frames];
     model.classifier.weights(phi, &mut alpha);
 
@@ -70,6 +87,8 @@ pub fn step_naive(model: &Model, input: &StepInput<'_>) -> Result<NaiveStep, Ste
         phi_corr: Vec::new(),
         neighbours: Vec::new(),
         nearest: 0,
+        std: 0.0,
+        out_of_distribution: false,
         orientation: None,
         gripper: None,
     };
@@ -152,7 +171,8 @@ pub fn step_naive(model: &Model, input: &StepInput<'_>) -> Result<NaiveStep, Ste
             let h: Vec<f64> = grad[..dim].iter().map(|gi| gi / c).collect();
             let norm = h.iter().map(|hi| hi * hi).sum::<f64>().sqrt();
             for i in 0..dim {
-                v[i] = -g.p_v * var.sqrt() * h[i] / norm;
+                let length = (g.p_v * var.sqrt()).min(model.speed_limit() * model.grid_period());
+                v[i] = -length * h[i] / norm;
             }
         }
         let local_d = Vector3::new(mean[0] + v[0], mean[1] + v[1], mean[2] + v[2]);
@@ -208,7 +228,8 @@ pub fn step_naive(model: &Model, input: &StepInput<'_>) -> Result<NaiveStep, Ste
         let vote = if g.monotone_phi && raw < -1.0 { -1.0 } else { raw };
         dphi_sum += alpha[m] * c_phi * vote;
     }
-    out.phi = phi + (c_phi + dphi_sum);
+    out.displacement *= tick;
+    out.phi = (phi + tick * (c_phi + dphi_sum)).clamp(0.0, 1.0);
     if let Some(a) = &model.attractor {
         let floor = g.relevance_floor;
         if let Some(target) = attractor_target(a, input.frames, phi, &alpha, floor) {
@@ -222,12 +243,25 @@ pub fn step_naive(model: &Model, input: &StepInput<'_>) -> Result<NaiveStep, Ste
                     }
                 }
             }
-            out.displacement += g.pull * (target - input.position);
+            out.displacement += g.pull * tick * (target - input.position);
         }
     }
     if dim == 2 {
         out.displacement.z = 0.0;
     }
+    let limit = model.speed_limit() * dt;
+    if out.displacement.norm() > limit {
+        out.displacement = out.displacement.normalize() * limit;
+    }
+    let mut var = 0.0;
+    let mut prior = 0.0;
+    for m in 0..frames {
+        let gp = &model.local_policies[m].gp;
+        var += alpha[m] * out.variance[m];
+        prior += alpha[m] * gp.output_scale * gp.output_scale * gp.signal_var;
+    }
+    out.std = var.sqrt();
+    out.out_of_distribution = var > crate::policy::OUT_OF_DISTRIBUTION_SHARE * prior;
     let mut best = 0;
     for m in 1..frames {
         if alpha[m] > alpha[best] {
@@ -235,9 +269,68 @@ pub fn step_naive(model: &Model, input: &StepInput<'_>) -> Result<NaiveStep, Ste
         }
     }
     out.nearest = out.neighbours[best][0];
-    out.orientation = model.auxiliary.orientations.as_ref().map(|o| o[out.nearest]);
-    out.gripper = model.auxiliary.gripper.as_ref().map(|gr| gr[out.nearest]);
+    if let Some(o) = &model.auxiliary.orientations {
+        out.orientation = Some(naive_orientation(o, n_train, input, &alpha, &out.neighbours));
+    }
+    if let Some(gr) = &model.auxiliary.gripper {
+        let lo = gr.iter().copied().fold(f64::MAX, f64::min);
+        let hi = gr.iter().copied().fold(f64::MIN, f64::max);
+        let mut vote = 0.0;
+        for m in 0..frames {
+            let chosen = &out.neighbours[m];
+            let mean = chosen.iter().map(|&i| gr[i]).sum::<f64>() / chosen.len() as f64;
+            vote += alpha[m] * mean;
+        }
+        out.gripper = Some(if hi <= lo {
+            lo
+        } else {
+            let u = (vote - lo) / (hi - lo);
+            let closed = previous_gripper.map_or(u >= 0.5, |p| p == hi);
+            let h = crate::policy::GRIPPER_HYSTERESIS;
+            if (closed && u > 0.5 - h) || (!closed && u > 0.5 + h) { hi } else { lo }
+        });
+    }
     Ok(out)
+}
+
+/// The orientation blend written with nalgebra's quaternions: per frame the sign-aligned mean
+/// of the neighbours' frame-relative orientations (length = their consistency), rotated to the
+/// world; then the frames' means, sign-aligned to the one of largest weight alpha x
+/// consistency, weighted by it and normalised.
+fn naive_orientation(
+    o: &[[f64; 4]],
+    n: usize,
+    input: &StepInput<'_>,
+    alpha: &[f64],
+    neighbours: &[Vec<usize>],
+) -> [f64; 4] {
+    use nalgebra::Quaternion;
+    let quat = |q: [f64; 4]| Quaternion::new(q[3], q[0], q[1], q[2]);
+    let mut per_frame: Vec<(Quaternion<f64>, f64)> = Vec::new();
+    for (m, chosen) in neighbours.iter().enumerate() {
+        let first = quat(o[m * n + chosen[0]]);
+        let mut sum = Quaternion::new(0.0, 0.0, 0.0, 0.0);
+        for &i in chosen {
+            let q = quat(o[m * n + i]);
+            sum += if q.dot(&first) < 0.0 { -q } else { q };
+        }
+        let world = input.frames[m].rotation.into_inner() * (sum / sum.norm());
+        per_frame.push((world, sum.norm() / chosen.len() as f64));
+    }
+    let weight: Vec<f64> = per_frame.iter().zip(alpha).map(|((_, c), a)| a * c).collect();
+    let mut lead = 0;
+    for m in 1..weight.len() {
+        if weight[m] > weight[lead] {
+            lead = m;
+        }
+    }
+    let reference = per_frame[lead].0;
+    let mut sum = Quaternion::new(0.0, 0.0, 0.0, 0.0);
+    for ((q, _), w) in per_frame.iter().zip(&weight) {
+        sum += if q.dot(&reference) < 0.0 { -q * *w } else { q * *w };
+    }
+    let q = sum / sum.norm();
+    [q.i, q.j, q.k, q.w]
 }
 
 /// The attractor's target (precisions scaled by the relevance weights, raised to the floor if

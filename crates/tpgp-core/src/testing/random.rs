@@ -155,8 +155,8 @@ pub fn random_model(
         signal_var: 1.0,
         coefficients: (0..frames * mc).map(|_| 2.0 * normal(&mut rng)).collect(),
     };
-    let orientations = samples
-        .iter()
+    let orientations = (0..frames)
+        .flat_map(|_| samples.iter())
         .map(|_| {
             let q = [normal(&mut rng), normal(&mut rng), normal(&mut rng), normal(&mut rng)];
             let n = q.iter().map(|v| v * v).sum::<f64>().sqrt().max(1e-12);
@@ -171,6 +171,11 @@ pub fn random_model(
     let inputs: Vec<&[f64]> = local_policies.iter().map(|lp| lp.inputs.as_slice()).collect();
     let attractor = Attractor::fit(&inputs, dim, &AttractorConfig::default()).ok();
     let phi_grid = DEMO_LEN.min(train_points.max(2));
+    let extent = local_policies
+        .iter()
+        .flat_map(|lp| lp.inputs.chunks_exact(d).flat_map(|r| &r[..dim]))
+        .fold(0.0f64, |a, v| a.max(v.abs()))
+        .max(1e-3);
     Model {
         dim,
         frame_names: (0..frames).map(|m| format!("frame{m}")).collect(),
@@ -188,7 +193,12 @@ pub fn random_model(
             ..StepGains::default()
         },
         phi_grid,
-        timing: Timing { sample_period: 0.01, durations: vec![0.01 * (phi_grid - 1) as f64] },
+        // A limit that binds only far from the data: the data's extent per grid period.
+        timing: Timing {
+            sample_period: 0.01,
+            durations: vec![0.01 * (phi_grid - 1) as f64],
+            top_speed: extent / 0.01,
+        },
         max_steps: 2 * DEMO_LEN,
         auxiliary: Auxiliary { orientations: Some(orientations), gripper: Some(gripper) },
         attractor,
