@@ -19,7 +19,9 @@ use tpgp_lab::synth::{Task, generate};
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let set = generate(Task::TwoFrame, 10, 1, 7)?;
     let (model, _) = train(&set.train, &set.frame_names, &TrainConfig::default())?;
-    let policy = Policy::new(&model)?;
+    // The controller's period: every rate of the step scales with it, so the skill lasts as
+    // long at 1 kHz as the demonstrations did.
+    let policy = Policy::with_period(&model, 1e-3)?;
     let mut ws = policy.workspace();
     let mut out = policy.output();
 
@@ -33,19 +35,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let period = Duration::from_millis(1);
     let mut latencies_ns: Vec<u64> = Vec::with_capacity(max_ticks);
     let mut overruns = 0;
+    let mut out_of_distribution = 0;
     let start = Instant::now();
     let mut deadline = start;
     for tick in 0..max_ticks {
-        // The last frame (the place target) slides and wobbles: the skill must follow it. One
-        // tick is one step of the skill here, so the whole skill takes a few hundred ticks.
+        // The last frame (the place target) slides and wobbles: the skill must follow it.
         let t = tick as f64 * 1e-3;
         let last = poses.len() - 1;
         poses[last].translation = base[last].translation
-            + Vector3::new(6.0 * t, 1.0 * (std::f64::consts::TAU * 2.0 * t).sin(), 0.0);
+            + Vector3::new(0.5 * t, 0.3 * (std::f64::consts::TAU * 0.5 * t).sin(), 0.0);
 
         let t0 = Instant::now();
         policy.step(&mut ws, &StepInput { position, frames: &poses, phi }, &mut out)?;
         latencies_ns.push(t0.elapsed().as_nanos() as u64);
+        // A controller would slow down or stop here; this one counts.
+        out_of_distribution += usize::from(out.out_of_distribution());
 
         // The impedance controller pulls the robot most of the way to the attractor per tick.
         let attractor = position + out.displacement();
@@ -74,6 +78,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         pct(0.5),
         pct(0.99),
         pct(1.0)
+    );
+    println!(
+        "skill lasted {:.2} s at 1 kHz; the demonstrations {:.2} s (median); \
+         {out_of_distribution} ticks out of distribution, last std {:.4}",
+        ticks as f64 * 1e-3,
+        model.timing.duration(),
+        out.std()
     );
     println!(
         "final phi={phi:.3} position=({:.3}, {:.3}) moving goal=({:.3}, {:.3}) distance={:.3}",
