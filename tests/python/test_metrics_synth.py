@@ -60,6 +60,11 @@ def test_mann_whitney():
     r = metrics.mann_whitney_u([1, 2, 3], [4, 5, 6])
     assert r["u"] == 0.0 and r["exact"]
     assert r["p_less"] == pytest.approx(0.05, abs=1e-15)  # 1 / C(6, 3)
+    # An empty sample or a NaN has no p-value (it used to come back as p = 1).
+    with pytest.raises(ValueError, match=r"a: expected at least one value, none NaN, got an empty"):
+        metrics.mann_whitney_u([], [4, 5, 6])
+    with pytest.raises(ValueError, match=r"b: expected at least one value, none NaN, got a NaN"):
+        metrics.mann_whitney_u([1, 2], [4, float("nan")])
 
 
 def test_synth_is_deterministic_and_valid():

@@ -1,18 +1,20 @@
-//! Rollout output files: CSV and JSON for scripts, MCAP for Foxglove. All written atomically.
+//! Rollout output files: CSV and JSON for scripts, MCAP for Foxglove. All written atomically;
+//! `-o -` writes CSV or JSON to standard output.
 
 use std::fmt::Write as _;
+use std::io::Write as _;
 use std::path::Path;
 
 use serde_json::json;
 use tpgp_core::Pose;
-use tpgp_core::mcap::{FoxgloveRollout, write_rollout_foxglove};
+use tpgp_core::mcap::{FoxgloveRollout, RolloutState, write_rollout_foxglove};
 use tpgp_core::rollout::Trajectory;
 use tpgp_lab::baseline::AnyModel;
 
 use crate::usage;
 
-/// Output format, from the file extension.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Output format, from the file extension or `--format`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Format {
     /// `.csv`
     Csv,
@@ -22,7 +24,30 @@ pub enum Format {
     Mcap,
 }
 
+/// `-o -`: the output goes to standard output.
+pub fn is_stdout(path: &Path) -> bool {
+    path.as_os_str() == "-"
+}
+
 impl Format {
+    /// The format of an output: `--format` when given, else the path's extension; standard
+    /// output (`-o -`) takes CSV (the default) or JSON, not the binary MCAP.
+    pub fn of_output(path: &Path, given: Option<Format>) -> anyhow::Result<Format> {
+        if is_stdout(path) {
+            return match given.unwrap_or(Format::Csv) {
+                Format::Mcap => usage!(
+                    "-o -: MCAP is a binary file format, not written to standard output; \
+                     give a .mcap file name, or --format csv or json for standard output"
+                ),
+                f => Ok(f),
+            };
+        }
+        match given {
+            Some(f) => Ok(f),
+            None => Format::from_path(path),
+        }
+    }
+
     /// The format an output path asks for.
     pub fn from_path(path: &Path) -> anyhow::Result<Format> {
         let ext = path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase());
@@ -31,7 +56,8 @@ impl Format {
             Some("json") => Ok(Format::Json),
             Some("mcap") => Ok(Format::Mcap),
             _ => usage!(
-                "{}: unknown output format; use a .csv, .json or .mcap file name",
+                "{}: unknown output format; use a .csv, .json or .mcap file name, --format, \
+                 or -o - for standard output",
                 path.display()
             ),
         }
@@ -127,6 +153,29 @@ pub fn json_value(model: &AnyModel, frames: &[Pose], traj: &Trajectory) -> serde
     })
 }
 
+/// Where an MCAP rollout sits: the frame id of its poses, the time of its first step, and
+/// whether it publishes the task frames (not when it goes beside the recording it came from,
+/// which holds them under their own parents).
+#[derive(Debug, Clone)]
+pub struct Scene {
+    /// Frame id of the positions.
+    pub world_frame: String,
+    /// Absolute time of the first step, nanoseconds.
+    pub start_ns: i64,
+    /// Publish the task frames on `/tf` under `world_frame`.
+    pub publish_frames: bool,
+}
+
+impl Scene {
+    /// A rollout for frames given by hand: in `world`, stamped from now.
+    pub fn standalone() -> Self {
+        let now = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| i64::try_from(d.as_nanos()).unwrap_or(i64::MAX));
+        Self { world_frame: "world".to_string(), start_ns: now, publish_frames: true }
+    }
+}
+
 /// Write a rollout in `format`.
 pub fn write_trajectory(
     path: &Path,
@@ -134,6 +183,7 @@ pub fn write_trajectory(
     model: &AnyModel,
     frames: &[Pose],
     traj: &Trajectory,
+    scene: &Scene,
 ) -> anyhow::Result<()> {
     let text = match format {
         Format::Csv => csv(model, traj),
@@ -145,12 +195,25 @@ pub fn write_trajectory(
                 frames,
                 frame_names: model.frame_names(),
                 dt: traj.period,
-                world_frame: "world",
-                start_ns: 1_700_000_000_000_000_000,
+                world_frame: &scene.world_frame,
+                start_ns: scene.start_ns,
+                publish_frames: scene.publish_frames,
+                state: Some(RolloutState {
+                    phi: &traj.phi,
+                    alpha: &traj.alpha,
+                    variance: &traj.variance,
+                    gripper: traj.gripper.as_deref(),
+                }),
             };
             write_rollout_foxglove(path, &rollout)?;
             return Ok(());
         }
     };
+    if is_stdout(path) {
+        let mut out = std::io::stdout().lock();
+        out.write_all(text.as_bytes())?;
+        out.flush()?;
+        return Ok(());
+    }
     Ok(tpgp_core::file::write_atomic(path, text.as_bytes(), &[])?)
 }

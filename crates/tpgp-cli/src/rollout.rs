@@ -10,13 +10,13 @@ use anyhow::Context;
 use clap::Args;
 use nalgebra::Vector3;
 use tpgp_core::Pose;
-use tpgp_core::mcap::{Recording, read_demonstration};
+use tpgp_core::mcap::{Recording, read_demonstration, read_scene};
 use tpgp_core::model::Model;
 use tpgp_core::rollout::{RolloutOptions, Settle, Trajectory, rollout};
 use tpgp_lab::baseline::{AnyModel, TpGmmModel};
 
-use crate::frame_spec::{FrameSpec, parse_frame, parse_start};
-use crate::output::{Format, write_trajectory};
+use crate::frame_spec::{FrameSpec, StartSpec, parse_frame, parse_start};
+use crate::output::{Format, Scene, is_stdout, write_trajectory};
 use crate::{ReadArgs, usage};
 
 /// Arguments of `tpgp rollout`.
@@ -37,7 +37,7 @@ pub struct RolloutArgs {
     pub frames: Vec<FrameSpec>,
     /// Start position x,y or x,y,z (default with --frames-from: the recording's first sample).
     #[arg(long, value_parser = parse_start, allow_hyphen_values = true)]
-    pub start: Option<Vector3<f64>>,
+    pub start: Option<StartSpec>,
     #[command(flatten)]
     pub limits: StepLimits,
     /// Control rate in Hz: one step every 1/HZ seconds, the skill lasting as long as it was
@@ -46,9 +46,13 @@ pub struct RolloutArgs {
     pub rate: Option<f64>,
     #[command(flatten)]
     pub read: ReadArgs,
-    /// Output: .csv, .json or .mcap (Foxglove).
+    /// Output: .csv, .json or .mcap (Foxglove); `-` for standard output (CSV, or JSON with
+    /// --format json).
     #[arg(short, long, value_name = "OUT")]
     pub output: PathBuf,
+    /// Output format (default: from the output's extension; CSV for `-o -`).
+    #[arg(long, value_enum)]
+    pub format: Option<Format>,
 }
 
 /// Load a TPGP model file, for the commands that need one (relevance, alignment, a per-step
@@ -72,7 +76,9 @@ pub fn load_any(path: &Path) -> anyhow::Result<AnyModel> {
 /// Read a recording with the model's frames and dimension.
 pub fn read_for_model(path: &Path, model: &AnyModel, read: &ReadArgs) -> anyhow::Result<Recording> {
     let options = read.options(Some(model.frame_names().to_vec()), Some(model.dim()));
-    Ok(read_demonstration(path, &options)?)
+    let r = read_demonstration(path, &options)?;
+    crate::print_notes(&r);
+    Ok(r)
 }
 
 /// Order `--frame` values as the model's frames, checking names, count and planarity.
@@ -203,10 +209,13 @@ impl StepLimits {
 
 /// Run `tpgp rollout`.
 pub fn run(args: &RolloutArgs) -> anyhow::Result<()> {
-    let format = Format::from_path(&args.output)?;
+    let format = Format::of_output(&args.output, args.format)?;
+    let to_stdout = is_stdout(&args.output);
     let inputs: Vec<&Path> =
         std::iter::once(args.model.as_path()).chain(args.frames_from.as_deref()).collect();
-    crate::train::check_output(&args.output, &inputs)?;
+    if !to_stdout {
+        crate::train::check_output(&args.output, &inputs)?;
+    }
     if let Some(rate) = args.rate {
         if !(rate.is_finite() && rate > 0.0) {
             usage!("--rate must be a positive number of Hz, got {rate}");
@@ -219,11 +228,30 @@ pub fn run(args: &RolloutArgs) -> anyhow::Result<()> {
         (AnyModel::TpGmm(_), None) => None,
     };
     args.limits.options_for(&model)?;
+    let mut scene = Scene::standalone();
     let (frames, recorded_start) = match &args.frames_from {
         Some(demo) => {
-            let r = read_for_model(demo, &model, &args.read)?;
-            let start = r.demo.positions().first().copied();
-            (r.demo.frames().to_vec(), start)
+            // A scene snapshot is enough: the frames, and a first pose unless --start is given.
+            let options = args.read.options(Some(model.frame_names().to_vec()), Some(model.dim()));
+            let r = read_scene(demo, &options)?;
+            for n in &r.notes {
+                eprintln!("note: {}: {n}", r.source.display());
+            }
+            if r.start.is_none() && args.start.is_none() {
+                usage!(
+                    "{}: holds the frames but no pose to start from; give --start x,y[,z]",
+                    demo.display()
+                );
+            }
+            // Beside its recording: the same frame id and clock; the frames are published
+            // only when that repeats the recording (each a child of the trajectory frame
+            // there), never under a parent they do not have.
+            scene = Scene {
+                world_frame: if r.frame_id.is_empty() { "world".to_string() } else { r.frame_id },
+                start_ns: r.start_ns,
+                publish_frames: r.frames_are_children,
+            };
+            (r.frames, r.start)
         }
         None if args.frames.is_empty() => {
             usage!(
@@ -234,23 +262,23 @@ pub fn run(args: &RolloutArgs) -> anyhow::Result<()> {
         None => (frames_from_specs(&model, &args.frames)?, None),
     };
     let start = match (args.start, recorded_start) {
-        (Some(s), _) => s,
+        (Some(s), _) => match s.for_dim(model.dim()) {
+            Ok(p) => p,
+            Err(e) => usage!("{e}"),
+        },
         (None, Some(s)) => s,
         (None, None) => usage!("give the start position with --start x,y[,z]"),
     };
-    if model.dim() == 2 && start.z != 0.0 {
-        usage!("--start has z = {} but the model is 2D", start.z);
-    }
     let traj =
         trajectory_at(&model, &start, &frames, &args.limits, period).context("rollout failed")?;
-    write_trajectory(&args.output, format, &model, &frames, &traj)?;
+    write_trajectory(&args.output, format, &model, &frames, &traj, &scene)?;
     let last = traj.positions.last().copied().unwrap_or(start);
     let steps = traj.positions.len().saturating_sub(1);
     let demonstrated = match &model {
         AnyModel::Tpgp(m) => format!(" (demonstrations: {:.2} s median)", m.timing.duration()),
         AnyModel::TpGmm(_) => String::new(),
     };
-    println!(
+    let summary = format!(
         "{steps} steps at {:.0} Hz, {:.2} s{demonstrated}, final phi {:.3}, end at ({}) -> {}",
         1.0 / traj.period,
         steps as f64 * traj.period,
@@ -258,5 +286,11 @@ pub fn run(args: &RolloutArgs) -> anyhow::Result<()> {
         (0..model.dim()).map(|k| format!("{:.4}", last[k])).collect::<Vec<_>>().join(", "),
         args.output.display()
     );
+    // Standard output holds the rollout itself then; the summary goes beside it.
+    if to_stdout {
+        eprintln!("{summary}");
+    } else {
+        println!("{summary}");
+    }
     Ok(())
 }

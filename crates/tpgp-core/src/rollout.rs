@@ -52,7 +52,7 @@ pub enum RolloutError {
     Step(#[from] StepError),
     /// The control period is out of range.
     #[error(
-        "control period is {dt} s; expected a number > 0 and at most the skill's duration, {max} s"
+        "control period is {dt:?} s; expected a number > 0 and at most the skill's duration, {max:?} s"
     )]
     Period {
         /// The period asked for.

@@ -6,6 +6,7 @@
 
 use pyo3::prelude::*;
 
+mod batch;
 mod bench;
 mod convert;
 mod demo;
@@ -15,6 +16,7 @@ mod json;
 mod metrics;
 mod model;
 mod policy;
+mod pose_forms;
 mod synth;
 mod tpgmm;
 
@@ -34,6 +36,7 @@ fn _tpgp(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(model::model_from_json, m)?)?;
     m.add_function(wrap_pyfunction!(tpgmm::tpgmm_from_json, m)?)?;
     m.add_function(wrap_pyfunction!(io::py_read_demonstrations, m)?)?;
+    m.add_function(wrap_pyfunction!(io::py_read_scene, m)?)?;
     m.add_function(wrap_pyfunction!(synth::synth, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::frechet, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::goal_distances, m)?)?;

@@ -12,8 +12,8 @@ pub enum PolicyError {
     Model(#[from] InvalidModel),
     /// The control period is not a positive number of seconds within the skill's duration.
     #[error(
-        "control period is {dt} s; expected a number > 0 and at most the skill's duration, \
-         {max} s (1 kHz is 0.001)"
+        "control period is {dt:?} s; expected a number > 0 and at most the skill's duration, \
+         {max:?} s (1 kHz is 0.001)"
     )]
     Period {
         /// The offending period.

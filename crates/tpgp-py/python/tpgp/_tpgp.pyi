@@ -28,6 +28,7 @@ __all__ = [
     "load",
     "mann_whitney_u",
     "read_demonstrations",
+    "read_scene",
     "success",
     "synth",
     "train",
@@ -115,6 +116,19 @@ class Model:
         settle_tolerance: float = 1e-3,
         rate: float | None = None,
     ) -> Rollout: ...
+    def rollout_batch(
+        self,
+        starts: ArrayLike,
+        frames: Any,
+        max_steps: int | None = None,
+        settle: int | None = None,
+        settle_tolerance: float = 1e-3,
+    ) -> list[Rollout]: ...
+    def predict(
+        self, frame: int | str, x: ArrayLike, phi: ArrayLike, return_std: bool = False
+    ) -> Any: ...
+    @property
+    def provenance(self) -> dict[str, Any] | None: ...
     def policy(self, rate: float | None = None) -> Policy: ...
 
 @final
@@ -226,7 +240,26 @@ def read_demonstrations(
     pose_topic: str | None = None,
     frames: Sequence[str] | None = None,
     dim: int | None = None,
+    *,
+    pose_frame: str | None = None,
+    gripper_topic: str | None = None,
+    gripper_joint: str | None = None,
+    max_samples: int = ...,
+    max_messages: int = ...,
+    max_record_bytes: int = ...,
+    max_message_entries: int = ...,
+    max_entries: int = ...,
+    max_decoded_bytes: int = ...,
+    check_crcs: bool = True,
 ) -> list[Demonstration]: ...
+def read_scene(
+    path: _PathLike,
+    frames: Sequence[str] | None = None,
+    dim: int | None = None,
+    pose_topic: str | None = None,
+    *,
+    pose_frame: str | None = None,
+) -> dict[str, Any]: ...
 @final
 class TaskSet:
     """A synthetic task: training demonstrations plus held-out test configurations."""
