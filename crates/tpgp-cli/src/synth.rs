@@ -56,8 +56,17 @@ fn write_set(
     Ok(())
 }
 
+/// Most demonstrations per split: a set is generated in memory before it is written (about
+/// 100 KB per demonstration), so a mistyped count must not take the machine's memory.
+const MAX_DEMOS: usize = 10_000;
+
 /// Run `tpgp synth`.
 pub fn run(args: &SynthArgs, quiet: bool) -> anyhow::Result<()> {
+    for (flag, n) in [("--train", args.n_train), ("--test", args.n_test)] {
+        if n > MAX_DEMOS {
+            crate::usage!("{flag} {n} is more than {MAX_DEMOS} demonstrations");
+        }
+    }
     let set = generate(args.task, args.n_train, args.n_test, args.seed)?;
     let bar = progress::bar(set.train.len() + set.test.len(), "writing", quiet);
     write_set(&args.output.join("train"), &set.train, &set.frame_names, &bar)?;

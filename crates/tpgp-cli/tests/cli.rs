@@ -9,9 +9,12 @@ use std::io::Cursor;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
+use nalgebra::Vector3;
+
 use support::{entries, fails, ok, python_with_mcap, root, tpgp};
 use tpgp_core::Pose;
 use tpgp_core::mcap::{ReadOptions, encode_pose_stamped, encode_tf_message, read_demonstration};
+use tpgp_core::model::Model;
 
 fn data(rel: &str) -> String {
     root().join("data").join(rel).display().to_string()
@@ -59,17 +62,20 @@ fn train_rollout_eval_on_shipped_data() {
     ok(dir.path(), &["rollout", s(model), "--frames-from", &demo, "-o", s(&csv)]);
     let text = std::fs::read_to_string(&csv).unwrap();
     let mut lines = text.lines();
-    assert_eq!(lines.next(), Some("step,phi,x,y,alpha_frame1,alpha_frame2"));
+    assert_eq!(lines.next(), Some("step,t,phi,x,y,alpha_frame1,alpha_frame2"));
     let rows: Vec<Vec<f64>> =
         lines.map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
     assert!(rows.len() > 10);
-    // First row is the start, phi 0; the weights are a distribution.
+    // First row is the start, phi 0; the weights are a distribution; t is the step times the
+    // demonstrations' sample period (the default rate).
     let start = recording.demo.positions()[0];
     assert_eq!(rows[0][0], 0.0);
-    assert_eq!(rows[0][1], 0.0);
-    assert!((rows[0][2] - start.x).abs() < 1e-12 && (rows[0][3] - start.y).abs() < 1e-12);
-    for r in &rows {
-        assert!(((r[4] + r[5]) - 1.0).abs() < 1e-9, "{r:?}");
+    assert_eq!(rows[0][2], 0.0);
+    assert!((rows[0][3] - start.x).abs() < 1e-12 && (rows[0][4] - start.y).abs() < 1e-12);
+    let period = Model::load(model).unwrap().timing.sample_period;
+    for (i, r) in rows.iter().enumerate() {
+        assert!(((r[5] + r[6]) - 1.0).abs() < 1e-9, "{r:?}");
+        assert!((r[1] - i as f64 * period).abs() < 1e-9, "t of row {i}: {r:?}");
     }
 
     let json_out = dir.path().join("r.json");
@@ -117,7 +123,7 @@ fn train_rollout_eval_on_shipped_data() {
     assert_eq!(back.demo.len(), rows.len());
     assert_eq!(back.frame_names, ["frame1", "frame2"]);
     for (p, r) in back.demo.positions().iter().zip(&rows) {
-        assert!((p.x - r[2]).abs() < 1e-12 && (p.y - r[3]).abs() < 1e-12);
+        assert!((p.x - r[3]).abs() < 1e-12 && (p.y - r[4]).abs() < 1e-12);
     }
     if let Some(py) = python_with_mcap() {
         let script = root().join("tests/interop/read_rollout.py");
@@ -132,8 +138,8 @@ fn train_rollout_eval_on_shipped_data() {
         assert_eq!(v["path"].as_array().unwrap().len(), rows.len());
         let poses = v["poses"].as_array().unwrap();
         for (p, r) in poses.iter().zip(&rows) {
-            assert!((p[0].as_f64().unwrap() - r[2]).abs() < 1e-12);
-            assert!((p[1].as_f64().unwrap() - r[3]).abs() < 1e-12);
+            assert!((p[0].as_f64().unwrap() - r[3]).abs() < 1e-12);
+            assert!((p[1].as_f64().unwrap() - r[4]).abs() < 1e-12);
         }
         let f1 = &v["frames"]["frame1"];
         assert!((f1[0].as_f64().unwrap() - f[0].translation.x).abs() < 1e-12);
@@ -411,6 +417,8 @@ fn usage_errors_exit_2() {
     assert!(e.contains("INPUT"), "{e}");
     let e = fails(dir.path(), 2, &["train", &demo, "-o", "m.json", "--dim", "4"]);
     assert!(e.contains("4"), "{e}");
+    let e = fails(dir.path(), 2, &["synth", "two_frame", "-o", "s", "--train", "100000000"]);
+    assert!(e.contains("--train 100000000 is more than 10000"), "{e}");
     assert!(entries(dir.path()).is_empty());
     let help = tpgp(dir.path(), &["--help"]);
     assert!(help.status.success());
@@ -520,7 +528,7 @@ fn rollout_to_standard_output() {
     assert!(csv.status.success());
     // Standard output is the CSV the file would hold; the summary goes to standard error.
     assert_eq!(String::from_utf8_lossy(&csv.stdout), std::fs::read_to_string(&file).unwrap());
-    assert!(String::from_utf8_lossy(&csv.stderr).contains("steps, final phi"));
+    assert!(String::from_utf8_lossy(&csv.stderr).contains("final phi"));
     let json =
         ok(dir.path(), &["rollout", m, "--frames-from", &demo, "-o", "-", "--format", "json"]);
     let doc: serde_json::Value = serde_json::from_str(&json).unwrap();
@@ -685,4 +693,68 @@ fn eval_orders_goals_by_the_skill() {
     let rate = doc["mean"]["success_rate"].as_f64().unwrap();
     assert_eq!(rate, with("pick,drop"));
     assert!(rate > with("drop,pick"), "the skill's order should succeed where name order fails");
+}
+
+/// Issue 16's front door: a pick-and-place model driven at 1 kHz from a recording lasts as
+/// long as the training demonstrations (median, within 10 %), the gripper closing once near
+/// the object and opening once near the place target; the `t` column is in seconds.
+#[test]
+fn pick_place_at_one_kilohertz_lasts_as_demonstrated() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = dir.path().join("pp.model.json");
+    ok(dir.path(), &["train", &data("pick_place/train"), "-o", s(&m)]);
+    let model = Model::load(&m).unwrap();
+    let demo = data("pick_place/test/demo_000.mcap");
+    let frames = read_demonstration(Path::new(&demo), &ReadOptions::default()).unwrap();
+    let csv = dir.path().join("r.csv");
+    let said = ok(
+        dir.path(),
+        &["rollout", s(&m), "--frames-from", &demo, "--rate", "1000", "-o", s(&csv)],
+    );
+    assert!(said.contains("at 1000 Hz"), "{said}");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let (t, x, g) = (col("t"), col("x"), col("gripper"));
+    let rows: Vec<Vec<f64>> =
+        lines.map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
+    let lasted = rows.last().unwrap()[t];
+    let duration = model.timing.duration();
+    assert!(
+        (lasted - duration).abs() <= 0.1 * duration,
+        "lasted {lasted} s, demonstrated {duration} s"
+    );
+    assert!((rows[1][t] - 0.001).abs() < 1e-12, "t is not in seconds: {}", rows[1][t]);
+    let changes: Vec<usize> =
+        (1..rows.len()).filter(|&i| (rows[i][g] > 0.5) != (rows[i - 1][g] > 0.5)).collect();
+    assert_eq!(changes.len(), 2, "the gripper switched at rows {changes:?}");
+    let task: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(data("pick_place/task.json")).unwrap())
+            .unwrap();
+    let tolerance = task["tolerance"].as_f64().unwrap();
+    for (row, frame) in [(changes[0], 0), (changes[1], 1)] {
+        let p = Vector3::new(rows[row][x], rows[row][x + 1], rows[row][x + 2]);
+        let d = (p - frames.demo.frames()[frame].translation).norm();
+        assert!(d <= 2.0 * tolerance, "the gripper switched {d:.3} from frame {frame}");
+    }
+}
+
+/// A rate slower than one step per skill (which would also stamp an MCAP past year 2262) or
+/// not positive is refused with the reason, the number readable, and nothing is written.
+#[test]
+fn rates_an_mcap_cannot_stamp_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let (m, demo) = (s(model()), data("two_frame/test/demo_000.mcap"));
+    for (rate, needle) in [
+        ("1e-300", "e299 s; expected a number > 0 and at most the skill's duration"),
+        ("0", "--rate must be a positive"),
+    ] {
+        let args = ["rollout", m, "--frames-from", &demo, "--rate", rate, "-o", "r.mcap"];
+        let e = tpgp(dir.path(), &args);
+        assert!(!e.status.success(), "--rate {rate} was accepted");
+        let e = String::from_utf8_lossy(&e.stderr);
+        assert!(e.contains(needle), "--rate {rate}: {e}");
+        assert!(entries(dir.path()).is_empty(), "--rate {rate} left {:?}", entries(dir.path()));
+    }
 }

@@ -27,7 +27,8 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
-/// Turns the contents of a file of an older version (given) into the current version's.
+/// Turns the contents of a file of an older version (given) into the current version's, in
+/// place, or says why it cannot.
 pub type Upgrade = fn(u64, &mut serde_json::Value) -> Result<(), String>;
 
 /// A kind of versioned JSON file.

@@ -88,6 +88,13 @@ pub fn mann_whitney_u<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let a = convert::vector(a, "a", None)?;
     let b = convert::vector(b, "b", None)?;
+    // An empty sample or a NaN would give p = 1 that looks like an answer.
+    for (name, v) in [("a", &a), ("b", &b)] {
+        if v.is_empty() || v.iter().any(|x| x.is_nan()) {
+            let got = if v.is_empty() { "an empty array".to_string() } else { "a NaN".to_string() };
+            return Err(crate::errors::value_error(name, "at least one value, none NaN", &got));
+        }
+    }
     let r = tpgp_core::metrics::mann_whitney_u(&a, &b);
     let out = PyDict::new(py);
     out.set_item("u", r.u)?;

@@ -362,7 +362,10 @@ impl PyModel {
     ///     until a step is shorter than ``settle_tolerance`` (a rollout that arrives late then
     ///     still converges). Default: no settle phase.
     /// settle_tolerance : float, default 1e-3
-    ///     Step length (world units) that ends the settle phase.
+    ///     Step length (world units per phi-grid step) that ends the settle phase.
+    /// rate : float, optional
+    ///     Control rate in Hz (default: the demonstrations' rate); the skill lasts as long at
+    ///     any rate, with ``rate * duration`` rows.
     ///
     /// Returns
     /// -------
@@ -371,7 +374,8 @@ impl PyModel {
     ///     rollout stopped.
     ///
     /// The GIL is released while rolling out.
-    #[pyo3(signature = (start, frames, max_steps=None, settle=None, settle_tolerance=1e-3))]
+    #[pyo3(signature = (start, frames, max_steps=None, settle=None, settle_tolerance=1e-3, rate=None))]
+    #[allow(clippy::too_many_arguments)]
     fn rollout(
         &self,
         py: Python<'_>,
@@ -380,11 +384,12 @@ impl PyModel {
         max_steps: Option<usize>,
         settle: Option<usize>,
         settle_tolerance: f64,
+        rate: Option<f64>,
     ) -> PyResult<PyRollout> {
         let dim = self.model.dim;
         let start = convert::point(start, "start", dim)?;
         let frames = convert::model_frames(py, frames, "frames", dim, &self.model.frame_names)?;
-        let options = rollout_options(max_steps, settle, settle_tolerance)?;
+        let options = rollout_options(max_steps, settle, settle_tolerance, rate, &self.model)?;
         let model = Arc::clone(&self.model);
         let traj = py.detach(move || rollout(&model, &start, &frames, &options)).or_raise(py)?;
         PyRollout::new(py, dim, &self.model.frame_names, &traj)
@@ -399,7 +404,7 @@ impl PyModel {
     /// frames : frames for all (as :meth:`rollout` takes them), or one frames argument per
     ///     start: a sequence of ``n`` dicts or arrays, or an array of shape ``(n, m, 3)`` /
     ///     ``(n, m, 7)``.
-    /// max_steps, settle, settle_tolerance
+    /// max_steps, settle, settle_tolerance, rate
     ///     As for :meth:`rollout`, the same for every rollout.
     ///
     /// Returns
@@ -408,7 +413,8 @@ impl PyModel {
     ///     In the order of ``starts``.
     ///
     /// The GIL is released while rolling out (all rollouts in one release).
-    #[pyo3(signature = (starts, frames, max_steps=None, settle=None, settle_tolerance=1e-3))]
+    #[pyo3(signature = (starts, frames, max_steps=None, settle=None, settle_tolerance=1e-3, rate=None))]
+    #[allow(clippy::too_many_arguments)]
     fn rollout_batch(
         &self,
         py: Python<'_>,
@@ -417,10 +423,11 @@ impl PyModel {
         max_steps: Option<usize>,
         settle: Option<usize>,
         settle_tolerance: f64,
+        rate: Option<f64>,
     ) -> PyResult<Vec<PyRollout>> {
         let starts = batch::starts(starts, self.model.dim)?;
         let frames = batch::frames_per_start(py, frames, starts.len(), &self.model)?;
-        let options = rollout_options(max_steps, settle, settle_tolerance)?;
+        let options = rollout_options(max_steps, settle, settle_tolerance, rate, &self.model)?;
         let model = Arc::clone(&self.model);
         let trajs = py
             .detach(move || {
@@ -488,9 +495,13 @@ impl PyModel {
         json::to_py(py, &value).map(Some)
     }
 
-    /// A :class:`Policy` for stepping this model in a control loop.
-    fn policy(&self, py: Python<'_>) -> PyResult<PyPolicy> {
-        PyPolicy::new(py, Arc::clone(&self.model))
+    /// A :class:`Policy` for stepping this model in a control loop called ``rate`` times a
+    /// second (default: the demonstrations' rate, ``1 / timing.sample_period``): every rate of
+    /// the step scales with the period, so the skill lasts as long as demonstrated.
+    #[pyo3(signature = (rate=None))]
+    fn policy(&self, py: Python<'_>, rate: Option<f64>) -> PyResult<PyPolicy> {
+        let period = crate::policy::period(rate, &self.model)?;
+        PyPolicy::new(py, Arc::clone(&self.model), period)
     }
 
     fn __repr__(&self) -> String {
@@ -508,6 +519,8 @@ fn rollout_options(
     max_steps: Option<usize>,
     settle: Option<usize>,
     settle_tolerance: f64,
+    rate: Option<f64>,
+    model: &Model,
 ) -> PyResult<RolloutOptions> {
     if !(settle_tolerance.is_finite() && settle_tolerance >= 0.0) {
         return Err(crate::errors::value_error(
@@ -517,7 +530,8 @@ fn rollout_options(
         ));
     }
     let settle = settle.map(|max_steps| Settle { tolerance: settle_tolerance, max_steps });
-    Ok(RolloutOptions { max_steps, settle })
+    let period = Some(crate::policy::period(rate, model)?);
+    Ok(RolloutOptions { max_steps, settle, period })
 }
 
 /// A generated trajectory: row ``i`` is the state before step ``i`` (row 0 the start, the last

@@ -253,9 +253,19 @@ pub fn write_rollout_foxglove(path: &Path, rollout: &FoxgloveRollout<'_>) -> Res
             )));
         }
     }
-    if !(rollout.dt.is_finite() && rollout.dt > 0.0) {
+    // Stamps are whole nanoseconds: a shorter step would repeat them, and the last must fit
+    // an i64 (year 2262), or the file would not read back.
+    if !(rollout.dt.is_finite() && rollout.dt >= 1e-9) {
         return Err(invalid(format!(
-            "step time dt must be positive and finite, got {}",
+            "step time dt must be at least 1 ns and finite, got {} s",
+            rollout.dt
+        )));
+    }
+    let last = rollout.start_ns as f64 + rollout.positions.len() as f64 * rollout.dt * 1e9;
+    if last >= i64::MAX as f64 {
+        return Err(invalid(format!(
+            "{} steps of {} s from the start stamp end past the last MCAP time stamp (year 2262)",
+            rollout.positions.len(),
             rollout.dt
         )));
     }
