@@ -41,6 +41,10 @@ pub enum Split {
     },
 }
 
+/// Fewest demonstrations outside a fold for [`FoldRefit::Full`]; with fewer (4 demonstrations
+/// in 2 folds) the fold gets [`FoldRefit::Posterior`].
+pub const MIN_FULL_REFIT_DEMOS: usize = 3;
+
 /// What cross-fitting ([`Split::CrossFit`]) refits without each fold before predicting on it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -765,6 +769,13 @@ pub fn train_with_progress(
                 let rest: Vec<usize> =
                     policy_set.iter().copied().filter(|i| !fold.contains(i)).collect();
                 let (rg, rd) = pick(&rest);
+                // Too few demonstrations outside the fold to place inducing inputs and fit
+                // hyperparameters on: refit the posterior only there.
+                let refit = if rest.len() < MIN_FULL_REFIT_DEMOS {
+                    FoldRefit::Posterior
+                } else {
+                    config.fold_refit
+                };
                 local_policies
                     .iter()
                     .enumerate()
@@ -773,7 +784,7 @@ pub fn train_with_progress(
                         let data = local_data(dim, &rg, &rd, m)
                             .with_mean(dim, config.mean.as_ref())
                             .map_err(|source| TrainError::Mean { frame: frame(), source })?;
-                        let gp = match config.fold_refit {
+                        let gp = match refit {
                             FoldRefit::Posterior => lp.gp.refit(&data.x, &data.y),
                             FoldRefit::Full => {
                                 lp.gp.refit_warm(&data.x, &data.y, &fold_gp(config, m, folds.len()))
