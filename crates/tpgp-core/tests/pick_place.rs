@@ -9,6 +9,7 @@ use std::sync::OnceLock;
 use nalgebra::{UnitQuaternion, Vector3};
 use tpgp_core::Pose;
 use tpgp_core::model::Model;
+use tpgp_core::policy::{Policy, StepInput};
 use tpgp_core::rollout::{RolloutOptions, Trajectory, rollout};
 use tpgp_core::train::{TrainConfig, train};
 use tpgp_lab::synth::{Task, TaskSet, generate};
@@ -96,4 +97,32 @@ fn the_gripper_closes_at_the_object_and_opens_at_the_place() {
             assert!(d <= 2.0 * set.tolerance, "configuration {i}: {what} {d:.3} from the target");
         }
     }
+}
+
+/// Confidence for the controller: along held-out rollouts the step is mostly in distribution, and
+/// half a metre away from the data it says so, with a larger blended standard deviation.
+#[test]
+fn steps_far_from_the_data_are_flagged_out_of_distribution() {
+    let (model, set) = trained();
+    let policy = Policy::with_period(model, 0.001).unwrap();
+    let (mut ws, mut out) = (policy.workspace(), policy.output());
+    let (mut near, mut flagged, mut far_flagged, mut far) = (0, 0, 0, 0);
+    for demo in &set.test {
+        let traj = run(model, demo.frames(), &demo.positions()[0]);
+        for (p, phi) in traj.positions.iter().zip(&traj.phi).step_by(10) {
+            let input = StepInput { position: *p, frames: demo.frames(), phi: *phi };
+            policy.step(&mut ws, &input, &mut out).unwrap();
+            let (std_near, ood_near) = (out.std(), out.out_of_distribution());
+            let away = StepInput { position: p + Vector3::new(0.5, -0.5, 0.3), ..input };
+            policy.step(&mut ws, &away, &mut out).unwrap();
+            assert!(out.std() > std_near, "std {} away, {std_near} on the path", out.std());
+            near += 1;
+            flagged += usize::from(ood_near);
+            far += 1;
+            far_flagged += usize::from(out.out_of_distribution());
+        }
+    }
+    // Measured: 4 of 61.
+    assert!(flagged * 10 <= near, "{flagged} of {near} steps on held-out paths flagged");
+    assert_eq!(far_flagged, far, "only {far_flagged} of {far} steps far from the data flagged");
 }
