@@ -1,11 +1,38 @@
 //! The trained model: everything a policy needs, and its versioned file format.
 //!
 //! A model file is JSON in the envelope of [`crate::file`]:
-//! `{"format": "tpgp-model", "version": 1, "model": {...}}`. Every f64 round-trips exactly
+//! `{"format": "tpgp-model", "version": 3, "model": {...}}`. Every f64 round-trips exactly
 //! (serde_json's `float_roundtrip`); matrices are flat row-major arrays whose shapes follow from
 //! the sizes stored beside them and are checked on load, so a loaded model can never make the
 //! policy index out of bounds. Files are written atomically and safely ([`crate::file`]), so a
 //! crash never leaves a half-written model in place.
+//!
+//! # Example: save a trained model and load it back
+//! ```
+//! use tpgp_core::mcap::{ReadOptions, read_demonstrations};
+//! use tpgp_core::model::Model;
+//! use tpgp_core::train::{TrainConfig, train};
+//!
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/two_frame/train");
+//! let files: Vec<_> = (0..3).map(|i| dir.join(format!("demo_{i:03}.mcap"))).collect();
+//! let recordings = read_demonstrations(&files, &ReadOptions::default())?;
+//! let demos: Vec<_> = recordings.iter().map(|r| r.demo.clone()).collect();
+//! // A small, quick model; the defaults are what `tpgp train` uses.
+//! let mut config = TrainConfig::default();
+//! (config.phi_grid, config.gp.inducing, config.gp.max_iter) = (40, 30, 20);
+//! let (model, _) = train(&demos, &recordings[0].frame_names, &config)?;
+//!
+//! let out = tempfile::tempdir()?;
+//! let path = out.path().join("skill.model.json");
+//! // The inputs are named so that a model is never written over one of them.
+//! model.save(&path, &files.iter().map(|f| f.as_path()).collect::<Vec<_>>())?;
+//! let back = Model::load(&path)?;
+//! assert_eq!(back, model); // bit for bit
+//! assert_eq!(back.frame_names, ["frame1", "frame2"]);
+//! # Ok(())
+//! # }
+//! ```
 
 use std::path::Path;
 

@@ -22,6 +22,23 @@
 //! With no dimension given, data whose positions have `z = 0` and whose frames turn only
 //! about `z` is read as 2D; in 3D the trajectory's orientations become the demonstration's
 //! orientation channel. Forcing 2D on spatial data projects it onto the plane (yaw kept).
+//!
+//! # Example: read one recording
+//! ```
+//! use tpgp_core::mcap::{ReadOptions, read_demonstration};
+//!
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/pick_place/train");
+//! let r = read_demonstration(&dir.join("demo_000.mcap"), &ReadOptions::default())?;
+//! assert_eq!(r.frame_names, ["object", "place"]); // the static TF children, sorted
+//! assert_eq!(r.trajectory_topic, "/pose");
+//! assert_eq!(r.gripper_topic.as_deref(), Some("/gripper"));
+//! assert_eq!(r.demo.dim(), 3);
+//! assert_eq!(r.demo.frames().len(), 2);
+//! assert!(r.demo.len() > 100 && r.demo.gripper().is_some());
+//! # Ok(())
+//! # }
+//! ```
 
 mod assemble;
 mod cdr;
