@@ -3,9 +3,8 @@
 //!
 //! Why: the local GPs predict displacements, and every one of them is trained on every
 //! demonstration, so none of them knows *where* in its frame the demonstrations passed at a
-//! given phi, only how they moved nearby. Rollouts then cut corners at via-points (measured:
-//! most held-out misses on the three-frame task pass a via-point 0.5-0.9 away with a 0.5
-//! tolerance, where TP-GMM-LQR passes within 0.05). TP-GMM gets via-points right because its
+//! given phi, only how they moved nearby. Rollouts then cut corners at via-points
+//! (docs/defaults.md has the numbers). TP-GMM gets via-points right because its
 //! product of frame Gaussians weighs each frame by how consistent the demonstrations are in it:
 //! at a via-point every demonstration goes through the via frame's origin, so that frame's
 //! covariance is tight and wins. This module adds exactly that information to TPGP.
@@ -19,7 +18,7 @@
 //! `x* = (sum w P_w)^-1 sum w h_w`, `w = max(alpha, floor)`. The relevance weights matter: an
 //! irrelevant frame is placed anywhere, so the demonstrations are spread in it and its Gaussian
 //! is wide, but not infinitely; unweighted, it still pulls, and when frames are far apart that
-//! costs success (two_frame_irrelevant far 0.98 -> 0.95, weighted 0.99; docs/generalisation.md).
+//! costs success (docs/defaults.md).
 //! An optional floor on the weights (off by default) gives back a little of the unweighted
 //! product. The step's displacement gets `pull (x* - x)`: a fraction of the gap closed per
 //! phi-grid step ([`StepGains::pull`]). Frames follow their current poses

@@ -26,9 +26,7 @@ pub const SIGNIFICANCE: f64 = 0.05;
 /// of the skill (TPGP, with its default phi grid of 100, reads the poses every 1 %). Each
 /// re-plan redoes the GMR and the Riccati pass over the rest of the horizon, so the cost grows
 /// with the rate. The frame comes to rest at [`crate::synth::MOTION_END`] and later re-plans see
-/// its final pose exactly: on seed 7 (8 moving configurations each of two_frame, three_frame,
-/// letter and pick_place) 10, 25, 50, 100 re-plans and re-planning every tick gave the same
-/// mean success, final error and last-goal distance to four decimals.
+/// its final pose exactly, so more re-plans change nothing measurable (docs/defaults.md).
 pub const TPGMM_REPLANS: usize = 50;
 
 /// Roll a TPGP model out on a configuration of the moving set. Returns the trajectory and the

@@ -192,13 +192,9 @@ pub struct TpGmmConfig {
     pub track_velocity: bool,
 }
 
-/// Defaults chosen on validation seeds 1-3 of the synthetic tasks (two_frame, three_frame,
-/// letter, pick_place; 10 training demonstrations, 20 held-out configurations), not on the
-/// seeds of the shipped sets: 12 components (pick-and-place needs about 12, fewer than 8
-/// fail it), `reg = 1e-4`, `control_cost = 1e-7`, time-bin initialisation (seeded k-means
-/// mixes progress and fails most held-out configurations), the start frame, and position-only
-/// tracking (velocity tracking lags the reference by about 0.2 units at the goals);
-/// `tol = 1e-4` gave the same results as 1e-6 in half the EM iterations.
+/// Defaults: 12 components, `reg = 1e-4`, `control_cost = 1e-7`, time-bin initialisation,
+/// the start frame, position-only tracking, `tol = 1e-4`; how they were chosen (on dev seeds)
+/// is in docs/defaults.md.
 impl Default for TpGmmConfig {
     fn default() -> Self {
         Self {
