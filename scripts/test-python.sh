@@ -45,9 +45,11 @@ grep -E "Finished |Built wheel|Successfully installed" "$log" || true
     || { echo "tpgp did not install" >&2; exit 1; }
 
 if [[ "${TPGP_SKIP_CLI:-0}" != 1 && -z "${TPGP_BIN:-}" ]]; then
-    # The dev profile: `cargo test --workspace` builds the same crates, so CI pays once.
-    echo "== cargo build -p tpgp-cli (for the CLI <-> Python parity tests)"
-    cargo build -p tpgp-cli
+    # The binary `cargo test --workspace` builds (CARGO_BIN_EXE_tpgp): after the README's test
+    # command this builds nothing. `cargo build -p tpgp-cli` would resolve features differently
+    # and recompile the dependencies (about 11 minutes on 2 cores).
+    echo "== cargo test --workspace --no-run (the CLI for the CLI <-> Python parity tests)"
+    cargo test --workspace --no-run --quiet
     export TPGP_BIN="$CARGO_TARGET_DIR/debug/tpgp"
 fi
 

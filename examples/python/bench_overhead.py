@@ -95,11 +95,12 @@ def main() -> None:
     py_step = best_of(args.repeats, py_loop_array) / n
     py_step_dict = best_of(args.repeats, py_loop_dict) / n
 
-    # 2. A rollout of exactly `rollout_steps` steps: run to phi = 1, then settle with tolerance 0.
+    # 2. A rollout of exactly `rollout_steps` steps: run to phi = 1 (or stop at the cap when the
+    # skill takes longer at the demonstrations' rate), then settle with tolerance 0.
     start = position
     natural = model.rollout(start, frames).steps
     settle = max(args.rollout_steps - natural, 0)
-    kw = {"max_steps": natural, "settle": settle, "settle_tolerance": 0.0}
+    kw = {"max_steps": min(natural, args.rollout_steps), "settle": settle, "settle_tolerance": 0.0}
     steps = model.rollout(start, frames, **kw).steps
     rust_roll = min(_tpgp._bench_rollout(model, start, frames, repeats=1, **kw) for _ in range(args.repeats))
     py_roll = best_of(args.repeats, lambda: model.rollout(start, frames, **kw))

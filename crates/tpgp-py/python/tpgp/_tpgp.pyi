@@ -123,6 +123,7 @@ class Model:
         max_steps: int | None = None,
         settle: int | None = None,
         settle_tolerance: float = 1e-3,
+        rate: float | None = None,
     ) -> list[Rollout]: ...
     def predict(
         self, frame: int | str, x: ArrayLike, phi: ArrayLike, return_std: bool = False
