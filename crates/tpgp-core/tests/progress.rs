@@ -12,13 +12,16 @@ fn far_frames_stall_the_papers_progress_and_not_the_bounded_one() {
     // Seed 23, far configurations 1-3: found by listing where the two rules differ
     // (two_frame, far, seeds 7-23); the paper's rule stops at phi ~0.52 on all three.
     // Found without confidence-weighted blending (then the default); with it the paper's rule
-    // also finishes configuration 2, so the blending is left at the paper's here.
+    // also finishes configuration 2, so the blending is left at the paper's here. Since the
+    // classifier's hand-over fix (issue 17) the paper's rule finishes configuration 2 anyway:
+    // what must hold is that the bounded rule finishes every one and the paper's stalls on some.
     let set = generate(Task::TwoFrame, 10, 0, 23).unwrap();
     let mut config = TrainConfig::default();
     config.gains.confidence = 0.0;
     let (mut model, _) = train(&set.train, &set.frame_names, &config).unwrap();
     assert!(model.gains.monotone_phi, "on by default");
     let far = generate_shifted(Task::TwoFrame, Shift::Far, 4, 23).unwrap();
+    let mut stalled = Vec::new();
     for (j, c) in far.iter().enumerate().skip(1) {
         let start = c.positions()[0];
         let mut ends = Vec::new();
@@ -38,9 +41,11 @@ fn far_frames_stall_the_papers_progress_and_not_the_bounded_one() {
         };
         assert!(phi_on >= 1.0 && ok_on, "config {j}: bounded rule ends at phi {phi_on}");
         assert!(steps_on < model.max_steps, "config {j}: {steps_on} steps");
-        assert!(
-            phi_off < 0.6 && steps_off == model.max_steps && !ok_off,
-            "config {j}: paper's rule ends at phi {phi_off} after {steps_off} steps"
-        );
+        if phi_off < 0.6 && steps_off == model.max_steps && !ok_off {
+            stalled.push(j);
+        } else {
+            assert!(phi_off >= 1.0, "config {j}: paper's rule ends at phi {phi_off} unstalled");
+        }
     }
+    assert!(!stalled.is_empty(), "the paper's rule stalled on none of the far configurations");
 }
