@@ -473,6 +473,7 @@ fn classifier_with_a_very_long_lengthscale_fits_or_fails_clearly() {
         data.phi.push(phi);
         data.similarity.extend([if phi < 0.5 { 0.9 } else { 0.1 }, 0.5]);
         data.variance_sign.extend([-1.0, 1.0]);
+        data.uncertainty.extend([0.2, 0.2]);
         data.weight.push(1.0);
     }
     for lengthscale in [1e2, 1e4, 1e8] {
