@@ -77,11 +77,7 @@ pub struct TrainConfig {
     pub split: Split,
     /// What cross-fitting refits per fold (ignored by the disjoint split).
     pub fold_refit: FoldRefit,
-    /// The step gains stored in the model. The default confidence 1 was chosen with the phase
-    /// attractor and bounded votes on: over seeds 1-6 and checked on 8-13 it lowers held-out
-    /// Fréchet on every task at the same success (docs/generalisation.md); the attractor's
-    /// gains (pull 0.07, feedforward 0.4, no relevance floor) were chosen over seeds 1-6 and a
-    /// far-configuration failure seen on seeds 14-19.
+    /// The step gains stored in the model (how the defaults were chosen: docs/defaults.md).
     /// [`crate::tuning::train_tuned`] can choose them by validation instead.
     pub gains: StepGains,
     /// Rollout step cap as a multiple of the phi grid length.
