@@ -53,6 +53,7 @@ pub mod mean;
 pub mod metrics;
 pub mod model;
 pub mod optim;
+pub mod parallel;
 pub mod policy;
 pub mod provenance;
 pub mod rollout;

@@ -286,16 +286,17 @@ fn score_moving_all(
     })
 }
 
-/// The outcome of `one` on every configuration, and the reproductions too when `keep`.
-fn score_each<C>(
+/// The outcome of `one` on every configuration (side by side on every core), and the
+/// reproductions too when `keep`.
+fn score_each<C: Sync>(
     configs: &[C],
     keep: bool,
-    mut one: impl FnMut(&C) -> Result<(Outcome, Repro), MethodError>,
+    one: impl Fn(&C) -> Result<(Outcome, Repro), MethodError> + Sync,
 ) -> Result<(Vec<Outcome>, Vec<Repro>), MethodError> {
     let mut outcomes = Vec::with_capacity(configs.len());
     let mut kept = Vec::new();
-    for c in configs {
-        let (outcome, r) = one(c)?;
+    for result in tpgp_core::parallel::map(configs, one) {
+        let (outcome, r) = result?;
         outcomes.push(outcome);
         if keep {
             kept.push(r);

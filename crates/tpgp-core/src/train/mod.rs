@@ -10,7 +10,11 @@ use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::align::{self, AlignConfig, AlignError, Alignment};
+mod grid;
+mod normalise;
+mod relevance;
+
+use crate::align::{self, AlignConfig, AlignError};
 use crate::attractor::{Attractor, AttractorConfig, AttractorError};
 use crate::classifier::{
     Classifier, ClassifierConfig, ClassifierError, RelevanceData, VarianceChange,
@@ -18,7 +22,12 @@ use crate::classifier::{
 use crate::demo::{DemoError, Demonstration, validate_set};
 use crate::gp::{GpError, SparseGp, SparseGpConfig};
 use crate::mean::{LinearMean, MeanConfig, MeanError};
-use crate::model::{Auxiliary, LocalPolicy, Model, StepGains, Timing, median};
+use crate::model::{Auxiliary, LocalPolicy, Model, StepGains, Timing};
+use crate::parallel;
+use grid::{GridDemo, frame_orientations, local_data, timing, to_grid};
+pub(crate) use normalise::data_frame;
+use normalise::denormalise;
+use relevance::relevance_data;
 
 /// How the demonstrations are shared between the local policies and the classifier.
 ///
@@ -228,7 +237,8 @@ pub const MAX_PHI_GRID: usize = 10_000;
 /// What happened during training, for summaries and benchmarks.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct TrainReport {
-    /// Wall time per stage, in order: ("alignment", s), ("local policy `frame`", s), ...
+    /// Wall time per stage, in order: ("alignment", s), ("local policy `frame`", s) per frame
+    /// (each fit's own time; the fits run side by side on several cores), ("classifier", s).
     pub stages: Vec<(String, f64)>,
     /// Number of demonstrations.
     pub demos: usize,
@@ -244,77 +254,6 @@ pub struct TrainReport {
     pub data_scale: f64,
 }
 
-/// One demonstration resampled on the uniform phi grid.
-struct GridDemo {
-    positions: Vec<Vector3<f64>>,
-    gripper: Option<Vec<f64>>,
-    orientations: Option<Vec<[f64; 4]>>,
-}
-
-fn to_grid(demo: &Demonstration, alignment: &Alignment, index: usize, grid: usize) -> GridDemo {
-    let warp = &alignment.warps[index];
-    let times: Vec<f64> = (0..grid).map(|g| warp.time_at(g as f64 / (grid - 1) as f64)).collect();
-    let positions =
-        times.iter().map(|&t| align::interpolate(demo.times(), demo.positions(), t)).collect();
-    let nearest = |t: f64| -> usize {
-        let ts = demo.times();
-        let i = ts.partition_point(|&x| x < t).min(ts.len() - 1);
-        if i > 0 && (t - ts[i - 1]).abs() <= (ts[i] - t).abs() { i - 1 } else { i }
-    };
-    // Auxiliary channels are commands replayed as recorded: take the nearest sample, not a blend
-    // (a half-closed gripper was never demonstrated).
-    let gripper = demo.gripper().map(|g| times.iter().map(|&t| g[nearest(t)]).collect());
-    let orientations = demo.orientations().map(|o| {
-        times
-            .iter()
-            .map(|&t| {
-                let q = o[nearest(t)].into_inner();
-                [q.i, q.j, q.k, q.w]
-            })
-            .collect()
-    });
-    GridDemo { positions, gripper, orientations }
-}
-
-/// Frame-local GP inputs and outputs of a set of grid demonstrations.
-struct LocalData {
-    x: Vec<f64>,
-    y: Vec<f64>,
-    /// The mean function the outputs `y` are residuals of, when there is one.
-    mean: Option<LinearMean>,
-}
-
-impl LocalData {
-    /// Fit the configured mean function and replace the outputs by the residuals.
-    fn with_mean(mut self, dim: usize, config: Option<&MeanConfig>) -> Result<Self, MeanError> {
-        if let Some(c) = config {
-            let mean = LinearMean::fit(&self.x, &self.y, dim, c)?;
-            mean.subtract_from(&self.x, &mut self.y);
-            self.mean = Some(mean);
-        }
-        Ok(self)
-    }
-}
-
-fn local_data(dim: usize, grid: &[&GridDemo], demos: &[&Demonstration], frame: usize) -> LocalData {
-    let mut x = Vec::new();
-    let mut y = Vec::new();
-    for (g, d) in grid.iter().zip(demos) {
-        let pose = &d.frames()[frame];
-        let n = g.positions.len();
-        for i in 0..n {
-            let q = pose.point_to_local(&g.positions[i]);
-            // The last grid point's label is zero: at phi = 1 the skill rests.
-            let dy = if i + 1 < n { g.positions[i + 1] - g.positions[i] } else { Vector3::zeros() };
-            let dl = pose.vector_to_local(&dy);
-            x.extend_from_slice(&q.as_slice()[..dim]);
-            x.push(i as f64 / (n - 1) as f64);
-            y.extend_from_slice(&dl.as_slice()[..dim]);
-        }
-    }
-    LocalData { x, y, mean: None }
-}
-
 /// The GP settings of frame `m`'s local policy: its own seed.
 fn frame_gp(config: &TrainConfig, m: usize) -> SparseGpConfig {
     SparseGpConfig {
@@ -328,254 +267,6 @@ fn frame_gp(config: &TrainConfig, m: usize) -> SparseGpConfig {
 fn fold_gp(config: &TrainConfig, m: usize, folds: usize) -> SparseGpConfig {
     let cfg = frame_gp(config, m);
     SparseGpConfig { max_iter: cfg.max_iter.div_ceil(folds.max(1)), ..cfg }
-}
-
-/// Cosine similarity, 0 when either vector is shorter than `floor` (then it has no direction).
-fn cosine(a: &Vector3<f64>, b: &Vector3<f64>, floor: f64) -> f64 {
-    let na = a.norm();
-    let nb = b.norm();
-    if na <= floor || nb <= floor { 0.0 } else { a.dot(b) / (na * nb) }
-}
-
-/// A vector shorter than this share of a demonstration's fast step length (see
-/// [`TrainConfig::dwell_speed_share`]) counts as zero in the cosine similarity: rounding, not
-/// a direction.
-const COSINE_FLOOR: f64 = 1e-9;
-
-/// A variance change below this share of the local GP's prior variance counts as no change in
-/// the sign g (eq. 14): neither evidence for the frame nor against it.
-const VARIANCE_CHANGE_FLOOR: f64 = 1e-3;
-
-/// The step length of a demonstration that counts as fast: its 90th percentile. Dwells may take
-/// most of a demonstration (so its median is a resting step, measurement noise), but hardly 90 %.
-fn fast_step(lengths: &[f64]) -> f64 {
-    let mut sorted = lengths.to_vec();
-    sorted.sort_by(f64::total_cmp);
-    sorted.get((sorted.len().saturating_sub(1)) * 9 / 10).copied().unwrap_or(0.0)
-}
-
-/// What each frame's local policy says at each grid sample of one demonstration.
-struct FrameView {
-    /// Predicted displacement in the world.
-    prediction: Vec<Vector3<f64>>,
-    /// Predictive variance over the GP's prior variance, in [0, 1].
-    uncertainty: Vec<f64>,
-    /// The sign g of eq. 14 at each sample (0: no change worth the name).
-    variance_sign: Vec<f64>,
-}
-
-/// Evaluate one frame's local policy (`gp` plus its mean function) along grid demonstration
-/// `g` with task frames `pose`; `labels` are the demonstrated displacements.
-fn frame_view(
-    dim: usize,
-    (gp, mean_fn): &(SparseGp, Option<LinearMean>),
-    g: &GridDemo,
-    pose: &crate::geometry::Pose,
-    along: VarianceChange,
-) -> FrameView {
-    let n = g.positions.len();
-    let prior = gp.signal_var * gp.output_scale * gp.output_scale;
-    let mut mean = vec![0.0; dim];
-    let mut grad = vec![0.0; dim + 1];
-    let mut x = vec![0.0; dim + 1];
-    let mut view = FrameView {
-        prediction: Vec::with_capacity(n),
-        uncertainty: Vec::with_capacity(n),
-        variance_sign: Vec::with_capacity(n),
-    };
-    let mut var = Vec::with_capacity(n);
-    let mut along_prediction = Vec::with_capacity(n);
-    for i in 0..n {
-        let q = pose.point_to_local(&g.positions[i]);
-        x[..dim].copy_from_slice(&q.as_slice()[..dim]);
-        x[dim] = i as f64 / (n - 1) as f64;
-        let v = gp.predict_with_grad(&x, &mut mean, &mut grad);
-        if let Some(f) = mean_fn {
-            f.add_to(&x[..dim], x[dim], &mut mean);
-        }
-        let mut local = Vector3::zeros();
-        local.as_mut_slice()[..dim].copy_from_slice(&mean);
-        view.prediction.push(pose.vector_to_world(&local));
-        view.uncertainty.push(if prior > 0.0 { (v / prior).clamp(0.0, 1.0) } else { 1.0 });
-        var.push(v);
-        // The change of the variance over one step along the local policy's own prediction.
-        along_prediction.push((0..dim).map(|k| grad[k] * local[k]).sum::<f64>());
-    }
-    let sign = |change: f64| {
-        if change.abs() <= VARIANCE_CHANGE_FLOOR * prior { 0.0 } else { change.signum() }
-    };
-    for i in 0..n {
-        view.variance_sign.push(match along {
-            VarianceChange::Prediction => sign(along_prediction[i]),
-            // The paper's: the variance at the next training input minus this one's; no
-            // change is no sign (`signum` would give +1, a penalty).
-            VarianceChange::Demonstration => {
-                let change = var.get(i + 1).map_or(0.0, |next| next - var[i]);
-                if change == 0.0 { 0.0 } else { change.signum() }
-            }
-        });
-    }
-    view
-}
-
-/// Relevance data (eqs. 12-14) for `demos`, with one GP per frame that was not fitted on them.
-fn relevance_data(
-    dim: usize,
-    gps: &[(SparseGp, Option<LinearMean>)],
-    grid: &[&GridDemo],
-    demos: &[&Demonstration],
-    config: &TrainConfig,
-    out: &mut RelevanceData,
-) {
-    let (dwell_share, speed_power) = (config.dwell_speed_share, config.speed_weighting);
-    for (g, d) in grid.iter().zip(demos) {
-        let n = g.positions.len();
-        let labels: Vec<Vector3<f64>> =
-            (0..n - 1).map(|i| g.positions[i + 1] - g.positions[i]).collect();
-        let lengths: Vec<f64> = labels.iter().map(|l| l.norm()).collect();
-        let fast = fast_step(&lengths);
-        let mut sorted = lengths.clone();
-        sorted.sort_by(f64::total_cmp);
-        // Speed weighting's reference: the median, never below a tenth of the mean step.
-        let mean_step = lengths.iter().sum::<f64>() / lengths.len() as f64;
-        let median = sorted[sorted.len() / 2].max(0.1 * mean_step);
-        let views: Vec<FrameView> = gps
-            .iter()
-            .enumerate()
-            .map(|(m, gp)| {
-                frame_view(dim, gp, g, &d.frames()[m], config.classifier.variance_change)
-            })
-            .collect();
-        // During a dwell the label has no direction, so cosine similarity and the variance
-        // change are noise. The frame that mattered on arrival still matters while the robot
-        // rests there: a slow sample takes the costs of the nearest moving sample of the same
-        // demonstration (the previous one, or the next for a slow start). Without this the
-        // classifier has no data at the final dwell and its weights relax toward uniform there.
-        let moving: Vec<bool> = lengths.iter().map(|&l| l >= dwell_share * fast).collect();
-        let source = |i: usize| -> Option<usize> {
-            if moving[i] {
-                return Some(i);
-            }
-            (0..i).rev().find(|&j| moving[j]).or_else(|| (i + 1..moving.len()).find(|&j| moving[j]))
-        };
-        let first_moving = moving.iter().position(|&m| m);
-        for i in 0..labels.len() {
-            out.phi.push(i as f64 / (n - 1) as f64);
-            let mut src = source(i);
-            let mut w = if src.is_some() { 1.0 } else { 0.0 };
-            if speed_power > 0.0 {
-                let informative = (lengths[i] / median).min(1.0).powf(speed_power);
-                if first_moving.is_some_and(|f| i <= f) {
-                    // Starting from rest there is no earlier movement to inherit: the sample
-                    // keeps its own (noisy) costs at the weight its speed earns.
-                    src = Some(i);
-                    w = informative;
-                } else if moving[i] {
-                    w = informative;
-                }
-            }
-            out.weight.push(w);
-            let j = src.unwrap_or(i);
-            for v in &views {
-                out.similarity.push(cosine(&v.prediction[j], &labels[j], COSINE_FLOOR * fast));
-                out.variance_sign.push(v.variance_sign[j]);
-                out.uncertainty.push(v.uncertainty[j]);
-            }
-        }
-    }
-}
-
-/// The origin and length unit training works in: the first demonstrated position, and the RMS
-/// distance of all demonstrated positions from their centroid. Both are computed from the
-/// differences to that first position, so a translation or a power-of-two scaling of the data
-/// that is exact in floating point gives bit-identical normalised data (and so a bit-identical
-/// model up to the exact transform). The RMS is taken after dividing by the largest distance,
-/// so it neither overflows nor underflows; a (degenerate) zero spread gives 1.
-pub(crate) fn data_frame(demos: &[Demonstration]) -> (Vector3<f64>, f64) {
-    let origin = demos.first().and_then(|d| d.positions().first()).copied().unwrap_or_default();
-    let count = demos.iter().map(|d| d.len()).sum::<usize>().max(1) as f64;
-    let offsets = || demos.iter().flat_map(|d| d.positions()).map(|p| p - origin);
-    let centre = offsets().fold(Vector3::zeros(), |acc, q| acc + q / count);
-    let largest = offsets().fold(0.0_f64, |m, q| m.max((q - centre).amax()));
-    if !(largest > 0.0 && largest.is_finite()) {
-        return (origin, 1.0);
-    }
-    let ms = offsets().map(|q| ((q - centre) / largest).norm_squared()).sum::<f64>() / count;
-    let scale = largest * ms.sqrt();
-    (origin, if scale > 0.0 && scale.is_finite() { scale } else { 1.0 })
-}
-
-/// Turn a local policy trained on positions divided by `scale` into one for the original
-/// units: every spatial length (training inputs, inducing inputs, spatial lengthscales, the
-/// output scale of the displacements) is multiplied by `scale`. Variances in normalised units
-/// (signal, noise), the weights and the variance matrix are unit-free and stay; the predicted
-/// variance then scales by `scale^2` through the output scale, as it must.
-fn denormalise(lp: &mut LocalPolicy, dim: usize, scale: f64) {
-    let d = dim + 1;
-    for row in lp.inputs.chunks_exact_mut(d) {
-        row[..dim].iter_mut().for_each(|v| *v *= scale);
-    }
-    let gp = &mut lp.gp;
-    for row in gp.inducing.chunks_exact_mut(d) {
-        row[..dim].iter_mut().for_each(|v| *v *= scale);
-    }
-    gp.lengthscales[..dim].iter_mut().for_each(|l| *l *= scale);
-    gp.output_scale *= scale;
-    // m(x) = A x + c in normalised units is A x + scale c in the original ones.
-    if let Some(mean) = &mut lp.mean {
-        for row in mean.weights.chunks_exact_mut(d) {
-            row[dim] *= scale;
-        }
-    }
-}
-
-/// The demonstrations' timing: the median interval between consecutive stamps over all of
-/// them, each one's duration, and the top speed over intervals of at least one grid period
-/// (the median duration over `phi_grid - 1` steps) so that noise between close samples does
-/// not count as speed.
-fn timing(demos: &[Demonstration], phi_grid: usize) -> Timing {
-    let intervals: Vec<f64> =
-        demos.iter().flat_map(|d| d.times().windows(2).map(|w| w[1] - w[0])).collect();
-    let durations: Vec<f64> =
-        demos.iter().map(|d| d.times().last().copied().unwrap_or(0.0) - d.times()[0]).collect();
-    let window = median(&durations) / (phi_grid.max(2) - 1) as f64;
-    let mut top_speed = 0.0f64;
-    for d in demos {
-        let (t, p) = (d.times(), d.positions());
-        let mut j = 0;
-        for i in 0..t.len() {
-            while j < t.len() && t[j] - t[i] < window {
-                j += 1;
-            }
-            if j == t.len() {
-                break;
-            }
-            top_speed = top_speed.max((p[j] - p[i]).norm() / (t[j] - t[i]));
-        }
-    }
-    Timing { sample_period: median(&intervals), durations, top_speed }
-}
-
-/// The policy set's grid orientations relative to each frame, frame by frame
-/// ([`Auxiliary::orientations`]): `R_m^-1 q` with demonstration i's pose of frame m.
-fn frame_orientations(
-    frames: usize,
-    policy_set: &[usize],
-    grid: &[GridDemo],
-    demos: &[Demonstration],
-) -> Vec<[f64; 4]> {
-    let mut out = Vec::new();
-    for m in 0..frames {
-        for &i in policy_set {
-            let inverse = demos[i].frames()[m].rotation.inverse();
-            for q in grid[i].orientations.iter().flatten() {
-                let world = nalgebra::Quaternion::new(q[3], q[0], q[1], q[2]);
-                let local = inverse * nalgebra::UnitQuaternion::new_unchecked(world);
-                out.push([local.i, local.j, local.k, local.w]);
-            }
-        }
-    }
-    out
 }
 
 /// Default frame names `frame1`, `frame2`, ... for `n` frames.
@@ -650,10 +341,10 @@ fn check_config(c: &TrainConfig) -> Result<(), TrainError> {
 pub struct Stage<'a> {
     /// Zero-based index of the stage.
     pub index: usize,
-    /// Number of stages (alignment, one local policy per frame, classifier, and tuning in
+    /// Number of stages (alignment, the local policies, the classifier, and tuning in
     /// [`crate::tuning::train_tuned`]).
     pub total: usize,
-    /// Its name, as in [`TrainReport::stages`].
+    /// Its name ([`TrainReport::stages`] times each local policy on its own).
     pub name: &'a str,
 }
 
@@ -698,13 +389,9 @@ pub fn train_with_progress(
         demos
     };
     let mut report = TrainReport { demos: demos.len(), data_scale, ..Default::default() };
-    let total = frames + 2;
+    let total = 3;
     progress(Stage { index: 0, total, name: "alignment" });
-    let mut clock = Instant::now();
-    let mut lap = |report: &mut TrainReport, name: String| {
-        report.stages.push((name, clock.elapsed().as_secs_f64()));
-        clock = Instant::now();
-    };
+    let clock = Instant::now();
 
     let alignment = align::align(demos, &config.align)?;
     report.unvisited_frames = alignment
@@ -716,7 +403,7 @@ pub fn train_with_progress(
         .collect();
     let grid: Vec<GridDemo> =
         (0..demos.len()).map(|i| to_grid(&demos[i], &alignment, i, config.phi_grid)).collect();
-    lap(&mut report, "alignment".into());
+    report.stages.push(("alignment".into(), clock.elapsed().as_secs_f64()));
 
     // Which demonstrations train the local policies and which feed the classifier.
     let mut order: Vec<usize> = (0..demos.len()).collect();
@@ -741,64 +428,67 @@ pub fn train_with_progress(
     };
 
     let (pg, pd) = pick(&policy_set);
-    let mut local_policies = Vec::with_capacity(frames);
-    for (m, name) in frame_names.iter().enumerate() {
-        let stage = format!("local policy {name}");
-        progress(Stage { index: 1 + m, total, name: &stage });
+    // The frames' local policies are independent fits: one per core.
+    progress(Stage { index: 1, total, name: "local policies" });
+    let indexed: Vec<(usize, &String)> = frame_names.iter().enumerate().collect();
+    let fitted = parallel::map(&indexed, |&(m, name)| {
+        let clock = Instant::now();
         let data = local_data(dim, &pg, &pd, m)
             .with_mean(dim, config.mean.as_ref())
             .map_err(|source| TrainError::Mean { frame: name.clone(), source })?;
         let gp = SparseGp::fit(&data.x, &data.y, dim + 1, dim, &frame_gp(config, m))
             .map_err(|source| TrainError::LocalPolicy { frame: name.clone(), source })?;
-        report.bound_per_frame.push(gp.bound_per_point);
-        local_policies.push(LocalPolicy { gp, inputs: data.x, mean: data.mean });
-        lap(&mut report, stage);
+        let seconds = clock.elapsed().as_secs_f64();
+        Ok((LocalPolicy { gp, inputs: data.x, mean: data.mean }, seconds))
+    });
+    let mut local_policies = Vec::with_capacity(frames);
+    for (result, name) in fitted.into_iter().zip(frame_names) {
+        let (lp, seconds): (LocalPolicy, f64) = result?;
+        report.bound_per_frame.push(lp.gp.bound_per_point);
+        // Each frame's own fit time (the fits overlap in time).
+        report.stages.push((format!("local policy {name}"), seconds));
+        local_policies.push(lp);
     }
     report.samples = local_policies.first().map_or(0, |l| l.inputs.len() / (dim + 1));
 
-    progress(Stage { index: frames + 1, total, name: "classifier" });
+    progress(Stage { index: 2, total, name: "classifier" });
+    let clock = Instant::now();
+    // Each fold's local GPs, refitted without it (cross-fitting) or the policies' own
+    // (disjoint split): every (fold, frame) pair is an independent fit.
+    let pairs: Vec<(usize, usize)> =
+        (0..folds.len()).flat_map(|f| (0..frames).map(move |m| (f, m))).collect();
+    let refits = parallel::map(&pairs, |&(f, m)| -> Result<_, TrainError> {
+        let lp = &local_policies[m];
+        let Split::CrossFit { .. } = config.split else {
+            return Ok((lp.gp.clone(), lp.mean.clone()));
+        };
+        let rest: Vec<usize> =
+            policy_set.iter().copied().filter(|i| !folds[f].contains(i)).collect();
+        let (rg, rd) = pick(&rest);
+        // Too few demonstrations outside the fold to place inducing inputs and fit
+        // hyperparameters on: refit the posterior only there.
+        let refit =
+            if rest.len() < MIN_FULL_REFIT_DEMOS { FoldRefit::Posterior } else { config.fold_refit };
+        let frame = || frame_names[m].clone();
+        let data = local_data(dim, &rg, &rd, m)
+            .with_mean(dim, config.mean.as_ref())
+            .map_err(|source| TrainError::Mean { frame: frame(), source })?;
+        let gp = match refit {
+            FoldRefit::Posterior => lp.gp.refit(&data.x, &data.y),
+            FoldRefit::Full => lp.gp.refit_warm(&data.x, &data.y, &fold_gp(config, m, folds.len())),
+        }
+        .map_err(|source| TrainError::LocalPolicy { frame: frame(), source })?;
+        Ok((gp, data.mean))
+    });
+    let mut refits = refits.into_iter();
     let mut relevance = RelevanceData::default();
     for fold in &folds {
+        let gps = refits.by_ref().take(frames).collect::<Result<Vec<_>, _>>()?;
         let (fg, fd) = pick(fold);
-        let gps: Vec<(SparseGp, Option<LinearMean>)> = match config.split {
-            Split::CrossFit { .. } => {
-                let rest: Vec<usize> =
-                    policy_set.iter().copied().filter(|i| !fold.contains(i)).collect();
-                let (rg, rd) = pick(&rest);
-                // Too few demonstrations outside the fold to place inducing inputs and fit
-                // hyperparameters on: refit the posterior only there.
-                let refit = if rest.len() < MIN_FULL_REFIT_DEMOS {
-                    FoldRefit::Posterior
-                } else {
-                    config.fold_refit
-                };
-                local_policies
-                    .iter()
-                    .enumerate()
-                    .map(|(m, lp)| {
-                        let frame = || frame_names[m].clone();
-                        let data = local_data(dim, &rg, &rd, m)
-                            .with_mean(dim, config.mean.as_ref())
-                            .map_err(|source| TrainError::Mean { frame: frame(), source })?;
-                        let gp = match refit {
-                            FoldRefit::Posterior => lp.gp.refit(&data.x, &data.y),
-                            FoldRefit::Full => {
-                                lp.gp.refit_warm(&data.x, &data.y, &fold_gp(config, m, folds.len()))
-                            }
-                        }
-                        .map_err(|source| TrainError::LocalPolicy { frame: frame(), source })?;
-                        Ok((gp, data.mean))
-                    })
-                    .collect::<Result<_, TrainError>>()?
-            }
-            Split::Disjoint { .. } => {
-                local_policies.iter().map(|lp| (lp.gp.clone(), lp.mean.clone())).collect()
-            }
-        };
         relevance_data(dim, &gps, &fg, &fd, config, &mut relevance);
     }
     let classifier = Classifier::fit(&relevance, frames, &config.classifier)?;
-    lap(&mut report, "classifier".into());
+    report.stages.push(("classifier".into(), clock.elapsed().as_secs_f64()));
 
     let policy_grid: Vec<&GridDemo> = policy_set.iter().map(|&i| &grid[i]).collect();
     let auxiliary = Auxiliary {
