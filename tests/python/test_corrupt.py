@@ -16,15 +16,11 @@ import pytest
 import tpgp
 
 ROOT = Path(__file__).resolve().parents[2]
+# Real recordings of every encoding and layout the reader takes (shared with the Rust test).
 MCAP_FILES = [
-    "data/two_frame/train/demo_000.mcap",
-    "data/pick_place/train/demo_000.mcap",
-    "tests/interop/fixtures/mcap_ros2/demo_0.mcap",
-    "tests/interop/fixtures/foxglove_protobuf/demo_0.mcap",
-    "tests/interop/fixtures/json_plain/demo_0.mcap",
-    "tests/interop/fixtures/layouts/unchunked.mcap",
-    "tests/interop/fixtures/layouts/uncompressed.mcap",
-    "tests/interop/fixtures/rosbags/bag_0/bag_0.mcap",
+    line.strip()
+    for line in (ROOT / "tests/corrupt-inputs.txt").read_text().splitlines()
+    if line.strip() and not line.startswith("#")
 ]
 MODEL_FILE = "tests/golden/model-v1.json"
 CASES = int(os.environ.get("TPGP_CORRUPT_CASES", "1000"))

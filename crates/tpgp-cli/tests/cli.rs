@@ -758,3 +758,23 @@ fn rates_an_mcap_cannot_stamp_are_refused() {
         assert!(entries(dir.path()).is_empty(), "--rate {rate} left {:?}", entries(dir.path()));
     }
 }
+
+#[test]
+fn training_gives_the_same_model_on_one_thread_and_on_several() {
+    // The frames' local policies and the fold refits are fitted side by side
+    // (tpgp_core::parallel); each fit is deterministic, so the thread count must not show.
+    let dir = tempfile::tempdir().unwrap();
+    let train = |threads: &str| {
+        let out = dir.path().join(format!("m{threads}.json"));
+        let status = std::process::Command::new(support::tpgp_bin())
+            .current_dir(dir.path())
+            .env(tpgp_core::parallel::THREADS_VAR, threads)
+            .args(["train", &data("three_frame/train"), "-o", s(&out), "--seed", "3", "-q"])
+            .status()
+            .unwrap();
+        assert!(status.success(), "train on {threads} threads");
+        let model = Model::load(&out).unwrap();
+        (model.local_policies, model.classifier)
+    };
+    assert!(train("1") == train("3"), "a model trained on 1 thread differs from one on 3");
+}

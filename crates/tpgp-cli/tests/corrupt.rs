@@ -64,17 +64,13 @@ fn largest_request<T>(f: impl FnOnce() -> T) -> (T, usize) {
     (out, LARGEST.with(Cell::get))
 }
 
-/// Real recordings of every encoding and layout the reader takes.
-const MCAP_FILES: &[&str] = &[
-    "data/two_frame/train/demo_000.mcap",
-    "data/pick_place/train/demo_000.mcap",
-    "tests/interop/fixtures/mcap_ros2/demo_0.mcap",
-    "tests/interop/fixtures/foxglove_protobuf/demo_0.mcap",
-    "tests/interop/fixtures/json_plain/demo_0.mcap",
-    "tests/interop/fixtures/layouts/unchunked.mcap",
-    "tests/interop/fixtures/layouts/uncompressed.mcap",
-    "tests/interop/fixtures/rosbags/bag_0/bag_0.mcap",
-];
+/// Real recordings of every encoding and layout the reader takes (the list is shared with the
+/// Python corruption test).
+const MCAP_LIST: &str = include_str!("../../../tests/corrupt-inputs.txt");
+
+fn mcap_files() -> Vec<&'static str> {
+    MCAP_LIST.lines().map(str::trim).filter(|l| !l.is_empty() && !l.starts_with('#')).collect()
+}
 const MODEL_FILE: &str = "tests/golden/model-v1.json";
 /// Train through the binary on every this many MCAP cases (training is the slow command).
 const TRAIN_EVERY: usize = 10;
@@ -175,7 +171,7 @@ fn mcap_battery(kind: Kind) {
     )
     .expect("write config");
     let originals: Vec<(PathBuf, Vec<u8>)> =
-        MCAP_FILES.iter().map(|f| (root().join(f), read(f))).collect();
+        mcap_files().into_iter().map(|f| (root().join(f), read(f))).collect();
     let input = dir.path().join("corrupt.mcap");
     let model = dir.path().join("m.json");
     let (mut lib_ok, mut cli_ok, mut trained) = (0, 0, 0);
@@ -303,7 +299,7 @@ fn model_truncations() {
 
 #[test]
 fn corruptions_are_deterministic_and_real() {
-    let bytes = read(MCAP_FILES[0]);
+    let bytes = read(mcap_files()[0]);
     for i in 0..50 {
         let a = corrupt(&bytes, Kind::BitFlip, i);
         assert_eq!(a, corrupt(&bytes, Kind::BitFlip, i));
@@ -354,7 +350,7 @@ fn fuzz_findings_stay_fixed() {
 #[test]
 fn limits_through_the_cli() {
     let dir = tempfile::tempdir().expect("tempdir");
-    let demo = root().join(MCAP_FILES[0]);
+    let demo = root().join(mcap_files()[0]);
     let out = tpgp(dir.path(), &["inspect", s(&demo), "--max-samples", "10"]);
     assert_eq!(check_exit("inspect --max-samples 10", &out), 1);
     let stdout = String::from_utf8_lossy(&out.stdout);

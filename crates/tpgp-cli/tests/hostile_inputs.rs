@@ -64,18 +64,14 @@ fn with_message(
     let pose = w.add_channel(ps, "/pose", "cdr", &none).unwrap();
     let s = w.add_schema(schema.0, schema.1, schema.2).unwrap();
     let bomb = w.add_channel(s, topic, encoding, &none).unwrap();
-    let msg = |ch: u16, seq: u32, ns: i64| mcap::records::MessageHeader {
-        channel_id: ch,
-        sequence: seq,
-        log_time: ns as u64,
-        publish_time: ns as u64,
+    let h = mcap::records::MessageHeader {
+        channel_id: bomb,
+        sequence: 0,
+        log_time: T0 as u64,
+        publish_time: T0 as u64,
     };
-    w.write_to_known_channel(&msg(bomb, 0, T0), payload).unwrap();
-    for i in 0..10 {
-        let ns = T0 + i * 50_000_000;
-        let data = encode_pose_stamped(ns, "world", [i as f64, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]);
-        w.write_to_known_channel(&msg(pose, i as u32 + 1, ns), &data).unwrap();
-    }
+    w.write_to_known_channel(&h, payload).unwrap();
+    write_poses(&mut w, pose, |i| [i as f64, 0.0, 0.0]);
     w.finish().unwrap();
     std::fs::write(path, w.into_inner().into_inner()).unwrap();
 }
@@ -171,6 +167,25 @@ fn huge_record_in_a_small_chunk_hits_the_record_limit() {
     refused(&file, &["--max-record-bytes"]);
 }
 
+/// Ten PoseStamped messages at 20 Hz on `channel`, message `i` at `position(i)`.
+fn write_poses(
+    w: &mut mcap::Writer<Cursor<Vec<u8>>>,
+    channel: u16,
+    position: impl Fn(i64) -> [f64; 3],
+) {
+    for i in 0..10 {
+        let ns = T0 + i * 50_000_000;
+        let data = encode_pose_stamped(ns, "world", position(i), [0.0, 0.0, 0.0, 1.0]);
+        let h = mcap::records::MessageHeader {
+            channel_id: channel,
+            sequence: i as u32,
+            log_time: ns as u64,
+            publish_time: ns as u64,
+        };
+        w.write_to_known_channel(&h, &data).unwrap();
+    }
+}
+
 #[test]
 fn flipped_bit_under_a_chunk_crc_is_refused() {
     let (_keep, dir) = out_dir();
@@ -181,17 +196,7 @@ fn flipped_bit_under_a_chunk_crc_is_refused() {
         .add_schema("geometry_msgs/msg/PoseStamped", "ros2msg", POSE_STAMPED_SCHEMA.as_bytes())
         .unwrap();
     let pose = w.add_channel(ps, "/pose", "cdr", &none).unwrap();
-    for i in 0..10 {
-        let ns = T0 + i * 50_000_000;
-        let data = encode_pose_stamped(ns, "world", [i as f64, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]);
-        let h = mcap::records::MessageHeader {
-            channel_id: pose,
-            sequence: i as u32,
-            log_time: ns as u64,
-            publish_time: ns as u64,
-        };
-        w.write_to_known_channel(&h, &data).unwrap();
-    }
+    write_poses(&mut w, pose, |i| [i as f64, 0.0, 0.0]);
     w.finish().unwrap();
     let mut bytes = w.into_inner().into_inner();
     // Flip the top bit of the exponent of the last x coordinate (9.0): in an uncompressed
@@ -246,17 +251,7 @@ fn flipped_bit_in_a_compressed_chunk_is_refused() {
         w.write_to_known_channel(&h, &bytes).unwrap();
         // Coordinates with distinct bytes, so that the compressor keeps them as literals.
         let x = |i: i64| 1.0 + i as f64 * 0.123_456_789_1;
-        for i in 0..10 {
-            let ns = T0 + i * 50_000_000;
-            let data = encode_pose_stamped(ns, "world", [x(i), 0.5, 0.0], [0.0, 0.0, 0.0, 1.0]);
-            let h = mcap::records::MessageHeader {
-                channel_id: pose,
-                sequence: i as u32,
-                log_time: ns as u64,
-                publish_time: ns as u64,
-            };
-            w.write_to_known_channel(&h, &data).unwrap();
-        }
+        write_poses(&mut w, pose, |i| [x(i), 0.5, 0.0]);
         w.finish().unwrap();
         let mut bytes = w.into_inner().into_inner();
         let last = x(9).to_le_bytes();

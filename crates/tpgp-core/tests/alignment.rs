@@ -126,44 +126,6 @@ fn lcss_paper_example() {
 }
 
 #[test]
-fn lcss_band_of_n_equals_unbanded_and_paths_are_valid() {
-    let mut rng = ChaCha8Rng::seed_from_u64(3);
-    for _ in 0..100 {
-        let nx = rng.random_range(0..40);
-        let ny = rng.random_range(0..40);
-        let x: Vec<u8> = (0..nx).map(|_| rng.random_range(0..3)).collect();
-        let y: Vec<u8> = (0..ny).map(|_| rng.random_range(0..3)).collect();
-        let m = |i: usize, j: usize| x[i] == y[j];
-        let full = lcss(nx, ny, None, m);
-        assert_eq!(lcss(nx, ny, Some(nx.max(ny)), m), full);
-        // Brute force length.
-        let mut l = vec![vec![0usize; ny + 1]; nx + 1];
-        for i in 1..=nx {
-            for j in 1..=ny {
-                l[i][j] = if m(i - 1, j - 1) {
-                    l[i - 1][j - 1] + 1
-                } else {
-                    l[i - 1][j].max(l[i][j - 1])
-                };
-            }
-        }
-        assert_eq!(full.length, l[nx][ny]);
-        // A banded result is a valid common subsequence inside the band, no longer than full.
-        let b = rng.random_range(0..10);
-        let banded = lcss(nx, ny, Some(b), m);
-        assert!(banded.length <= full.length);
-        for r in [&full, &banded] {
-            assert_eq!(r.path.len(), r.length);
-            assert!(r.path.windows(2).all(|w| w[0].0 < w[1].0 && w[0].1 < w[1].1));
-            assert!(r.path.iter().all(|&(i, j)| m(i, j)));
-        }
-        for &(i, j) in &banded.path {
-            assert!((i as f64 * ny as f64 / nx as f64 - j as f64).abs() <= b as f64 + 1e-9);
-        }
-    }
-}
-
-#[test]
 fn lcss_points_uses_distance_threshold() {
     let x: Vec<_> = (0..5).map(|i| Vector3::new(i as f64, 0.0, 0.0)).collect();
     let y: Vec<_> = (0..5).map(|i| Vector3::new(i as f64, 0.3, 0.0)).collect();

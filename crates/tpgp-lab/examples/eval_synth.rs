@@ -6,13 +6,13 @@
 //! disjoint (classifier share), threshold, normalise (0/1), speed (speed_weighting), tune (0/1), settle (tolerance). Used to choose defaults on a
 //! validation seed, never on the seed of the shipped test sets.
 
-use tpgp_core::metrics::{frechet, goal_distances, ordered_success};
 use tpgp_core::rollout::{RolloutOptions, Settle, rollout};
 use tpgp_core::train::{Split, TrainConfig};
 use tpgp_core::tuning::{TuneConfig, TunedConfig, train_tuned};
+use tpgp_lab::evaluation::{describe, score, summarise};
 use tpgp_lab::synth::{Task, TaskSet, generate};
 
-/// Share of configurations reached in order.
+/// Share of configurations reached in order, after printing the metrics.
 fn evaluate(
     model: &tpgp_core::model::Model,
     set: &TaskSet,
@@ -20,35 +20,15 @@ fn evaluate(
     opts: &RolloutOptions,
 ) -> f64 {
     let demos = if test { &set.test } else { &set.train };
-    let mut ok = 0;
-    let mut dist = vec![0.0; set.goals.len()];
-    let mut fr = 0.0;
-    let mut fails = Vec::new();
-    for (i, d) in demos.iter().enumerate() {
-        let traj = rollout(model, &d.positions()[0], d.frames(), opts).expect("rollout");
-        let goals = set.world_goals(d.frames());
-        let s = ordered_success(&traj.positions, &goals, set.tolerance);
-        ok += s as usize;
-        let gd = goal_distances(&traj.positions, &goals);
-        if !s {
-            fails.push(format!(
-                "{i}:{:?}",
-                gd.iter().map(|v| (v * 100.0).round() / 100.0).collect::<Vec<_>>()
-            ));
-        }
-        for (a, b) in dist.iter_mut().zip(&gd) {
-            *a += b / demos.len() as f64;
-        }
-        fr += frechet(&traj.positions, d.positions()) / demos.len() as f64;
-    }
-    println!(
-        "{} success={:.2} goal_dist={:?} frechet={fr:.3} fails={}",
-        if test { "test " } else { "train" },
-        ok as f64 / demos.len() as f64,
-        dist.iter().map(|v| (v * 1000.0).round() / 1000.0).collect::<Vec<_>>(),
-        fails.join(" ")
-    );
-    ok as f64 / demos.len() as f64
+    let outcomes: Vec<_> = demos
+        .iter()
+        .map(|d| {
+            let traj = rollout(model, &d.positions()[0], d.frames(), opts).expect("rollout");
+            score(set, d, &traj.positions)
+        })
+        .collect();
+    println!("{} {}", if test { "test " } else { "train" }, describe(&outcomes));
+    summarise(&outcomes).success_rate
 }
 
 fn main() {

@@ -7,48 +7,25 @@
 //! start frame), vel (0/1, LQR tracks velocity), steps, iter, tol, ntest. Defaults are chosen on validation seeds (1-3), never on
 //! the seeds of the shipped test sets (0 and 7).
 
-use tpgp_core::metrics::{frechet, goal_distances, ordered_success};
 use tpgp_lab::baseline::{Init, Reproduction, TpGmm, TpGmmConfig};
+use tpgp_lab::evaluation::{describe, score};
 use tpgp_lab::synth::{Task, TaskSet, generate};
 
 fn evaluate(model: &TpGmm, set: &TaskSet, test: bool, method: Reproduction) {
     let demos = if test { &set.test } else { &set.train };
-    let mut ok = 0;
-    let mut dist = vec![0.0; set.goals.len()];
-    let mut fr = 0.0;
-    let mut fails = Vec::new();
-    for (i, d) in demos.iter().enumerate() {
-        let path = match model.reproduce(&d.positions()[0], d.frames(), method) {
-            Ok(p) => p,
-            Err(e) => {
+    let outcomes: Vec<_> = demos
+        .iter()
+        .enumerate()
+        .map(|(i, d)| {
+            // A failed reproduction scores as an empty path: infinitely far from every goal.
+            let path = model.reproduce(&d.positions()[0], d.frames(), method).unwrap_or_else(|e| {
                 println!("  reproduce {i}: {e}");
-                continue;
-            }
-        };
-        let goals = set.world_goals(d.frames());
-        let s = ordered_success(&path, &goals, set.tolerance);
-        ok += s as usize;
-        let gd = goal_distances(&path, &goals);
-        if !s {
-            fails.push(format!(
-                "{i}:{:?}",
-                gd.iter().map(|v| (v * 100.0).round() / 100.0).collect::<Vec<_>>()
-            ));
-        }
-        for (a, b) in dist.iter_mut().zip(&gd) {
-            *a += b / demos.len() as f64;
-        }
-        fr += frechet(&path, d.positions()) / demos.len() as f64;
-    }
-    println!(
-        "{:?} {} success={:.2} goal_dist={:?} mean={:.3} frechet={fr:.3} fails={}",
-        method,
-        if test { "test " } else { "train" },
-        ok as f64 / demos.len() as f64,
-        dist.iter().map(|v| (v * 1000.0).round() / 1000.0).collect::<Vec<_>>(),
-        dist.iter().sum::<f64>() / dist.len() as f64,
-        fails.join(" ")
-    );
+                Vec::new()
+            });
+            score(set, d, &path)
+        })
+        .collect();
+    println!("{method:?} {} {}", if test { "test " } else { "train" }, describe(&outcomes));
 }
 
 fn main() {

@@ -40,7 +40,7 @@ use rand_chacha::ChaCha8Rng;
 use tpgp_core::demo::{DemoError, Demonstration};
 use tpgp_core::geometry::Pose;
 
-use crate::synth::Goal;
+use crate::synth::{Goal, TaskSet, random_unit, segment_distance};
 
 /// Integration step of the hand's dynamics, seconds.
 const SIM_STEP: f64 = 1e-3;
@@ -198,39 +198,9 @@ pub enum ApproachError {
     Demo(#[from] DemoError),
 }
 
-/// A generated set: training demonstrations and held-out configurations with their own
-/// demonstrations (the Frechet reference).
-#[derive(Debug, Clone, PartialEq)]
-pub struct SceneSet {
-    /// The scene.
-    pub scene: Scene,
-    /// Spatial dimension.
-    pub dim: usize,
-    /// Frame names, in pose order.
-    pub frame_names: Vec<String>,
-    /// Goals, in order.
-    pub goals: Vec<Goal>,
-    /// Success tolerance (mm).
-    pub tolerance: f64,
-    /// Training demonstrations.
-    pub train: Vec<Demonstration>,
-    /// Held-out configurations.
-    pub test: Vec<Demonstration>,
-}
-
-impl SceneSet {
-    /// The goals in world coordinates for a configuration of the frames.
-    pub fn world_goals(&self, frames: &[Pose]) -> Vec<Vector3<f64>> {
-        self.goals
-            .iter()
-            .map(|g| {
-                frames
-                    .get(g.frame)
-                    .map_or(Vector3::repeat(f64::INFINITY), |f| f.point_to_world(&g.local))
-            })
-            .collect()
-    }
-}
+/// A generated set of a scene: training demonstrations and held-out configurations with their
+/// own demonstrations (the Frechet reference); tolerance in mm.
+pub type SceneSet = TaskSet<Scene>;
 
 /// `n_train` training demonstrations and `n_test` held-out configurations of `scene`.
 pub fn generate(
@@ -247,8 +217,8 @@ pub fn generate(
     };
     let train = (0..n_train as u64).map(|i| one(2 * i)).collect::<Result<Vec<_>, _>>()?;
     let test = (0..n_test as u64).map(|j| one(2 * j + 1)).collect::<Result<Vec<_>, _>>()?;
-    Ok(SceneSet {
-        scene,
+    Ok(TaskSet {
+        task: scene,
         dim: scene.dim(),
         frame_names: scene.frame_names().iter().map(|s| s.to_string()).collect(),
         goals: scene.goals(),
@@ -291,7 +261,7 @@ fn configuration(
             let a = rng.random_range(-PI..PI);
             Vector3::new(a.cos(), a.sin(), 0.0)
         } else {
-            unit_vector(rng)
+            random_unit(rng)
         };
         dir * rng.random_range(lo..=hi)
     };
@@ -308,32 +278,11 @@ fn configuration(
     (start, frames)
 }
 
-fn unit_vector(rng: &mut dyn rand::RngCore) -> Vector3<f64> {
-    loop {
-        let v = Vector3::new(
-            rng.random_range(-1.0..=1.0),
-            rng.random_range(-1.0..=1.0),
-            rng.random_range(-1.0..=1.0),
-        );
-        let n = v.norm();
-        if n > 0.1 && n <= 1.0 {
-            return v / n;
-        }
-    }
-}
-
 fn planar(origin: Vector3<f64>, yaw: f64) -> Pose {
     Pose {
         translation: Vector3::new(origin.x, origin.y, 0.0),
         rotation: UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
     }
-}
-
-/// Distance from `p` to the segment `a`-`b`.
-fn to_segment(p: &Vector3<f64>, a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
-    let ab = b - a;
-    let t = if ab.norm_squared() > 0.0 { (p - a).dot(&ab) / ab.norm_squared() } else { 0.0 };
-    (p - (a + ab * t.clamp(0.0, 1.0))).norm()
 }
 
 /// [`Scene::Reach`]: the approach point's distance from its goal, on the approach axis (mm).
@@ -391,7 +340,7 @@ fn reach_frames(rng: &mut impl Rng, start: Vector3<f64>, far: bool) -> Vec<Pose>
         });
         let mut distractor = None;
         for c in found {
-            if route.windows(2).all(|w| to_segment(&c, &w[0], &w[1]) >= 2.0 * DISTRACTOR_CLEARANCE)
+            if route.windows(2).all(|w| segment_distance(&c, &w[0], &w[1]) >= 2.0 * DISTRACTOR_CLEARANCE)
             {
                 distractor = Some(c);
                 break;

@@ -213,6 +213,26 @@ pub fn summarise(outcomes: &[Outcome]) -> Summary {
     }
 }
 
+/// One line for a terminal: success rate, mean goal distances and Frechet, and each failed
+/// configuration's index with its goal distances.
+pub fn describe(outcomes: &[Outcome]) -> String {
+    let s = summarise(outcomes);
+    let round = |v: &[f64], k: f64| v.iter().map(|x| (x * k).round() / k).collect::<Vec<_>>();
+    let fails: Vec<String> = outcomes
+        .iter()
+        .enumerate()
+        .filter(|(_, o)| !o.success)
+        .map(|(i, o)| format!("{i}:{:?}", round(&o.goal_distances, 100.0)))
+        .collect();
+    format!(
+        "success={:.2} goal_dist={:?} frechet={:.3} fails={}",
+        s.success_rate,
+        round(&s.goal_distances, 1000.0),
+        s.frechet,
+        fails.join(" ")
+    )
+}
+
 /// Is `metric` significantly lower for `a` than for `b`? One-sided Mann-Whitney U of `a`
 /// against `b` (`p_less`); the test is exact for small samples without ties.
 pub fn compare(a: &[Outcome], b: &[Outcome], metric: Metric) -> MannWhitney {

@@ -297,4 +297,32 @@ mod tests {
             }
         }
     }
+
+    #[test]
+    fn lcss_band_of_n_equals_unbanded_and_paths_are_valid() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        for _ in 0..100 {
+            let nx = rng.random_range(0..40);
+            let ny = rng.random_range(0..40);
+            let x: Vec<u8> = (0..nx).map(|_| rng.random_range(0..3)).collect();
+            let y: Vec<u8> = (0..ny).map(|_| rng.random_range(0..3)).collect();
+            let m = |i: usize, j: usize| x[i] == y[j];
+            let full = lcss(nx, ny, None, m);
+            assert_eq!(lcss(nx, ny, Some(nx.max(ny)), m), full);
+            assert_eq!(full.length, brute_length(nx, ny, &m));
+            // A banded result is a valid common subsequence inside the band, no longer than full.
+            let b = rng.random_range(0..10);
+            let banded = lcss(nx, ny, Some(b), m);
+            assert!(banded.length <= full.length);
+            for r in [&full, &banded] {
+                assert_eq!(r.path.len(), r.length);
+                assert!(r.path.windows(2).all(|w| w[0].0 < w[1].0 && w[0].1 < w[1].1));
+                assert!(r.path.iter().all(|&(i, j)| m(i, j)));
+            }
+            for &(i, j) in &banded.path {
+                assert!((i as f64 * ny as f64 / nx as f64 - j as f64).abs() <= b as f64 + 1e-9);
+            }
+        }
+    }
 }

@@ -12,64 +12,10 @@ use super::{DecodeError, Decoded, RawPose, RawTransform};
 
 /// `ros2msg` definition of `geometry_msgs/msg/PoseStamped`, dependencies appended the way
 /// rosbag2 writes them.
-pub(crate) const POSE_STAMPED_MSG: &str = "std_msgs/Header header
-geometry_msgs/Pose pose
-================================================================================
-MSG: std_msgs/Header
-builtin_interfaces/Time stamp
-string frame_id
-================================================================================
-MSG: builtin_interfaces/Time
-int32 sec
-uint32 nanosec
-================================================================================
-MSG: geometry_msgs/Pose
-geometry_msgs/Point position
-geometry_msgs/Quaternion orientation
-================================================================================
-MSG: geometry_msgs/Point
-float64 x
-float64 y
-float64 z
-================================================================================
-MSG: geometry_msgs/Quaternion
-float64 x
-float64 y
-float64 z
-float64 w
-";
+pub(crate) const POSE_STAMPED_MSG: &str = include_str!("msg/geometry_msgs_PoseStamped.msg");
 
 /// `ros2msg` definition of `tf2_msgs/msg/TFMessage`.
-pub(crate) const TF_MESSAGE_MSG: &str = "geometry_msgs/TransformStamped[] transforms
-================================================================================
-MSG: geometry_msgs/TransformStamped
-std_msgs/Header header
-string child_frame_id
-geometry_msgs/Transform transform
-================================================================================
-MSG: std_msgs/Header
-builtin_interfaces/Time stamp
-string frame_id
-================================================================================
-MSG: builtin_interfaces/Time
-int32 sec
-uint32 nanosec
-================================================================================
-MSG: geometry_msgs/Transform
-geometry_msgs/Vector3 translation
-geometry_msgs/Quaternion rotation
-================================================================================
-MSG: geometry_msgs/Vector3
-float64 x
-float64 y
-float64 z
-================================================================================
-MSG: geometry_msgs/Quaternion
-float64 x
-float64 y
-float64 z
-float64 w
-";
+pub(crate) const TF_MESSAGE_MSG: &str = include_str!("msg/tf2_msgs_TFMessage.msg");
 
 /// `ros2msg` definition of `std_msgs/msg/Float64`.
 pub(crate) const FLOAT64_MSG: &str = "float64 data\n";

@@ -37,6 +37,8 @@ mod motion;
 mod moving;
 mod shift;
 
+pub(crate) use shift::random_unit;
+
 use motion::*;
 pub use moving::*;
 pub use shift::*;
@@ -230,10 +232,11 @@ pub struct Goal {
 
 /// A generated demonstration set: training demonstrations plus held-out test configurations,
 /// each test configuration with its own demonstration (the reference for the Frechet metric).
+/// `T` names what was generated: a synthetic [`Task`] or an [`crate::approach::Scene`].
 #[derive(Debug, Clone, PartialEq)]
-pub struct TaskSet {
+pub struct TaskSet<T = Task> {
     /// The task.
-    pub task: Task,
+    pub task: T,
     /// Spatial dimension (2 or 3).
     pub dim: usize,
     /// Names of the frames, in the order of each demonstration's frames.
@@ -248,7 +251,7 @@ pub struct TaskSet {
     pub test: Vec<Demonstration>,
 }
 
-impl TaskSet {
+impl<T> TaskSet<T> {
     /// The goals in world coordinates for a configuration of the frames.
     ///
     /// A goal whose frame is missing from `frames` comes back at infinity, so distance metrics
@@ -468,7 +471,8 @@ fn table_frames(rng: &mut impl Rng) -> Vec<Pose> {
     vec![planar_pose(object, random_yaw(rng)), planar_pose(place, random_yaw(rng))]
 }
 
-fn segment_distance(p: &Vector3<f64>, a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
+/// Distance from `p` to the segment `a`-`b`.
+pub(crate) fn segment_distance(p: &Vector3<f64>, a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
     let ab = b - a;
     let len2 = ab.norm_squared();
     let t = if len2 > 0.0 { ((p - a).dot(&ab) / len2).clamp(0.0, 1.0) } else { 0.0 };

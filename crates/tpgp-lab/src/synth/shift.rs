@@ -203,7 +203,8 @@ pub(super) fn ring_point(rng: &mut impl Rng, lo: f64, hi: f64) -> Vector3<f64> {
     Vector3::new(r * a.cos(), r * a.sin(), 0.0)
 }
 
-pub(super) fn random_unit(rng: &mut impl Rng) -> Vector3<f64> {
+/// A direction drawn uniformly on the unit sphere (rejection sampling in the cube).
+pub(crate) fn random_unit<R: Rng + ?Sized>(rng: &mut R) -> Vector3<f64> {
     loop {
         let v = Vector3::new(
             rng.random_range(-1.0..=1.0),
