@@ -114,10 +114,14 @@ fn progress_reports_every_stage_in_order() {
         })
         .unwrap();
     let names: Vec<&str> = seen.iter().map(|s| s.2.as_str()).collect();
-    let reported: Vec<&str> = report.stages.iter().map(|s| s.0.as_str()).collect();
-    assert_eq!(names, reported);
-    assert_eq!(names.len(), 5);
+    assert_eq!(names, ["alignment", "local policies", "classifier"]);
     for (i, s) in seen.iter().enumerate() {
-        assert_eq!((s.0, s.1), (i, 5));
+        assert_eq!((s.0, s.1), (i, 3));
     }
+    // The report times each frame's local policy on its own (the fits run side by side).
+    let reported: Vec<&str> = report.stages.iter().map(|s| s.0.as_str()).collect();
+    let expected =
+        ["alignment", "local policy frame1", "local policy frame2", "local policy frame3"];
+    assert_eq!(reported, [&expected[..], &["classifier"]].concat());
+    assert!(report.stages.iter().all(|(_, s)| s.is_finite() && *s >= 0.0), "{:?}", report.stages);
 }

@@ -340,7 +340,9 @@ fn reach_frames(rng: &mut impl Rng, start: Vector3<f64>, far: bool) -> Vec<Pose>
         });
         let mut distractor = None;
         for c in found {
-            if route.windows(2).all(|w| segment_distance(&c, &w[0], &w[1]) >= 2.0 * DISTRACTOR_CLEARANCE)
+            if route
+                .windows(2)
+                .all(|w| segment_distance(&c, &w[0], &w[1]) >= 2.0 * DISTRACTOR_CLEARANCE)
             {
                 distractor = Some(c);
                 break;

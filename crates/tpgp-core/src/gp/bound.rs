@@ -8,7 +8,7 @@ use faer::linalg::triangular_solve::{
 use faer::{Accum, Mat, MatRef, Par, Side};
 
 use super::{GpError, Hyperparameters, NOISE_FLOOR, check_data, check_finite, check_positive};
-use crate::optim::{LbfgsOptions, OptimError, minimize};
+use crate::optim::{LbfgsOptions, minimize};
 
 /// Training data with inputs centred (the kernel is stationary, and centring keeps the
 /// squared-distance expansions in the lengthscale gradient free of cancellation).

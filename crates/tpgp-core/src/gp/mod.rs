@@ -35,7 +35,7 @@ use serde::{Deserialize, Serialize};
 
 pub use bound::{collapsed_bound, pack_params};
 
-use crate::optim::{LbfgsOptions, OptimError, minimize};
+use crate::optim::OptimError;
 
 /// Lower bound on the noise variance in normalised output units (outputs have unit RMS, so
 /// this is relative to the data). The collapsed bound can otherwise grow without limit by

@@ -15,7 +15,12 @@ pub(super) struct GridDemo {
     pub(super) orientations: Option<Vec<[f64; 4]>>,
 }
 
-pub(super) fn to_grid(demo: &Demonstration, alignment: &Alignment, index: usize, grid: usize) -> GridDemo {
+pub(super) fn to_grid(
+    demo: &Demonstration,
+    alignment: &Alignment,
+    index: usize,
+    grid: usize,
+) -> GridDemo {
     let warp = &alignment.warps[index];
     let times: Vec<f64> = (0..grid).map(|g| warp.time_at(g as f64 / (grid - 1) as f64)).collect();
     let positions =
@@ -50,7 +55,11 @@ pub(super) struct LocalData {
 
 impl LocalData {
     /// Fit the configured mean function and replace the outputs by the residuals.
-    pub(super) fn with_mean(mut self, dim: usize, config: Option<&MeanConfig>) -> Result<Self, MeanError> {
+    pub(super) fn with_mean(
+        mut self,
+        dim: usize,
+        config: Option<&MeanConfig>,
+    ) -> Result<Self, MeanError> {
         if let Some(c) = config {
             let mean = LinearMean::fit(&self.x, &self.y, dim, c)?;
             mean.subtract_from(&self.x, &mut self.y);
@@ -60,7 +69,12 @@ impl LocalData {
     }
 }
 
-pub(super) fn local_data(dim: usize, grid: &[&GridDemo], demos: &[&Demonstration], frame: usize) -> LocalData {
+pub(super) fn local_data(
+    dim: usize,
+    grid: &[&GridDemo],
+    demos: &[&Demonstration],
+    frame: usize,
+) -> LocalData {
     let mut x = Vec::new();
     let mut y = Vec::new();
     for (g, d) in grid.iter().zip(demos) {

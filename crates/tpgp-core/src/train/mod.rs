@@ -21,7 +21,7 @@ use crate::classifier::{
 };
 use crate::demo::{DemoError, Demonstration, validate_set};
 use crate::gp::{GpError, SparseGp, SparseGpConfig};
-use crate::mean::{LinearMean, MeanConfig, MeanError};
+use crate::mean::{MeanConfig, MeanError};
 use crate::model::{Auxiliary, LocalPolicy, Model, StepGains, Timing};
 use crate::parallel;
 use grid::{GridDemo, frame_orientations, local_data, timing, to_grid};
@@ -61,9 +61,10 @@ pub enum FoldRefit {
     /// Only the posterior q(u): inducing inputs and hyperparameters stay those fitted on every
     /// demonstration, the fold's included, so its predictions on the fold are optimistic.
     Posterior,
-    /// Everything ([`SparseGp::refit_warm`]): inducing inputs chosen afresh on the other
-    /// folds and the bound optimised there, from the full fit's hyperparameters, with
-    /// `gp.max_iter / folds` iterations so that all folds together cost about one more fit.
+    /// Everything ([`SparseGp::refit_warm`]): inducing inputs chosen afresh by k-means++ on
+    /// the other folds and the bound optimised there over the hyperparameters, from the full
+    /// fit's, with `gp.max_iter / folds` iterations so that all folds together cost less than
+    /// one more fit.
     #[default]
     Full,
 }
@@ -263,10 +264,12 @@ fn frame_gp(config: &TrainConfig, m: usize) -> SparseGpConfig {
 }
 
 /// The GP settings of frame `m`'s refit without one of `folds` folds: a share of the
-/// iterations, since it starts from the full fit's hyperparameters.
+/// iterations, since it starts from the full fit's hyperparameters, and the inducing inputs
+/// kept where k-means++ puts them on the other folds (docs/defaults.md: moving them in so few
+/// iterations made the held-out costs, and the classifier, worse).
 fn fold_gp(config: &TrainConfig, m: usize, folds: usize) -> SparseGpConfig {
     let cfg = frame_gp(config, m);
-    SparseGpConfig { max_iter: cfg.max_iter.div_ceil(folds.max(1)), ..cfg }
+    SparseGpConfig { max_iter: cfg.max_iter.div_ceil(folds.max(1)), learn_inducing: false, ..cfg }
 }
 
 /// Default frame names `frame1`, `frame2`, ... for `n` frames.
@@ -431,7 +434,7 @@ pub fn train_with_progress(
     // The frames' local policies are independent fits: one per core.
     progress(Stage { index: 1, total, name: "local policies" });
     let indexed: Vec<(usize, &String)> = frame_names.iter().enumerate().collect();
-    let fitted = parallel::map(&indexed, |&(m, name)| {
+    let fitted = parallel::map(&indexed, |&(m, name)| -> Result<(LocalPolicy, f64), TrainError> {
         let clock = Instant::now();
         let data = local_data(dim, &pg, &pd, m)
             .with_mean(dim, config.mean.as_ref())
@@ -467,8 +470,11 @@ pub fn train_with_progress(
         let (rg, rd) = pick(&rest);
         // Too few demonstrations outside the fold to place inducing inputs and fit
         // hyperparameters on: refit the posterior only there.
-        let refit =
-            if rest.len() < MIN_FULL_REFIT_DEMOS { FoldRefit::Posterior } else { config.fold_refit };
+        let refit = if rest.len() < MIN_FULL_REFIT_DEMOS {
+            FoldRefit::Posterior
+        } else {
+            config.fold_refit
+        };
         let frame = || frame_names[m].clone();
         let data = local_data(dim, &rg, &rd, m)
             .with_mean(dim, config.mean.as_ref())
