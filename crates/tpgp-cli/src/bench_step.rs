@@ -5,7 +5,8 @@
 //! and phi plus noise, with the frames moved a little every call (a moving object). Every call
 //! is timed on its own with `std::time::Instant`; allocations are counted by the CLI's
 //! counting global allocator around the timed calls. `step-far` times states far outside the
-//! data, `step-cold` calls after walking a buffer larger than the last-level cache.
+//! data, `step-cold` calls (a twentieth as many) after walking a buffer larger than the
+//! last-level cache.
 
 use std::time::Instant;
 
@@ -21,7 +22,7 @@ use tpgp_core::testing::allocations;
 /// Arguments of `tpgp bench step`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct BenchStepArgs {
-    /// Timed calls of the real-time step per configuration.
+    /// Timed calls of the real-time step per configuration (`step-cold`: a twentieth of them).
     #[arg(long, default_value_t = 20_000)]
     pub calls: usize,
     /// Timed calls of the straightforward (naive) step per configuration.
@@ -146,6 +147,9 @@ type State = (Vector3<f64>, Vec<Pose>, f64);
 /// machines this runs on, so every call starts from cold caches.
 const EVICT_BYTES: usize = 64 << 20;
 
+/// `step-cold` times one call in this many of `--calls`.
+const COLD_SHARE: usize = 20;
+
 /// Time `calls` steps over `pool` (after `warmup` untimed ones), running `between` untimed
 /// before each timed call; the summary line's fields.
 fn time_steps(
@@ -196,7 +200,10 @@ fn bench_config(args: &BenchStepArgs, c: Config) -> anyhow::Result<()> {
     println!("step-far {label} {}", time_steps(&policy, &far, sizes, || {})?);
     let mut evict = vec![0u8; EVICT_BYTES];
     let mut round = 0u8;
-    let cold = time_steps(&policy, &pool, sizes, || {
+    // Walking the buffer costs ~10 ms a call: all `--calls` of them made the bench take 7.5
+    // minutes instead of seconds; a twentieth still gives the p99 of 1000 calls by default.
+    let cold_calls = (args.calls / COLD_SHARE).max(args.calls.min(100));
+    let cold = time_steps(&policy, &pool, (cold_calls, args.warmup), || {
         round = round.wrapping_add(1);
         for line in evict.chunks_mut(64) {
             line[0] = line[0].wrapping_add(round);
