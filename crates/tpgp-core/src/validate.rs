@@ -134,7 +134,7 @@ pub enum InvalidModel {
     IndefiniteVarMatrix {
         /// Frame index.
         frame: usize,
-        /// [`PSD_TOL`].
+        /// The negative eigenvalue accepted, relative to the largest entry.
         tolerance: f64,
     },
     /// A GP's variance matrix is not symmetric.
