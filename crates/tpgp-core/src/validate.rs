@@ -134,7 +134,7 @@ pub enum InvalidModel {
     IndefiniteVarMatrix {
         /// Frame index.
         frame: usize,
-        /// The negative eigenvalue accepted, relative to the largest entry.
+        /// [`PSD_TOL`].
         tolerance: f64,
     },
     /// A GP's variance matrix is not symmetric.
