@@ -16,12 +16,6 @@ const MAX_CROSSINGS: f64 = 100.0;
 /// Relative asymmetry accepted in a GP's variance matrix (symmetric in exact arithmetic).
 pub(crate) const SYMMETRY_TOL: f64 = 1e-6;
 
-/// Negative eigenvalue accepted in a GP's variance matrix, relative to its largest entry.
-/// Q = Kuu^-1 - (Kuu + Kuf Kfu / noise)^-1 is positive semi-definite in exact arithmetic but a
-/// difference of two inverses in floating point; its rounding stays near 1e-8 of the largest
-/// entry even at the worst conditioning the jitter allows.
-pub(crate) const PSD_TOL: f64 = 1e-6;
-
 /// What is wrong with a [`Model`]. Frame indices count from 0 in the model's frame order.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
@@ -125,17 +119,6 @@ pub enum InvalidModel {
     NoInducing {
         /// Frame index.
         frame: usize,
-    },
-    /// A GP's variance matrix has an eigenvalue clearly below zero.
-    #[error(
-        "gp.var_matrix of frame {frame} is not positive semi-definite (an eigenvalue below \
-         -{tolerance:e} of its largest entry): it would predict variances above the prior"
-    )]
-    IndefiniteVarMatrix {
-        /// Frame index.
-        frame: usize,
-        /// [`PSD_TOL`].
-        tolerance: f64,
     },
     /// A GP's variance matrix is not symmetric.
     #[error(
@@ -264,21 +247,6 @@ fn check_symmetric(frame: usize, m: usize, q: &[f64]) -> Check {
     Ok(())
 }
 
-/// `q` (symmetric, `m x m` row-major) positive semi-definite up to [`PSD_TOL`] of its largest
-/// entry: a Cholesky factor of `q + PSD_TOL max|q| I` exists.
-fn check_psd(frame: usize, m: usize, q: &[f64]) -> Check {
-    let scale = q.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-    if scale == 0.0 {
-        return Ok(());
-    }
-    let shift = PSD_TOL * scale;
-    let a = faer::Mat::from_fn(m, m, |i, j| q[i * m + j] + if i == j { shift } else { 0.0 });
-    match a.llt(faer::Side::Lower) {
-        Ok(_) => Ok(()),
-        Err(_) => Err(InvalidModel::IndefiniteVarMatrix { frame, tolerance: PSD_TOL }),
-    }
-}
-
 impl Model {
     /// Check every size and value the policy relies on.
     pub fn validate(&self) -> Result<(), InvalidModel> {
@@ -333,7 +301,6 @@ impl Model {
             frame_positive(frame, "gp.signal_var", &[gp.signal_var])?;
             frame_positive(frame, "gp.output_scale", &[gp.output_scale])?;
             check_symmetric(frame, m, &gp.var_matrix)?;
-            check_psd(frame, m, &gp.var_matrix)?;
             if let Some(mean) = &lp.mean {
                 if mean.dim != d {
                     return Err(InvalidModel::MeanDim { frame, got: mean.dim, expected: d });
