@@ -16,6 +16,15 @@ const MAX_CROSSINGS: f64 = 100.0;
 /// Relative asymmetry accepted in a GP's variance matrix (symmetric in exact arithmetic).
 pub(crate) const SYMMETRY_TOL: f64 = 1e-6;
 
+/// Negative eigenvalue accepted in a GP's variance matrix, relative to its largest entry.
+/// Q = Kuu^-1 - (Kuu + Kuf Kfu / noise)^-1 is positive semi-definite; training builds it as
+/// G G^T (`gp::bound::psd_var_matrix`), whose most negative eigenvalue measured -2e-16 of the
+/// largest entry (models of tests/interop/fixtures/json_plain, data/two_frame and
+/// data/two_frame_irrelevant). Models trained before that
+/// computed it as a difference and can hold eigenvalues down to -0.09 of it (measured on
+/// tests/interop/fixtures/json_plain): those are refused and must be retrained.
+pub(crate) const PSD_TOL: f64 = 1e-6;
+
 /// What is wrong with a [`Model`]. Frame indices count from 0 in the model's frame order.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
@@ -119,6 +128,18 @@ pub enum InvalidModel {
     NoInducing {
         /// Frame index.
         frame: usize,
+    },
+    /// A GP's variance matrix has an eigenvalue clearly below zero.
+    #[error(
+        "gp.var_matrix of frame {frame} is not positive semi-definite (an eigenvalue below \
+         -{tolerance:e} of its largest entry): it would predict variances above the prior; \
+         retrain the model with this version of tpgp"
+    )]
+    IndefiniteVarMatrix {
+        /// Frame index.
+        frame: usize,
+        /// The accepted share of the largest entry (1e-6).
+        tolerance: f64,
     },
     /// A GP's variance matrix is not symmetric.
     #[error(
@@ -247,6 +268,21 @@ fn check_symmetric(frame: usize, m: usize, q: &[f64]) -> Check {
     Ok(())
 }
 
+/// `q` (symmetric, `m x m` row-major) positive semi-definite up to [`PSD_TOL`] of its largest
+/// entry: a Cholesky factor of `q + PSD_TOL max|q| I` exists.
+fn check_psd(frame: usize, m: usize, q: &[f64]) -> Check {
+    let scale = q.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+    if scale == 0.0 {
+        return Ok(());
+    }
+    let shift = PSD_TOL * scale;
+    let a = faer::Mat::from_fn(m, m, |i, j| q[i * m + j] + if i == j { shift } else { 0.0 });
+    match a.llt(faer::Side::Lower) {
+        Ok(_) => Ok(()),
+        Err(_) => Err(InvalidModel::IndefiniteVarMatrix { frame, tolerance: PSD_TOL }),
+    }
+}
+
 impl Model {
     /// Check every size and value the policy relies on.
     pub fn validate(&self) -> Result<(), InvalidModel> {
@@ -301,6 +337,7 @@ impl Model {
             frame_positive(frame, "gp.signal_var", &[gp.signal_var])?;
             frame_positive(frame, "gp.output_scale", &[gp.output_scale])?;
             check_symmetric(frame, m, &gp.var_matrix)?;
+            check_psd(frame, m, &gp.var_matrix)?;
             if let Some(mean) = &lp.mean {
                 if mean.dim != d {
                     return Err(InvalidModel::MeanDim { frame, got: mean.dim, expected: d });

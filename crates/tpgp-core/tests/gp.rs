@@ -416,3 +416,34 @@ fn warm_refit_leaves_the_other_data_out_of_inducing_inputs_and_hyperparameters()
         cold.bound_per_point
     );
 }
+
+/// The stored variance matrix stays positive semi-definite where K(Z,Z) is nearly singular
+/// (inducing inputs 1e-6 apart): computed as L^-T (I - B^-1) L^-1, the lowest eigenvalue of this
+/// one was -6.6 times its largest entry (measured), letting predicted variances exceed the
+/// prior; built as G G^T it is -4e-16 of it.
+#[test]
+fn variance_matrix_is_positive_semi_definite_with_nearly_coincident_inducing_inputs() {
+    let (n, d, p) = (60, 2, 1);
+    let (x, y) = random_problem(n, d, p, 7);
+    let h = Hyperparameters { lengthscales: vec![3.0; d], ..hyper(d) };
+    // 20 pairs of inducing inputs 1e-6 apart, at data points.
+    let z: Vec<f64> = (0..40)
+        .flat_map(|i| {
+            let base = [x[(i / 2) * d], x[(i / 2) * d + 1]];
+            [base[0] + 1e-6 * (i % 2) as f64, base[1]]
+        })
+        .collect();
+    let gp = SparseGp::with_hyperparameters(&x, &y, d, p, &h, &z, 1e-10).unwrap();
+    let m = gp.num_inducing();
+    let q = DMatrix::from_row_slice(m, m, &gp.var_matrix);
+    let largest = gp.var_matrix.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+    let lowest = q.symmetric_eigenvalues().min();
+    assert!(lowest >= -1e-12 * largest, "eigenvalue {lowest:e}, largest entry {largest:e}");
+    let mut rng = ChaCha8Rng::seed_from_u64(8);
+    let prior = h.signal_var * gp.output_scale * gp.output_scale;
+    for _ in 0..50 {
+        let xs: Vec<f64> = (0..d).map(|_| rng.random_range(-2.0..2.0)).collect();
+        let var = gp.predict(&xs, &mut [0.0]);
+        assert!(var <= prior * (1.0 + 1e-9), "variance {var} above the prior {prior}");
+    }
+}

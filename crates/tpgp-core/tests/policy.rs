@@ -388,6 +388,26 @@ fn invalid_models_are_rejected() {
         Policy::new(&m),
         Err(InvalidModel::AsymmetricVarMatrix { frame: 0, row: 0, col: 1, .. })
     ));
+    // Symmetric but indefinite: the latent variance could exceed the prior.
+    let mut m = good.clone();
+    let q = &mut m.local_policies[1].gp.var_matrix;
+    let n = (q.len() as f64).sqrt() as usize;
+    let largest = q.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+    q[0] = -largest;
+    let err = Policy::new(&m).unwrap_err();
+    assert!(matches!(err, InvalidModel::IndefiniteVarMatrix { frame: 1, .. }), "{err}");
+    assert!(err.to_string().contains("positive semi-definite"), "{err}");
+    // Rounding-sized negative eigenvalues pass: -1e-9 of the largest entry on the diagonal of
+    // a matrix with a zero eigenvalue (the random model's Q minus its smallest eigenvalue).
+    let mut m = good.clone();
+    let q = &mut m.local_policies[0].gp.var_matrix;
+    let qm = nalgebra::DMatrix::from_row_slice(n, n, q);
+    let lowest = qm.symmetric_eigenvalues().min();
+    let largest = q.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+    for i in 0..n {
+        q[i * n + i] -= lowest + 1e-9 * largest;
+    }
+    assert!(Policy::new(&m).is_ok(), "a rounding-sized negative eigenvalue is refused");
     let mut m = good;
     m.auxiliary.gripper = Some(vec![0.0; 3]);
     assert!(matches!(Policy::new(&m), Err(InvalidModel::Shape { .. })));

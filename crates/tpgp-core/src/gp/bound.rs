@@ -209,7 +209,16 @@ fn evaluate(
         return None;
     }
 
-    if let Some(g) = grad {
+    let Some(g) = grad else {
+        // The variance matrix a model stores: R is positive semi-definite in exact arithmetic,
+        // but through an ill-conditioned K(Z,Z) the difference I - B^-1 sandwiched by L^-1
+        // loses it (measured: eigenvalues down to -0.09 of the largest entry on a model of
+        // tests/interop/fixtures/json_plain, -6.6 on the near-singular case of tests/gp.rs).
+        // Built as G G^T it keeps it.
+        let r = psd_var_matrix(l.as_ref(), &t2, sn2).unwrap_or(r);
+        return Some(Predictive { bound, weights: v, var_matrix: r });
+    };
+    {
         // alpha = Sigma^-1 Y = (Y - Kfu v) / sigma^2.
         let mut alpha = pb.y.clone();
         matmul(alpha.as_mut(), Accum::Add, kuf.transpose(), v.as_ref(), -1.0, Par::Seq);
@@ -290,6 +299,25 @@ fn evaluate(
         }
     }
     Some(Predictive { bound, weights: v, var_matrix: r })
+}
+
+/// R = L^-T (I - B^-1) L^-1 as G G^T: with T2 / sigma^2 = V diag(t) V^T (t clamped at 0, as it
+/// is a Gram matrix), I - B^-1 = V diag(t / (1 + t)) V^T, so G = L^-T V diag(sqrt(t / (1 + t))).
+/// None if the eigendecomposition fails or overflows.
+fn psd_var_matrix(l: MatRef<'_, f64>, t2: &Mat<f64>, sn2: f64) -> Option<Mat<f64>> {
+    let m = t2.nrows();
+    let scaled = Mat::from_fn(m, m, |i, j| t2[(i, j)] / sn2);
+    let eig = scaled.self_adjoint_eigen(faer::Side::Lower).ok()?;
+    let (u, t) = (eig.U(), eig.S().column_vector());
+    let mut g = Mat::from_fn(m, m, |i, k| {
+        let tk = t[k].max(0.0);
+        u[(i, k)] * (tk / (1.0 + tk)).sqrt()
+    });
+    solve_upper_triangular_in_place(l.transpose(), g.as_mut(), Par::Seq);
+    let mut r = Mat::<f64>::zeros(m, m);
+    matmul(r.as_mut(), Accum::Replace, g.as_ref(), g.transpose(), 1.0, Par::Seq);
+    let r = Mat::from_fn(m, m, |i, j| 0.5 * (r[(i, j)] + r[(j, i)]));
+    (0..m).all(|j| r.col_as_slice(j).iter().all(|x| x.is_finite())).then_some(r)
 }
 
 /// Number of natural hyperparameters before the inducing inputs in a parameter vector.
