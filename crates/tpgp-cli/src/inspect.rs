@@ -105,6 +105,9 @@ fn print_provenance(p: &Provenance) {
         p.source_bytes()
     );
     println!("  config: {}", serde_json::to_string(&p.config).unwrap_or_default());
+    if let Some(v) = &p.validation {
+        crate::train::print_validation(v, "  ");
+    }
     for s in &p.sources {
         println!(
             "  source {}: {} samples over {:.3} s, {} in frame '{}'{}, frames {}",

@@ -13,7 +13,7 @@ use tpgp_core::Demonstration;
 use tpgp_core::mcap::{Recording, read_demonstrations_with};
 use tpgp_core::provenance::Provenance;
 use tpgp_core::train::TrainConfig;
-use tpgp_core::tuning::{TunedConfig, train_tuned};
+use tpgp_core::tuning::{TuneConfig, TuneReport, TunedConfig, train_tuned};
 use tpgp_lab::baseline::{Reproduction, TpGmmConfig, TpGmmModel};
 
 use crate::{ReadArgs, progress, usage};
@@ -66,6 +66,11 @@ pub struct TrainArgs {
     /// fit needs memory and time growing with their square and cube.
     #[arg(long, value_name = "N", default_value_t = DEFAULT_MAX_INDUCING)]
     pub max_inducing: usize,
+    /// Train the default configuration as it is. Without --config, training otherwise first
+    /// chooses the split, the additions to the paper and the rollout gains by
+    /// leave-demonstrations-out validation on the inputs (12 models on two thirds of them).
+    #[arg(long)]
+    pub no_select: bool,
 }
 
 /// Default of `--max-inducing`.
@@ -165,6 +170,66 @@ fn check_model_output(args: &TrainArgs) -> anyhow::Result<()> {
     check_output(&args.output, &inputs(args))
 }
 
+/// The validation table of `report` (`tpgp train` prints it, `tpgp inspect` shows it).
+pub fn print_validation(r: &TuneReport, indent: &str) {
+    println!(
+        "{indent}validation: {} variant(s) x {} gains on {} demonstrations, each held out once per variant ({} folds), {:.1} s",
+        r.table.len(),
+        r.candidates,
+        r.demos,
+        r.folds,
+        r.seconds
+    );
+    let reached = |share: f64| format!("{}/{}", (share * r.demos as f64).round(), r.demos);
+    println!(
+        "{indent}  {:<24} {:>9} {:>8}  {:>5} {:>6} {:>6} {:>9} {:>8} {:>16}",
+        "variant",
+        "own loss",
+        "reached",
+        "p_v",
+        "p_phi",
+        "k_corr",
+        "best loss",
+        "reached",
+        "vs first (SE)"
+    );
+    for row in &r.table {
+        if let Some(why) = &row.failed {
+            println!("{indent}  {:<24} not trained on every fold: {why}", row.variant.label());
+            continue;
+        }
+        let g = &row.best_gains;
+        println!(
+            "{indent}  {:<24} {:>9.4} {:>8}  {:>5} {:>6} {:>6} {:>9.4} {:>8} {:>16}",
+            row.variant.label(),
+            row.own_loss,
+            reached(row.own_success),
+            g.p_v,
+            g.p_phi,
+            g.k_corr,
+            row.best_loss,
+            reached(row.best_success),
+            format!("{:+.4} ({:.4})", row.best_difference, row.best_difference_se),
+        );
+    }
+    let g = &r.gains;
+    let same = r.variant == r.table.first().map_or(r.variant, |row| row.variant)
+        && r.chosen_loss == r.configured_loss;
+    println!(
+        "{indent}  chosen: {}, p_v {} p_phi {} k_corr {}, loss {:.4}, reached {}{}",
+        r.variant.label(),
+        g.p_v,
+        g.p_phi,
+        g.k_corr,
+        r.chosen_loss,
+        reached(r.chosen_success),
+        if same { " (no candidate better by the margin)" } else { "" }
+    );
+    println!(
+        "{indent}  loss per held-out demonstration: 1 if it misses its key points in order, plus its Frechet distance and final error in data scales times tune.frechet_weight; a candidate replaces the first variant's own gains only when better by tune.margin_se standard errors"
+    );
+}
+
 /// The recordings `tpgp train` read: their frames, demonstrations and the seconds it took.
 struct Inputs {
     frame_names: Vec<String>,
@@ -246,14 +311,24 @@ pub fn run(args: &TrainArgs, quiet: bool) -> anyhow::Result<()> {
     }
     let mut config = match &args.config {
         Some(p) => load_config(p)?,
-        None => TunedConfig::default(),
+        None => TunedConfig { tune: Some(TuneConfig::selection()), ..TunedConfig::default() },
     };
+    if args.no_select {
+        config.tune = None;
+    }
     if let Some(s) = args.seed {
         config.train.seed = s;
     }
     check_inducing(&config.train, args.max_inducing)?;
     check_model_output(args)?;
     let Inputs { frame_names, demos, recordings, read_s } = read_inputs(args, quiet)?;
+    if args.config.is_none() && config.tune.is_some() && demos.len() < 3 {
+        println!(
+            "note: {} demonstration(s) are too few to choose the configuration by validation (3 are needed); training the default",
+            demos.len()
+        );
+        config.tune = None;
+    }
 
     let bar = progress::bar(0, "training", quiet);
     let result = train_tuned(&demos, &frame_names, &config, &mut |stage| {
@@ -262,9 +337,17 @@ pub fn run(args: &TrainArgs, quiet: bool) -> anyhow::Result<()> {
         bar.set_message(stage.name.to_string());
     });
     bar.finish_and_clear();
-    let (mut model, report, _) = result.context("training failed")?;
-    model.provenance =
-        Some(Box::new(Provenance::from_recordings(&recordings, serde_json::to_value(&config)?)?));
+    let (mut model, report, validation) = result.context("training failed")?;
+    // The configuration the model was trained with: given as --config, it trains this model
+    // again without the search.
+    let trained_with = match &validation {
+        Some(v) => TunedConfig::from(v.config(&config.train)),
+        None => config.clone(),
+    };
+    let mut provenance =
+        Provenance::from_recordings(&recordings, serde_json::to_value(&trained_with)?)?;
+    provenance.validation = validation.clone();
+    model.provenance = Some(Box::new(provenance));
     model.save(&args.output, &inputs(args))?;
 
     let samples: usize = demos.iter().map(Demonstration::len).sum();
@@ -273,6 +356,9 @@ pub fn run(args: &TrainArgs, quiet: bool) -> anyhow::Result<()> {
         report.demos, samples, report.samples, model.dim
     );
     println!("frames: {}", frame_names.join(", "));
+    if let Some(v) = &validation {
+        print_validation(v, "");
+    }
     for (name, bound) in frame_names.iter().zip(&report.bound_per_frame) {
         println!("  fit {name}: collapsed bound per point {bound:.4}");
     }

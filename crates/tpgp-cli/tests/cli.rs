@@ -28,7 +28,13 @@ fn model() -> &'static Path {
         let path = dir.path().join("two_frame.model.json");
         let out = ok(
             dir.path(),
-            &["train", &data("two_frame/train"), "-o", path.to_str().expect("utf-8")],
+            &[
+                "train",
+                &data("two_frame/train"),
+                "-o",
+                path.to_str().expect("utf-8"),
+                "--no-select",
+            ],
         );
         assert!(out.contains("trained on 10 demonstrations"), "{out}");
         assert!(out.contains("frames: frame1, frame2"), "{out}");
@@ -695,6 +701,52 @@ fn eval_orders_goals_by_the_skill() {
     assert!(rate > with("drop,pick"), "the skill's order should succeed where name order fails");
 }
 
+/// Without --config, `train` chooses the variant and the gains by leave-demonstrations-out
+/// validation, prints the table and records it in the model (`inspect` shows it); the recorded
+/// configuration trains the same model again without a search, and --no-select skips it.
+#[test]
+fn train_chooses_its_configuration_by_validation_and_records_the_table() {
+    let dir = tempfile::tempdir().unwrap();
+    // Five of the shipped demonstrations keep the search (12 models) short.
+    let demos = dir.path().join("demos");
+    std::fs::create_dir(&demos).unwrap();
+    for i in 0..5 {
+        let name = format!("demo_00{i}.mcap");
+        std::fs::copy(root().join("data/two_frame/train").join(&name), demos.join(&name)).unwrap();
+    }
+    let m = dir.path().join("m.json");
+    let out = ok(dir.path(), &["train", s(&demos), "-o", s(&m)]);
+    assert!(out.contains("validation: 4 variant(s) x 27 gains on 5 demonstrations"), "{out}");
+    let rows = |text: &str, label: &str| {
+        text.lines().filter(|l| l.trim_start().starts_with(label)).count()
+    };
+    for label in ["as configured ", "disjoint split ", "no additions ", "disjoint, no additions "] {
+        assert_eq!(rows(&out, label), 1, "{label}: {out}");
+    }
+    assert_eq!(out.matches("chosen: ").count(), 1, "{out}");
+    let shown = ok(dir.path(), &["inspect", s(&m)]);
+    assert!(shown.contains("validation: 4 variant(s) x 27 gains"), "{shown}");
+    assert_eq!(shown.matches("chosen: ").count(), 1, "{shown}");
+
+    let mut model = Model::load(&m).unwrap();
+    let provenance = model.provenance.take().unwrap();
+    assert_eq!(provenance.validation.as_ref().map(|v| v.table.len()), Some(4));
+    let config = dir.path().join("chosen.json");
+    std::fs::write(&config, provenance.config.to_string()).unwrap();
+    let again = dir.path().join("again.json");
+    let out = ok(dir.path(), &["train", s(&demos), "--config", s(&config), "-o", s(&again)]);
+    assert!(!out.contains("validation:"), "{out}");
+    let mut retrained = Model::load(&again).unwrap();
+    retrained.provenance = None;
+    assert_eq!(retrained, model);
+
+    let plain = dir.path().join("plain.json");
+    let out = ok(dir.path(), &["-q", "train", s(&demos), "-o", s(&plain), "--no-select"]);
+    assert!(!out.contains("validation:"), "{out}");
+    let plain = Model::load(&plain).unwrap();
+    assert!(plain.provenance.unwrap().validation.is_none());
+}
+
 /// Issue 16's front door: a pick-and-place model driven at 1 kHz from a recording lasts as
 /// long as the training demonstrations (median, within 10 %), the gripper closing once near
 /// the object and opening once near the place target; the `t` column is in seconds.
@@ -702,7 +754,7 @@ fn eval_orders_goals_by_the_skill() {
 fn pick_place_at_one_kilohertz_lasts_as_demonstrated() {
     let dir = tempfile::tempdir().unwrap();
     let m = dir.path().join("pp.model.json");
-    ok(dir.path(), &["train", &data("pick_place/train"), "-o", s(&m)]);
+    ok(dir.path(), &["train", &data("pick_place/train"), "-o", s(&m), "--no-select"]);
     let model = Model::load(&m).unwrap();
     let demo = data("pick_place/test/demo_000.mcap");
     let frames = read_demonstration(Path::new(&demo), &ReadOptions::default()).unwrap();
@@ -769,7 +821,16 @@ fn training_gives_the_same_model_on_one_thread_and_on_several() {
         let status = std::process::Command::new(support::tpgp_bin())
             .current_dir(dir.path())
             .env(tpgp_core::parallel::THREADS_VAR, threads)
-            .args(["train", &data("three_frame/train"), "-o", s(&out), "--seed", "3", "-q"])
+            .args([
+                "train",
+                &data("three_frame/train"),
+                "-o",
+                s(&out),
+                "--seed",
+                "3",
+                "-q",
+                "--no-select",
+            ])
             .status()
             .unwrap();
         assert!(status.success(), "train on {threads} threads");

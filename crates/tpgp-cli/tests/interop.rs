@@ -74,7 +74,14 @@ fn train_and_roll_out(kind: &str, demo: &Path) {
     let input = fixtures().join(kind);
     let out = ok(
         dir.path(),
-        &["train", input.to_str().unwrap(), "-o", model.to_str().unwrap(), "--quiet"],
+        &[
+            "train",
+            input.to_str().unwrap(),
+            "-o",
+            model.to_str().unwrap(),
+            "--quiet",
+            "--no-select",
+        ],
     );
     assert!(out.contains("trained on 3 demonstrations"), "{kind}: {out}");
     let rollout = dir.path().join("r.mcap");

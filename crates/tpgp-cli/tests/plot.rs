@@ -28,7 +28,7 @@ fn model() -> &'static Path {
     let (_, path) = MODEL.get_or_init(|| {
         let dir = tempfile::tempdir().expect("tempdir");
         let path = dir.path().join("two_frame.model.json");
-        ok(dir.path(), &["-q", "train", &data("two_frame/train"), "-o", s(&path)]);
+        ok(dir.path(), &["-q", "train", &data("two_frame/train"), "-o", s(&path), "--no-select"]);
         (dir, path)
     });
     path

@@ -108,7 +108,7 @@ fn sqlite3_bags_train_and_evaluate() {
     assert!(inspect.contains("trajectory: /pose in frame 'world', 40 samples"), "{inspect}");
     let out = tempfile::tempdir().unwrap();
     let model = out.path().join("m.json");
-    ok(&["train", s(&bags), "-o", s(&model)]);
+    ok(&["train", s(&bags), "-o", s(&model), "--no-select"]);
     let (eval, _) = ok(&["eval", s(&model), s(&bags)]);
     assert!(eval.contains("bag_3"), "{eval}");
 }
@@ -259,7 +259,7 @@ fn rollout_of_a_map_recording_stays_in_map() {
     let bags = dir.join("map");
     let out = tempfile::tempdir().unwrap();
     let model = out.path().join("m.json");
-    ok(&["train", s(&bags), "-o", s(&model)]);
+    ok(&["train", s(&bags), "-o", s(&model), "--no-select"]);
     let rollout = out.path().join("r.mcap");
     ok(&["rollout", s(&model), "--frames-from", s(&bags.join("bag_0")), "-o", s(&rollout)]);
     let Some(seen) = python_reads_rollout(&rollout) else { return };

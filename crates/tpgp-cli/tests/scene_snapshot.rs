@@ -60,7 +60,7 @@ fn rollout_from_a_snapshot_with_one_pose_or_none() {
     let dir = tempfile::tempdir().unwrap();
     let s = |p: &Path| p.to_str().unwrap().to_string();
     let model = dir.path().join("m.json");
-    let out = tpgp(&["train", &data("two_frame/train"), "-o", &s(&model)]);
+    let out = tpgp(&["train", &data("two_frame/train"), "-o", &s(&model), "--no-select"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
 
     let one = dir.path().join("one.mcap");

@@ -15,8 +15,11 @@ pub struct Provenance {
     pub tpgp_version: String,
     /// The recordings, in training order (empty when trained from arrays, e.g. in Python).
     pub sources: Vec<SourceRecord>,
-    /// The training configuration in effect (the JSON of `--config` with the seed applied).
+    /// The training configuration in effect (the JSON of `--config` with the seed applied, or
+    /// the configuration validation chose).
     pub config: serde_json::Value,
+    /// The validation table that chose the configuration, when one did.
+    pub validation: Option<crate::tuning::TuneReport>,
 }
 
 /// One recording a model was trained on.
@@ -62,6 +65,7 @@ impl Provenance {
             tpgp_version: env!("CARGO_PKG_VERSION").to_string(),
             sources: Vec::new(),
             config,
+            validation: None,
         }
     }
 

@@ -3,7 +3,7 @@
 use tpgp_core::demo::Demonstration;
 use tpgp_core::model::{Model, StepGains};
 use tpgp_core::train::{TrainConfig, TrainReport, train};
-use tpgp_core::tuning::{TuneConfig, TuneError, TuneReport, TunedConfig, train_tuned};
+use tpgp_core::tuning::{TuneConfig, TuneError, TuneReport, TunedConfig, Variant, train_tuned};
 use tpgp_lab::synth::{Task, TaskSet, generate};
 
 fn tuned(
@@ -58,7 +58,7 @@ fn a_grid_of_the_configured_gains_gives_the_untuned_model() {
     assert_eq!(model, plain);
     assert_eq!((r.candidates, r.gains), (1, g));
     assert_eq!(r.chosen_loss, r.configured_loss);
-    assert_eq!(report.stages.last().unwrap().0, "tuning");
+    assert_eq!(report.stages[0].0, "validation");
 }
 
 /// Configured gains that wreck the rollout (variance minimisation at 50x, no progress
@@ -102,4 +102,61 @@ fn too_few_demonstrations_is_an_error_naming_the_count() {
     let err = tuned(&s.train, &s.frame_names, quick(), TuneConfig::default()).unwrap_err();
     assert!(matches!(err, TuneError::TooFewDemonstrations { got: 2 }), "{err}");
     assert!(err.to_string().contains("at least 3 demonstrations, got 2"), "{err}");
+}
+
+/// With every variant: without a margin the candidate with the lowest validation loss wins;
+/// with the default margin of 2 standard errors only one clearly better than the configured
+/// variant's own gains replaces it. Either way the model is the chosen variant trained on every
+/// demonstration with the chosen gains, exactly.
+#[test]
+fn selection_trains_the_variant_chosen_by_validation() {
+    let s = set();
+    let grid = TuneConfig {
+        p_v: vec![1.0, 2.0],
+        p_phi: vec![10.0],
+        k_corr: vec![10],
+        margin_se: 0.0,
+        ..TuneConfig::selection()
+    };
+    let (model, _, r) = tuned(&s.train, &s.frame_names, quick(), grid.clone()).unwrap();
+    let names: Vec<Variant> = r.table.iter().map(|row| row.variant).collect();
+    assert_eq!(names, Variant::ALL);
+    assert_eq!((r.folds, r.demos), (3, s.train.len()));
+    let lowest = r.table.iter().map(|row| row.best_loss).fold(f64::INFINITY, f64::min);
+    assert_eq!(r.chosen_loss, lowest, "{r:?}");
+    let chosen = r.table.iter().find(|row| row.variant == r.variant).unwrap();
+    assert_eq!((chosen.best_loss, chosen.best_gains), (lowest, r.gains));
+    assert_eq!(r.configured_loss, r.table[0].own_loss);
+    for row in &r.table {
+        assert!(row.best_loss <= row.own_loss && row.best_loss.is_finite(), "{row:?}");
+    }
+    let again = train(&s.train, &s.frame_names, &r.config(&quick())).unwrap().0;
+    assert_eq!(model, again);
+
+    let margin = TuneConfig { margin_se: 2.0, ..grid };
+    let (model, _, r) = tuned(&s.train, &s.frame_names, quick(), margin).unwrap();
+    assert!(r.chosen_loss <= r.configured_loss, "{r:?}");
+    for row in &r.table {
+        if row.best_difference < -2.0 * row.best_difference_se {
+            assert!(r.chosen_loss <= row.best_loss, "{row:?} was clearly better: {r:?}");
+        }
+    }
+    if r.chosen_loss == r.configured_loss {
+        assert_eq!((r.variant, r.gains), (Variant::AsConfigured, quick().gains));
+    }
+    let again = train(&s.train, &s.frame_names, &r.config(&quick())).unwrap().0;
+    assert_eq!(model, again);
+}
+
+#[test]
+fn the_variants_without_additions_are_the_papers_method() {
+    let default = TrainConfig::default();
+    assert_eq!(Variant::DisjointNoAdditions.apply(&default), TrainConfig::paper());
+    assert_eq!(Variant::AsConfigured.apply(&default), default);
+    let plain = Variant::NoAdditions.apply(&default);
+    assert_eq!(plain.split, default.split);
+    assert_eq!(TrainConfig { split: TrainConfig::paper().split, ..plain }, TrainConfig::paper());
+    let disjoint = Variant::Disjoint.apply(&default);
+    assert_eq!(disjoint.split, TrainConfig::paper().split);
+    assert_eq!(disjoint.attractor, default.attractor);
 }
