@@ -11,8 +11,7 @@
 #   TPGP_WHEEL_PROFILE  cargo profile of the wheel (default: release, as a user builds it)
 #   TPGP_WHEEL_TARGET   cargo build directory of the wheel (default: target)
 #   TPGP_STAGE       build: only make the venv and install the wheel; test: only run the tests,
-#                    in the venv a build stage made; unset: both. scripts/test.sh builds the
-#                    wheel beside the Rust tests, in its own build directory.
+#                    in the venv a build stage made; unset: both.
 #   extra arguments are passed to pytest (e.g. -k rollout -x)
 set -euo pipefail
 
@@ -30,10 +29,9 @@ build_wheel() {
     "$python" -m venv "$venv"
     "$vpy" -m pip install --quiet numpy pytest mypy
 
-    # The wheel is built as a user's `pip install` builds it (release profile).
-    # TPGP_WHEEL_PROFILE=dev reuses what `cargo test` compiled, for a quicker local run; it also
-    # turns on overflow checks in the dependencies, and the mcap crate's reader (0.26) overflows
-    # on some corrupted files there (it wraps, harmlessly, in release), so test_corrupt fails.
+    # By default the wheel is built as a user's `pip install` builds it (release profile).
+    # TPGP_WHEEL_PROFILE=dev with TPGP_WHEEL_TARGET=target reuses what `cargo test` compiled
+    # (scripts/test.sh does that).
     local profile="${TPGP_WHEEL_PROFILE:-release}" target="${TPGP_WHEEL_TARGET:-$root/target}"
     echo "== pip install ./crates/tpgp-py (maturin, $profile profile, build directory $target)"
     mkdir -p "$target"

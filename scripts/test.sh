@@ -7,19 +7,6 @@ cd "$(dirname "$0")/.."
 echo "== cargo fmt --check"
 cargo fmt --all -- --check
 
-# The release wheel compiles in its own build directory beside everything below (on two cores
-# the Rust checks leave one core idle much of the time); its tests run at the end.
-wheel_pid=""
-if [ -x scripts/test-python.sh ]; then
-  mkdir -p target
-  echo "== python wheel: building in the background (log: target/wheel-build.log)"
-  TPGP_STAGE=build TPGP_WHEEL_TARGET="$PWD/target/wheel" setsid scripts/test-python.sh \
-    > target/wheel-build.log 2>&1 &
-  wheel_pid=$!
-  # Its own process group, so that a failing check below stops the whole build with it.
-  trap 'kill -- "-$wheel_pid" 2>/dev/null || true' EXIT
-fi
-
 echo "== cargo clippy (all targets, warnings are errors)"
 cargo clippy --workspace --all-targets -- -D warnings
 
@@ -35,14 +22,11 @@ export TPGP_PYTHON="$PWD/$tools/bin/python" TPGP_REQUIRE_PYTHON_MCAP=1
 echo "== cargo test"
 cargo test --workspace
 
-if [ -n "$wheel_pid" ]; then
-  echo "== python wheel tests"
-  if ! wait "$wheel_pid"; then
-    tail -n 60 target/wheel-build.log >&2
-    echo "building the wheel failed; full log: target/wheel-build.log" >&2
-    exit 1
-  fi
-  trap - EXIT
-  cat target/wheel-build.log
-  TPGP_STAGE=test scripts/test-python.sh
+if [ -x scripts/test-python.sh ]; then
+  # The wheel in the dev profile, in the build directory `cargo test` just filled: it reuses
+  # the compiled dependencies instead of a release build with LTO beside everything above
+  # (measured cold: 6.5 minutes of both cores on the 2-core machine). Same code; `pip install` builds a
+  # user's in release.
+  echo "== python wheel (dev profile) and its tests"
+  TPGP_WHEEL_PROFILE=dev TPGP_WHEEL_TARGET="$PWD/target" scripts/test-python.sh
 fi
