@@ -17,8 +17,9 @@
 //! configured variant with its own gains stays unless a candidate's mean loss is lower by more
 //! than [`TuneConfig::margin_se`] standard errors of the paired per-demonstration difference;
 //! among those that are, the lowest mean loss wins. (Plain lowest mean loss picked, on
-//! data/two_frame, a variant 0.4 % better in validation that reached 8 of 10 held-out
-//! configurations where the configured one reaches 10.) The winner is then trained on every
+//! data/two_frame, a variant 0.4 % better in validation that reached 16 of 20 held-out
+//! configurations where the configured one reaches 20; docs/defaults.md.) The winner is then
+//! trained on every
 //! demonstration. Nothing here looks at test configurations.
 
 use std::sync::atomic::{AtomicUsize, Ordering};
