@@ -66,9 +66,10 @@ pub struct TrainArgs {
     /// fit needs memory and time growing with their square and cube.
     #[arg(long, value_name = "N", default_value_t = DEFAULT_MAX_INDUCING)]
     pub max_inducing: usize,
-    /// Train the default configuration as it is. Without --config, training otherwise first
-    /// chooses the split, the additions to the paper and the rollout gains by
-    /// leave-demonstrations-out validation on the inputs (12 models on two thirds of them).
+    /// Skip the validation search: train the default configuration (or --config's, ignoring
+    /// its `tune`) as it is. Without it and --config, training first chooses the split, the
+    /// additions to the paper and the rollout gains by leave-demonstrations-out validation on
+    /// the inputs (12 models on two thirds of them).
     #[arg(long)]
     pub no_select: bool,
 }
@@ -213,8 +214,8 @@ pub fn print_validation(r: &TuneReport, indent: &str) {
         );
     }
     let g = &r.gains;
-    let same = r.variant == r.table.first().map_or(r.variant, |row| row.variant)
-        && r.chosen_loss == r.configured_loss;
+    // A candidate is chosen only with a strictly lower loss, so an equal one is the reference.
+    let same = r.chosen_loss == r.configured_loss;
     println!(
         "{indent}  chosen: {}, p_v {} p_phi {} k_corr {}, loss {:.4}, reached {}{}",
         r.variant.label(),

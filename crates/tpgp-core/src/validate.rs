@@ -20,9 +20,9 @@ pub(crate) const SYMMETRY_TOL: f64 = 1e-6;
 /// Q = Kuu^-1 - (Kuu + Kuf Kfu / noise)^-1 is positive semi-definite; training builds it as
 /// G G^T (`gp::bound::psd_var_matrix`), whose most negative eigenvalue measured -2e-16 of the
 /// largest entry (models of tests/interop/fixtures/json_plain, data/two_frame and
-/// data/two_frame_irrelevant). Models trained before that
-/// computed it as a difference and can hold eigenvalues down to -0.09 of it (measured on
-/// tests/interop/fixtures/json_plain): those are refused and must be retrained.
+/// data/two_frame_irrelevant). Models trained before that computed it as a difference and can
+/// hold eigenvalues down to -0.09 of it (measured on tests/interop/fixtures/json_plain): those
+/// are refused and must be retrained.
 pub(crate) const PSD_TOL: f64 = 1e-6;
 
 /// What is wrong with a [`Model`]. Frame indices count from 0 in the model's frame order.

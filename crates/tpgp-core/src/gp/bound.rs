@@ -218,85 +218,83 @@ fn evaluate(
         let r = psd_var_matrix(l.as_ref(), &t2, sn2).unwrap_or(r);
         return Some(Predictive { bound, weights: v, var_matrix: r });
     };
-    {
-        // alpha = Sigma^-1 Y = (Y - Kfu v) / sigma^2.
-        let mut alpha = pb.y.clone();
-        matmul(alpha.as_mut(), Accum::Add, kuf.transpose(), v.as_ref(), -1.0, Par::Seq);
-        alpha *= faer::Scale(1.0 / sn2);
-        let aa = alpha.squared_norm_l2();
-        let tr_binv: f64 = (0..m).map(|i| binv[(i, i)]).sum();
-        let tr_w = aa - pf * (nf - mf + tr_binv) / sn2;
-        g.noise_var = 0.5 * tr_w + 0.5 * pf * trace_term / (sn2 * sn2);
+    // alpha = Sigma^-1 Y = (Y - Kfu v) / sigma^2.
+    let mut alpha = pb.y.clone();
+    matmul(alpha.as_mut(), Accum::Add, kuf.transpose(), v.as_ref(), -1.0, Par::Seq);
+    alpha *= faer::Scale(1.0 / sn2);
+    let aa = alpha.squared_norm_l2();
+    let tr_binv: f64 = (0..m).map(|i| binv[(i, i)]).sum();
+    let tr_w = aa - pf * (nf - mf + tr_binv) / sn2;
+    g.noise_var = 0.5 * tr_w + 0.5 * pf * trace_term / (sn2 * sn2);
 
-        // dF/dKuu = -1/2 v v^T + P/2 L^-T (I - B^-1 - T2 / sigma^2) L^-1.
-        let inner = Mat::from_fn(m, m, |i, j| i_minus_binv[(i, j)] - t2[(i, j)] / sn2);
-        let guu_part = sandwich_inverse(l.as_ref(), inner);
-        let guu = Mat::from_fn(m, m, |i, j| {
-            let vv: f64 = (0..p).map(|k| v[(i, k)] * v[(j, k)]).sum();
-            -0.5 * vv + 0.25 * pf * (guu_part[(i, j)] + guu_part[(j, i)])
-        });
+    // dF/dKuu = -1/2 v v^T + P/2 L^-T (I - B^-1 - T2 / sigma^2) L^-1.
+    let inner = Mat::from_fn(m, m, |i, j| i_minus_binv[(i, j)] - t2[(i, j)] / sn2);
+    let guu_part = sandwich_inverse(l.as_ref(), inner);
+    let guu = Mat::from_fn(m, m, |i, j| {
+        let vv: f64 = (0..p).map(|k| v[(i, k)] * v[(j, k)]).sum();
+        -0.5 * vv + 0.25 * pf * (guu_part[(i, j)] + guu_part[(j, i)])
+    });
 
-        // H = dF/dKuf o Kuf with dF/dKuf = (P / sigma^2) R Kuf + v alpha^T.
-        let hmat = &mut ws.hmat;
-        matmul(hmat.as_mut(), Accum::Replace, r.as_ref(), kuf.as_ref(), pf / sn2, Par::Seq);
-        let mut col_sum = Mat::<f64>::zeros(n, 1);
-        let mut row_sum = vec![0.0; m];
-        for col in 0..n {
-            let hcol = hmat.col_as_slice_mut(col);
-            for k in 0..p {
-                let a = alpha[(col, k)];
-                for (hv, vv) in hcol.iter_mut().zip(v.col_as_slice(k)) {
-                    *hv += a * vv;
-                }
+    // H = dF/dKuf o Kuf with dF/dKuf = (P / sigma^2) R Kuf + v alpha^T.
+    let hmat = &mut ws.hmat;
+    matmul(hmat.as_mut(), Accum::Replace, r.as_ref(), kuf.as_ref(), pf / sn2, Par::Seq);
+    let mut col_sum = Mat::<f64>::zeros(n, 1);
+    let mut row_sum = vec![0.0; m];
+    for col in 0..n {
+        let hcol = hmat.col_as_slice_mut(col);
+        for k in 0..p {
+            let a = alpha[(col, k)];
+            for (hv, vv) in hcol.iter_mut().zip(v.col_as_slice(k)) {
+                *hv += a * vv;
             }
-            let mut s = 0.0;
-            for ((hv, kv), rs) in hcol.iter_mut().zip(kuf.col_as_slice(col)).zip(&mut row_sum) {
-                *hv *= kv;
-                s += *hv;
-                *rs += *hv;
-            }
-            col_sum[(col, 0)] = s;
         }
-        let mut hx = Mat::<f64>::zeros(m, d);
-        matmul(hx.as_mut(), Accum::Replace, hmat.as_ref(), pb.xm.as_ref(), 1.0, Par::Seq);
-        let mut x2c = Mat::<f64>::zeros(d, 1);
-        matmul(x2c.as_mut(), Accum::Replace, pb.x2.transpose(), col_sum.as_ref(), 1.0, Par::Seq);
+        let mut s = 0.0;
+        for ((hv, kv), rs) in hcol.iter_mut().zip(kuf.col_as_slice(col)).zip(&mut row_sum) {
+            *hv *= kv;
+            s += *hv;
+            *rs += *hv;
+        }
+        col_sum[(col, 0)] = s;
+    }
+    let mut hx = Mat::<f64>::zeros(m, d);
+    matmul(hx.as_mut(), Accum::Replace, hmat.as_ref(), pb.xm.as_ref(), 1.0, Par::Seq);
+    let mut x2c = Mat::<f64>::zeros(d, 1);
+    matmul(x2c.as_mut(), Accum::Replace, pb.x2.transpose(), col_sum.as_ref(), 1.0, Par::Seq);
 
-        let h_total: f64 = row_sum.iter().sum();
-        let mut guu_kuu = 0.0;
+    let h_total: f64 = row_sum.iter().sum();
+    let mut guu_kuu = 0.0;
+    for j in 0..m {
+        for i in 0..m {
+            guu_kuu += guu[(i, j)] * kuu[(i, j)];
+        }
+    }
+    g.log_signal_var = h_total + guu_kuu - 0.5 * pf * nf * s2 / sn2;
+
+    g.inducing.clear();
+    g.inducing.resize(m * d, 0.0);
+    g.log_lengthscales.clear();
+    g.log_lengthscales.resize(d, 0.0);
+    for k in 0..d {
+        let il2 = inv_l[k] * inv_l[k];
+        let mut kuf_part = x2c[(k, 0)];
         for j in 0..m {
+            let zjk = z[j * d + k];
+            kuf_part += zjk * zjk * row_sum[j] - 2.0 * zjk * hx[(j, k)];
+            g.inducing[j * d + k] = (hx[(j, k)] - zjk * row_sum[j]) * il2;
+        }
+        let mut kuu_part = 0.0;
+        for j in 0..m {
+            let zjk = z[j * d + k];
+            let mut dz = 0.0;
             for i in 0..m {
-                guu_kuu += guu[(i, j)] * kuu[(i, j)];
+                let w = guu[(i, j)] * s2 * kuu0[(i, j)];
+                let diff = z[i * d + k] - zjk;
+                kuu_part += w * diff * diff;
+                dz += w * diff;
             }
+            g.inducing[j * d + k] += 2.0 * dz * il2;
         }
-        g.log_signal_var = h_total + guu_kuu - 0.5 * pf * nf * s2 / sn2;
-
-        g.inducing.clear();
-        g.inducing.resize(m * d, 0.0);
-        g.log_lengthscales.clear();
-        g.log_lengthscales.resize(d, 0.0);
-        for k in 0..d {
-            let il2 = inv_l[k] * inv_l[k];
-            let mut kuf_part = x2c[(k, 0)];
-            for j in 0..m {
-                let zjk = z[j * d + k];
-                kuf_part += zjk * zjk * row_sum[j] - 2.0 * zjk * hx[(j, k)];
-                g.inducing[j * d + k] = (hx[(j, k)] - zjk * row_sum[j]) * il2;
-            }
-            let mut kuu_part = 0.0;
-            for j in 0..m {
-                let zjk = z[j * d + k];
-                let mut dz = 0.0;
-                for i in 0..m {
-                    let w = guu[(i, j)] * s2 * kuu0[(i, j)];
-                    let diff = z[i * d + k] - zjk;
-                    kuu_part += w * diff * diff;
-                    dz += w * diff;
-                }
-                g.inducing[j * d + k] += 2.0 * dz * il2;
-            }
-            g.log_lengthscales[k] = (kuf_part + kuu_part) * il2;
-        }
+        g.log_lengthscales[k] = (kuf_part + kuu_part) * il2;
     }
     Some(Predictive { bound, weights: v, var_matrix: r })
 }
