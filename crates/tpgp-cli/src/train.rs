@@ -11,8 +11,9 @@ use anyhow::Context;
 use clap::{Args, ValueEnum};
 use tpgp_core::Demonstration;
 use tpgp_core::mcap::{Recording, read_demonstrations_with};
+use tpgp_core::model::Model;
 use tpgp_core::provenance::Provenance;
-use tpgp_core::train::TrainConfig;
+use tpgp_core::train::{TrainConfig, WARM_MAX_ITER, add_demonstrations};
 use tpgp_core::tuning::{TuneConfig, TuneReport, TunedConfig, train_tuned};
 use tpgp_lab::baseline::{Reproduction, TpGmmConfig, TpGmmModel};
 
@@ -30,7 +31,7 @@ pub enum Method {
 }
 
 /// Arguments of `tpgp train`.
-#[derive(Debug, Args)]
+#[derive(Debug, Clone, Args)]
 #[command(after_help = "--method tpgmm fits a TP-GMM (GMR tracked by an LQR) instead: it \
 reached the goals of every held-out configuration of the synthetic two- and three-frame \
 tasks, but it plans the whole trajectory at once for fixed frames (no real-time step, no \
@@ -72,6 +73,15 @@ pub struct TrainArgs {
     /// the inputs (12 models on two thirds of them).
     #[arg(long)]
     pub no_select: bool,
+    /// Add the INPUT demonstrations to this trained model instead of training from scratch:
+    /// its kept demonstrations and the new ones are re-aligned and every local GP starts from
+    /// the model's (hyperparameters, inducing inputs) for --warm-iter iterations. The frames,
+    /// dimension and configuration are the model's (--config replaces the configuration).
+    #[arg(long, value_name = "MODEL", conflicts_with_all = ["no_select", "method", "frames", "dim"])]
+    pub from: Option<PathBuf>,
+    /// Optimiser iterations of each local GP's warm start with --from.
+    #[arg(long, value_name = "N", default_value_t = WARM_MAX_ITER, requires = "from")]
+    pub warm_iter: usize,
 }
 
 /// Default of `--max-inducing`.
@@ -156,7 +166,8 @@ pub fn check_output(path: &Path, inputs: &[&Path]) -> anyhow::Result<()> {
 
 /// The inputs of `tpgp train`, which the model must not overwrite.
 fn inputs(args: &TrainArgs) -> Vec<&Path> {
-    args.inputs.iter().map(PathBuf::as_path).chain(args.config.as_deref()).collect()
+    let given = args.config.iter().chain(&args.from).map(PathBuf::as_path);
+    args.inputs.iter().map(PathBuf::as_path).chain(given).collect()
 }
 
 /// Refuse a model output that is not a `.json` file name or cannot be written safely.
@@ -305,10 +316,98 @@ fn run_tpgmm(args: &TrainArgs, quiet: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `tpgp train --from MODEL NEW...`: add demonstrations to a trained model.
+fn run_incremental(args: &TrainArgs, from: &Path, quiet: bool) -> anyhow::Result<()> {
+    let old = Model::load(from)?;
+    if old.demonstrations.is_none() {
+        usage!(
+            "--from {}: the model keeps no training demonstrations (written by an older tpgp), so demonstrations cannot be added to it; train on all of them instead",
+            from.display()
+        );
+    }
+    let recorded = old.provenance.as_ref().map(|p| p.config.clone());
+    let mut config = match (&args.config, recorded) {
+        (Some(p), _) => load_config(p)?.train,
+        (None, Some(value)) => serde_json::from_value::<TunedConfig>(value)
+            .with_context(|| {
+                format!(
+                    "--from {}: the configuration recorded in the model is not one this tpgp reads; give it with --config",
+                    from.display()
+                )
+            })?
+            .train,
+        (None, None) => usage!(
+            "--from {}: the model records no training configuration; give it with --config",
+            from.display()
+        ),
+    };
+    if let Some(s) = args.seed {
+        config.seed = s;
+    }
+    check_inducing(&config, args.max_inducing)?;
+    check_model_output(args)?;
+    let reading = TrainArgs {
+        frames: old.frame_names.clone(),
+        dim: u8::try_from(old.dim).ok(),
+        ..args.clone()
+    };
+    let Inputs { demos, recordings, read_s, .. } = read_inputs(&reading, quiet)?;
+    let kept = old.demonstrations.as_ref().map_or(0, Vec::len);
+
+    let bar = progress::bar(0, "training", quiet);
+    let result = add_demonstrations(&old, &demos, &config, args.warm_iter, &mut |stage| {
+        bar.set_length(stage.total as u64);
+        bar.set_position(stage.index as u64);
+        bar.set_message(stage.name.to_string());
+    });
+    bar.finish_and_clear();
+    let (mut model, report) = result.context("training failed")?;
+    // The old sources, then the new: training order.
+    let mut provenance = old.provenance.as_deref().cloned().unwrap_or_default();
+    let added =
+        Provenance::from_recordings(&recordings, serde_json::to_value(TunedConfig::from(config))?)?;
+    provenance.tpgp_version = added.tpgp_version;
+    provenance.config = added.config;
+    provenance.sources.extend(added.sources);
+    model.provenance = Some(Box::new(provenance));
+    model.save(&args.output, &inputs(args))?;
+
+    println!(
+        "added {} demonstrations to {} ({kept} kept): trained on {}, {} per frame after alignment, {}D, every local GP from the model's ({} iterations)",
+        demos.len(),
+        from.display(),
+        report.demos,
+        report.samples,
+        model.dim,
+        args.warm_iter
+    );
+    print_fit(&model, &report, read_s, &args.output);
+    Ok(())
+}
+
+/// The fit, stage times and output lines both kinds of TPGP training print.
+fn print_fit(model: &Model, report: &tpgp_core::train::TrainReport, read_s: f64, output: &Path) {
+    for (name, bound) in model.frame_names.iter().zip(&report.bound_per_frame) {
+        println!("  fit {name}: collapsed bound per point {bound:.4}");
+    }
+    if !report.unvisited_frames.is_empty() {
+        println!("  note: no demonstration visits {}", report.unvisited_frames.join(", "));
+    }
+    println!("time per stage:");
+    println!("  {:<28} {:>8.3} s", "read", read_s);
+    for (stage, s) in &report.stages {
+        println!("  {stage:<28} {s:>8.3} s");
+    }
+    println!("model: {}", output.display());
+}
+
 /// Run `tpgp train`.
 pub fn run(args: &TrainArgs, quiet: bool) -> anyhow::Result<()> {
     if args.method == Method::Tpgmm {
         return run_tpgmm(args, quiet);
+    }
+    if let Some(from) = &args.from {
+        return run_incremental(args, from, quiet);
     }
     let mut config = match &args.config {
         Some(p) => load_config(p)?,
@@ -360,17 +459,6 @@ pub fn run(args: &TrainArgs, quiet: bool) -> anyhow::Result<()> {
     if let Some(v) = &validation {
         print_validation(v, "");
     }
-    for (name, bound) in frame_names.iter().zip(&report.bound_per_frame) {
-        println!("  fit {name}: collapsed bound per point {bound:.4}");
-    }
-    if !report.unvisited_frames.is_empty() {
-        println!("  note: no demonstration visits {}", report.unvisited_frames.join(", "));
-    }
-    println!("time per stage:");
-    println!("  {:<28} {:>8.3} s", "read", read_s);
-    for (stage, s) in &report.stages {
-        println!("  {stage:<28} {s:>8.3} s");
-    }
-    println!("model: {}", args.output.display());
+    print_fit(&model, &report, read_s, &args.output);
     Ok(())
 }

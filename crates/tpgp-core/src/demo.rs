@@ -1,6 +1,7 @@
 //! Demonstrations: a trajectory over time plus the pose of every task frame for that recording.
 
 use nalgebra::{UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
 
 use crate::geometry::Pose;
 
@@ -124,7 +125,11 @@ pub enum DemoError {
 /// Positions are stored as 3-vectors; in 2D the z component is zero. Orientations (of the
 /// end effector) and the gripper are auxiliary channels that the policy replays from the most
 /// correlated training point (paper, section VI); they do not influence the motion.
-#[derive(Debug, Clone, PartialEq)]
+///
+/// A model keeps the demonstrations it was trained on ([`crate::model::Model::demonstrations`])
+/// in this serialised form; reading one back validates it as [`Demonstration::new`] does.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "Stored", deny_unknown_fields)]
 pub struct Demonstration {
     dim: usize,
     times: Vec<f64>,
@@ -132,6 +137,35 @@ pub struct Demonstration {
     frames: Vec<Pose>,
     orientations: Option<Vec<UnitQuaternion<f64>>>,
     gripper: Option<Vec<f64>>,
+}
+
+/// A demonstration as read from a file, before validation.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Stored {
+    dim: usize,
+    times: Vec<f64>,
+    positions: Vec<Vector3<f64>>,
+    frames: Vec<Pose>,
+    orientations: Option<Vec<UnitQuaternion<f64>>>,
+    gripper: Option<Vec<f64>>,
+}
+
+/// Largest deviation from 1 of a stored unit quaternion's norm (serde does not renormalise).
+const UNIT_TOLERANCE: f64 = 1e-6;
+
+impl TryFrom<Stored> for Demonstration {
+    type Error = String;
+    fn try_from(s: Stored) -> Result<Self, String> {
+        let units = s.frames.iter().map(|f| &f.rotation).chain(s.orientations.iter().flatten());
+        if let Some(q) = units.map(|q| q.coords.norm()).find(|n| (n - 1.0).abs() > UNIT_TOLERANCE) {
+            return Err(format!("a quaternion of norm {q}, expected a unit quaternion"));
+        }
+        let Stored { dim, times, positions, frames, orientations, gripper } = s;
+        let demo = Demonstration { dim, times, positions, frames, orientations, gripper };
+        demo.validate(0).map_err(|e| e.to_string())?;
+        Ok(demo)
+    }
 }
 
 fn check_finite(

@@ -223,6 +223,12 @@ pub struct Model {
     /// (optional, so the format version stays).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub provenance: Option<Box<crate::provenance::Provenance>>,
+    /// The demonstrations the model was trained on, as given to training (original units,
+    /// every sample): what [`crate::train::add_demonstrations`] re-aligns and refits with new
+    /// ones. Absent in files written before it existed; a model without them cannot be
+    /// extended, only retrained.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub demonstrations: Option<Vec<crate::demo::Demonstration>>,
 }
 
 impl Model {

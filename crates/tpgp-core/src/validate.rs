@@ -5,6 +5,7 @@
 //! can never make the step index out of bounds or divide by a zero lengthscale.
 
 use crate::attractor::{AttractorError, CompiledAttractor};
+use crate::demo::validate_set;
 use crate::mean::MeanError;
 use crate::model::{MAX_STEPS, Model};
 
@@ -38,6 +39,19 @@ pub enum InvalidModel {
     /// The model has no frames.
     #[error("the model has no task frames; expected at least one")]
     NoFrames,
+    /// The kept training demonstrations are not a valid set.
+    #[error("demonstrations: {0}")]
+    Demonstrations(crate::demo::DemoError),
+    /// The kept training demonstrations do not fit the model.
+    #[error("demonstrations have {what} {got}, but the model has {expected}")]
+    DemonstrationsMismatch {
+        /// Which property.
+        what: &'static str,
+        /// The demonstrations' value.
+        got: usize,
+        /// The model's.
+        expected: usize,
+    },
     /// A frame name is empty.
     #[error("frame {frame} has an empty name")]
     EmptyFrameName {
@@ -409,6 +423,16 @@ impl Model {
         }
         if let Some(a) = &self.attractor {
             CompiledAttractor::new(a, frames, d)?;
+        }
+        // Each kept demonstration was validated on reading; as a set they must fit the model.
+        if let Some(demos) = &self.demonstrations {
+            validate_set(demos, 1).map_err(InvalidModel::Demonstrations)?;
+            let first = &demos[0];
+            if first.dim() != d {
+                let (what, got, expected) = ("dimension", first.dim(), d);
+                return Err(InvalidModel::DemonstrationsMismatch { what, got, expected });
+            }
+            count("demonstrations' frames", first.frames().len())?;
         }
         Ok(())
     }

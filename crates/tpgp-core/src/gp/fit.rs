@@ -3,7 +3,7 @@
 use faer::Mat;
 
 use super::bound::{Problem, num_hyper, optimise, pack_params, predictive_with_jitter, unpack};
-use super::init::{kmeans_pp, output_scale, random_subset, spread};
+use super::init::{kmeans_pp, kmeans_pp_from, output_scale, random_subset, spread};
 use super::{
     GpError, Hyperparameters, REFIT_JITTER_TRIES, SparseGp, SparseGpConfig, check_data,
     check_finite, check_positive,
@@ -29,7 +29,7 @@ impl SparseGp {
         output_dim: usize,
         config: &SparseGpConfig,
     ) -> Result<Self, GpError> {
-        Self::fit_from(x, y, input_dim, output_dim, config, None)
+        Self::fit_from(x, y, input_dim, output_dim, config, None, None)
     }
 
     /// Fit on other data (honest cross-fitting, issue 17): as [`SparseGp::fit`] with
@@ -45,7 +45,30 @@ impl SparseGp {
     ) -> Result<Self, GpError> {
         let h = self.hyperparameters();
         Self::check_model_parts(self.input_dim, &h, &self.inducing, self.jitter)?;
-        Self::fit_from(x, y, self.input_dim, self.output_dim, config, Some(h))
+        Self::fit_from(x, y, self.input_dim, self.output_dim, config, Some(h), None)
+    }
+
+    /// Fit on data that extend this model's (incremental training, issue 21): the
+    /// hyperparameters start from this model's and so do the inducing inputs, except the last
+    /// `replace` of them, which k-means++ continued from the others re-places on `x` (so they
+    /// go where the kept ones leave the data uncovered: the new data, mostly); up to
+    /// `config.inducing` in all. Then `config.max_iter` iterations of the bound on `x`, as
+    /// [`SparseGp::fit`] runs them.
+    pub fn fit_warm(
+        &self,
+        x: &[f64],
+        y: &[f64],
+        config: &SparseGpConfig,
+        replace: usize,
+    ) -> Result<Self, GpError> {
+        let (d, h) = (self.input_dim, self.hyperparameters());
+        Self::check_model_parts(d, &h, &self.inducing, self.jitter)?;
+        let n = check_data(x, y, d, self.output_dim, 2)?;
+        let m = config.inducing.min(n);
+        let rows = self.inducing.len() / d;
+        let kept = rows.saturating_sub(replace).min(m);
+        let z0 = kmeans_pp_from(x, d, &self.inducing[..kept * d], m, config.seed);
+        Self::fit_from(x, y, d, self.output_dim, config, Some(h), Some(z0))
     }
 
     fn fit_from(
@@ -55,6 +78,7 @@ impl SparseGp {
         output_dim: usize,
         config: &SparseGpConfig,
         warm: Option<Hyperparameters>,
+        inducing: Option<Vec<f64>>,
     ) -> Result<Self, GpError> {
         let d = input_dim;
         check_data(x, y, d, output_dim, 2)?;
@@ -77,7 +101,7 @@ impl SparseGp {
         let pb = Problem::new(x, &yn, d, output_dim);
         let n = pb.n;
 
-        let z0 = kmeans_pp(x, d, config.inducing.min(n), config.seed);
+        let z0 = inducing.unwrap_or_else(|| kmeans_pp(x, d, config.inducing.min(n), config.seed));
         let h0 = warm.unwrap_or_else(|| Hyperparameters {
             signal_var: 1.0,
             lengthscales: spread(x, d),

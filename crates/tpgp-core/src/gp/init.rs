@@ -8,18 +8,39 @@ use rand_chacha::ChaCha8Rng;
 /// the data, deterministically for a seed. Stops early when every input coincides with a
 /// chosen one, so no inducing point is duplicated.
 pub(super) fn kmeans_pp(x: &[f64], d: usize, m: usize, seed: u64) -> Vec<f64> {
+    kmeans_pp_from(x, d, &[], m, seed)
+}
+
+/// [`kmeans_pp`] continued from the centres `kept` (rows of d, need not be inputs): they are
+/// the first rows of the result and the other `m - kept` are inputs drawn with probability
+/// proportional to their squared distance from the nearest centre so far, so the new ones go
+/// where the kept ones leave the data uncovered. Without kept centres the first is drawn
+/// uniformly.
+pub(super) fn kmeans_pp_from(x: &[f64], d: usize, kept: &[f64], m: usize, seed: u64) -> Vec<f64> {
     let n = x.len() / d;
     let spread = spread(x, d);
-    let dist2 = |a: usize, b: usize| -> f64 {
-        (0..d).map(|k| ((x[a * d + k] - x[b * d + k]) / spread[k]).powi(2)).sum()
-    };
+    let dist2 =
+        |a: &[f64], b: &[f64]| -> f64 { (0..d).map(|k| ((a[k] - b[k]) / spread[k]).powi(2)).sum() };
+    let row = |i: usize| &x[i * d..(i + 1) * d];
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let first = rng.random_range(0..n);
-    let mut chosen = vec![first];
-    let mut best: Vec<f64> = (0..n).map(|i| dist2(i, first)).collect();
-    while chosen.len() < m {
+    let mut centres: Vec<f64> = kept.to_vec();
+    let mut best: Vec<f64> = vec![f64::INFINITY; n];
+    let cover = |best: &mut [f64], c: &[f64]| {
+        for (i, b) in best.iter_mut().enumerate() {
+            *b = b.min(dist2(row(i), c));
+        }
+    };
+    for c in kept.chunks_exact(d) {
+        cover(&mut best, c);
+    }
+    if kept.is_empty() && n > 0 && m > 0 {
+        let first = rng.random_range(0..n);
+        centres.extend_from_slice(row(first));
+        cover(&mut best, row(first));
+    }
+    while centres.len() / d < m {
         let total: f64 = best.iter().sum();
-        if total.is_nan() || total <= 0.0 {
+        if total.is_nan() || total <= 0.0 || total.is_infinite() {
             break;
         }
         let mut u = rng.random::<f64>() * total;
@@ -38,12 +59,10 @@ pub(super) fn kmeans_pp(x: &[f64], d: usize, m: usize, seed: u64) -> Vec<f64> {
                 None => break,
             }
         }
-        chosen.push(pick);
-        for (i, b) in best.iter_mut().enumerate() {
-            *b = b.min(dist2(i, pick));
-        }
+        centres.extend_from_slice(row(pick));
+        cover(&mut best, row(pick));
     }
-    chosen.iter().flat_map(|&i| x[i * d..(i + 1) * d].iter().copied()).collect()
+    centres
 }
 
 /// Per-dimension standard deviation, 1 where a dimension is constant.

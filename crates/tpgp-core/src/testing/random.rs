@@ -203,5 +203,6 @@ pub fn random_model(
         auxiliary: Auxiliary { orientations: Some(orientations), gripper: Some(gripper) },
         attractor,
         provenance: None,
+        demonstrations: None,
     }
 }

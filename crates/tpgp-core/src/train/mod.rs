@@ -11,6 +11,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 mod grid;
+mod incremental;
 mod normalise;
 mod relevance;
 
@@ -25,6 +26,7 @@ use crate::mean::{MeanConfig, MeanError};
 use crate::model::{Auxiliary, LocalPolicy, Model, StepGains, Timing};
 use crate::parallel;
 use grid::{GridDemo, frame_orientations, local_data, timing, to_grid};
+pub use incremental::{WARM_MAX_ITER, WarmStart, add_demonstrations, train_warm};
 pub(crate) use normalise::data_frame;
 use normalise::denormalise;
 use relevance::relevance_data;
@@ -217,6 +219,22 @@ pub enum TrainError {
         /// The value given.
         value: String,
     },
+    /// A model to continue from that does not fit the demonstrations.
+    #[error("the model to continue from has {what} {model}, but the demonstrations have {demos}")]
+    WarmMismatch {
+        /// Which property.
+        what: &'static str,
+        /// The model's.
+        model: usize,
+        /// The demonstrations'.
+        demos: usize,
+    },
+    /// A model to add demonstrations to that does not keep its own.
+    #[error(
+        "the model keeps no training demonstrations (written by an older tpgp or with them \
+         removed), so demonstrations cannot be added to it; train on all of them instead"
+    )]
+    NoKeptDemonstrations,
     /// Frame names that do not match the demonstrations' frames.
     #[error(
         "{} frame names given ({}) but the demonstrations have {frames} frames",
@@ -375,6 +393,18 @@ pub fn train_with_progress(
     config: &TrainConfig,
     progress: &mut dyn FnMut(Stage<'_>),
 ) -> Result<(Model, TrainReport), TrainError> {
+    train_from(demos, frame_names, config, None, progress)
+}
+
+/// [`train_with_progress`], with every local GP started from `warm`'s when given
+/// ([`WarmStart`]).
+fn train_from(
+    demos: &[Demonstration],
+    frame_names: &[String],
+    config: &TrainConfig,
+    warm: Option<&WarmStart<'_>>,
+    progress: &mut dyn FnMut(Stage<'_>),
+) -> Result<(Model, TrainReport), TrainError> {
     validate_set(demos, 2)?;
     check_config(config)?;
     let dim = demos[0].dim();
@@ -382,6 +412,19 @@ pub fn train_with_progress(
     if frame_names.len() != frames {
         return Err(TrainError::FrameNames { names: frame_names.to_vec(), frames });
     }
+    if let Some(w) = warm {
+        w.check(dim, frames)?;
+    }
+    // A warm start re-optimises briefly: its budget replaces the cold fit's.
+    let warm_config;
+    let config = match warm {
+        Some(w) => {
+            warm_config = w.config(config);
+            &warm_config
+        }
+        None => config,
+    };
+    let given = demos;
     let (centre, data_scale) =
         if config.normalise { data_frame(demos) } else { (Vector3::zeros(), 1.0) };
     let normalised: Vec<Demonstration>;
@@ -439,8 +482,12 @@ pub fn train_with_progress(
         let data = local_data(dim, &pg, &pd, m)
             .with_mean(dim, config.mean.as_ref())
             .map_err(|source| TrainError::Mean { frame: name.clone(), source })?;
-        let gp = SparseGp::fit(&data.x, &data.y, dim + 1, dim, &frame_gp(config, m))
-            .map_err(|source| TrainError::LocalPolicy { frame: name.clone(), source })?;
+        let gp_config = frame_gp(config, m);
+        let gp = match warm {
+            Some(w) => w.fit(m, &data.x, &data.y, &gp_config, data_scale),
+            None => SparseGp::fit(&data.x, &data.y, dim + 1, dim, &gp_config),
+        }
+        .map_err(|source| TrainError::LocalPolicy { frame: name.clone(), source })?;
         let seconds = clock.elapsed().as_secs_f64();
         Ok((LocalPolicy { gp, inputs: data.x, mean: data.mean }, seconds))
     });
@@ -537,6 +584,7 @@ pub fn train_with_progress(
         attractor,
         // Set by whoever knows the sources (the CLI, the Python binding).
         provenance: None,
+        demonstrations: Some(given.to_vec()),
     };
     Ok((model, report))
 }
