@@ -240,3 +240,24 @@ def test_save_never_replaces_a_fifo_and_keeps_permissions(trained, tmp_path):
     trained.save(link)
     assert link.is_symlink() and real.read_text() == trained.to_json()
     assert stat.S_IMODE(os.stat(real).st_mode) == 0o600
+
+
+def test_add_demonstrations(two_frame_set, tmp_path):
+    first = tpgp.train(two_frame_set.train[:4], config=FAST_CONFIG, seed=0)
+    # Through the file: the model keeps what it was trained on.
+    first.save(tmp_path / "first.json")
+    loaded = tpgp.load(tmp_path / "first.json")
+    grown = loaded.add(two_frame_set.train[4:])
+    assert grown.train_report["demos"] == 5
+    assert grown.train_points == first.train_points * 5 // 4
+    assert first.train_points == loaded.train_points  # the old model is unchanged
+    # The recorded configuration is the one training used; giving it explicitly is the same.
+    again = first.add(two_frame_set.train[4:], config=FAST_CONFIG)
+    assert again.to_json() == grown.to_json()
+    fewer = first.add(two_frame_set.train[4:], warm_iter=1)
+    assert fewer.to_json() != grown.to_json()
+    demo = two_frame_set.test[0]
+    out = grown.rollout(demo.positions[0], demo.frames)
+    assert np.isfinite(out.positions).all() and out.phi[-1] >= 1.0
+    with pytest.raises(tpgp.TpgpError, match="at least 1 warm-start iteration"):
+        first.add(two_frame_set.train[4:], warm_iter=0)

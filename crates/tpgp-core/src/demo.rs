@@ -127,7 +127,9 @@ pub enum DemoError {
 /// correlated training point (paper, section VI); they do not influence the motion.
 ///
 /// A model keeps the demonstrations it was trained on ([`crate::model::Model::demonstrations`])
-/// in this serialised form; reading one back validates it as [`Demonstration::new`] does.
+/// in this serialised form. Reading one back checks that its quaternions are unit ones and no
+/// more: [`crate::model::Model::validate`], which every model file read runs, validates the
+/// kept set as [`validate_set`] does, naming the demonstration at fault.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "Stored", deny_unknown_fields)]
 pub struct Demonstration {
@@ -161,10 +163,10 @@ impl TryFrom<Stored> for Demonstration {
         if let Some(q) = units.map(|q| q.coords.norm()).find(|n| (n - 1.0).abs() > UNIT_TOLERANCE) {
             return Err(format!("a quaternion of norm {q}, expected a unit quaternion"));
         }
+        // The rest is checked where the set is known, so errors can say which demonstration:
+        // `Model::validate` (run on every model file read) validates the kept set.
         let Stored { dim, times, positions, frames, orientations, gripper } = s;
-        let demo = Demonstration { dim, times, positions, frames, orientations, gripper };
-        demo.validate(0).map_err(|e| e.to_string())?;
-        Ok(demo)
+        Ok(Demonstration { dim, times, positions, frames, orientations, gripper })
     }
 }
 

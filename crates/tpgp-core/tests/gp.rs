@@ -447,3 +447,46 @@ fn variance_matrix_is_positive_semi_definite_with_nearly_coincident_inducing_inp
         assert!(var <= prior * (1.0 + 1e-9), "variance {var} above the prior {prior}");
     }
 }
+
+/// With no iterations and every inducing input kept, a warm fit is the optimal q(u) for the
+/// old hyperparameters and inducing inputs on the new data: `with_hyperparameters`.
+#[test]
+fn warm_fit_without_iterations_is_the_posterior_at_the_old_parameters() {
+    let (old, _, _) = fitted();
+    let (x, y) = random_problem(70, 3, 2, 9);
+    let cfg = SparseGpConfig { max_iter: 0, inducing: 30, ..SparseGpConfig::default() };
+    let warm = old.fit_warm(&x, &y, &cfg, 0).unwrap();
+    let direct = SparseGp::with_hyperparameters(
+        &x,
+        &y,
+        3,
+        2,
+        &old.hyperparameters(),
+        &old.inducing,
+        old.jitter,
+    )
+    .unwrap();
+    assert_eq!(warm.inducing, old.inducing);
+    assert_eq!(warm.hyperparameters(), old.hyperparameters());
+    for (a, b) in warm.weights.iter().zip(&direct.weights) {
+        assert!((a - b).abs() <= 1e-9 * (1.0 + b.abs()), "{a} vs {b}");
+    }
+}
+
+/// The re-placed inducing inputs go where the kept ones leave the data uncovered.
+#[test]
+fn warm_fit_places_new_inducing_inputs_on_the_new_data() {
+    let (x, y) = random_problem(80, 2, 1, 3);
+    let cfg = SparseGpConfig { inducing: 12, max_iter: 30, ..SparseGpConfig::default() };
+    let old = SparseGp::fit(&x, &y, 2, 1, &cfg).unwrap();
+    // The same function on data far away in the first input (x0 in 8.5..11.5).
+    let (mut far, far_y) = random_problem(80, 2, 1, 4);
+    far.iter_mut().step_by(2).for_each(|v| *v += 10.0);
+    let (all_x, all_y) = ([x.clone(), far].concat(), [y.clone(), far_y].concat());
+    let fixed = SparseGpConfig { learn_inducing: false, max_iter: 0, ..cfg };
+    let warm = old.fit_warm(&all_x, &all_y, &fixed, 6).unwrap();
+    assert_eq!(warm.inducing.len(), 24);
+    assert_eq!(warm.inducing[..12], old.inducing[..12], "the first six are kept");
+    let new_far = warm.inducing[12..].chunks(2).filter(|z| z[0] > 5.0).count();
+    assert!(new_far >= 5, "{new_far} of the 6 re-placed inducing inputs on the new data");
+}

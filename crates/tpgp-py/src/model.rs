@@ -11,7 +11,7 @@ use tpgp_core::demo::Demonstration;
 use tpgp_core::model::Model;
 use tpgp_core::provenance::Provenance;
 use tpgp_core::rollout::{RolloutOptions, Settle, Trajectory, rollout};
-use tpgp_core::train::TrainReport;
+use tpgp_core::train::{TrainReport, add_demonstrations};
 use tpgp_core::tuning::{TunedConfig, train_tuned};
 use tpgp_lab::baseline::AnyModel;
 
@@ -197,6 +197,21 @@ pub fn py_train<'py>(
     }
 }
 
+/// A `config` argument: a `TrainConfig`, a dict of its fields, or None (`Ok(None)`).
+fn given_config(
+    py: Python<'_>,
+    config: Option<&Bound<'_, PyAny>>,
+) -> PyResult<Option<TunedConfig>> {
+    let Some(c) = config.filter(|c| !c.is_none()) else { return Ok(None) };
+    if let Ok(tc) = c.cast::<PyTrainConfig>() {
+        return Ok(Some(tc.get().config.clone()));
+    }
+    let dict = c.cast::<PyDict>().map_err(|_| {
+        PyTypeError::new_err("config: expected a tpgp.TrainConfig or a dict of its fields")
+    })?;
+    config_with(py, &TunedConfig::default(), Some(dict)).map(Some)
+}
+
 fn train_tpgp(
     py: Python<'_>,
     demos: Vec<Demonstration>,
@@ -204,21 +219,7 @@ fn train_tpgp(
     config: Option<&Bound<'_, PyAny>>,
     seed: Option<u64>,
 ) -> PyResult<PyModel> {
-    let mut config = match config {
-        None => TunedConfig::default(),
-        Some(c) if c.is_none() => TunedConfig::default(),
-        Some(c) => match c.cast::<PyTrainConfig>() {
-            Ok(tc) => tc.get().config.clone(),
-            Err(_) => {
-                let dict = c.cast::<PyDict>().map_err(|_| {
-                    PyTypeError::new_err(
-                        "config: expected a tpgp.TrainConfig or a dict of its fields",
-                    )
-                })?;
-                config_with(py, &TunedConfig::default(), Some(dict))?
-            }
-        },
-    };
+    let mut config = given_config(py, config)?.unwrap_or_default();
     if let Some(seed) = seed {
         config.train.seed = seed;
     }
@@ -493,6 +494,79 @@ impl PyModel {
         let value =
             serde_json::to_value(p).map_err(|e| tpgp_error(py, format!("provenance: {e}")))?;
         json::to_py(py, &value).map(Some)
+    }
+
+    /// Add demonstrations to this model without training from scratch (``tpgp train
+    /// --from``): the model's kept training demonstrations and ``demos`` are re-aligned, and
+    /// every local GP starts from this model's (hyperparameters and inducing inputs, a share
+    /// of them re-placed for the new data) for ``warm_iter`` optimiser iterations.
+    ///
+    /// Parameters
+    /// ----------
+    /// demos : sequence of Demonstration
+    ///     With this model's dimension and frames (matched by name).
+    /// config : TrainConfig or dict, optional
+    ///     Training settings; default the configuration recorded in the model.
+    /// warm_iter : int, default 15
+    ///     Optimiser iterations of each local GP's warm start.
+    ///
+    /// Returns
+    /// -------
+    /// Model
+    ///     A new model trained on both; this one is unchanged.
+    ///
+    /// The GIL is released while training.
+    #[pyo3(signature = (demos, config=None, warm_iter=tpgp_core::train::WARM_MAX_ITER))]
+    fn add(
+        &self,
+        py: Python<'_>,
+        demos: &Bound<'_, PyAny>,
+        config: Option<&Bound<'_, PyAny>>,
+        warm_iter: usize,
+    ) -> PyResult<PyModel> {
+        let (demos, names) = collect_demos(py, demos)?;
+        let frames = &self.model.frame_names;
+        let demos = if names == *frames {
+            demos
+        } else {
+            let mut ordered = Vec::with_capacity(demos.len());
+            for (i, d) in demos.iter().enumerate() {
+                let poses =
+                    convert::order_by_name(&names, d.frames().to_vec(), frames).map_err(|msg| {
+                        PyValueError::new_err(format!("demos[{i}]: {msg} (as in the model)"))
+                    })?;
+                ordered.push(reframed(py, d, poses)?);
+            }
+            ordered
+        };
+        let recorded = self.model.provenance.as_ref().map(|p| p.config.clone());
+        let config = match (given_config(py, config)?, recorded) {
+            (Some(c), _) => c,
+            (None, Some(value)) => serde_json::from_value::<TunedConfig>(value).map_err(|e| {
+                tpgp_error(py, format!("the model's recorded configuration: {e}; pass config="))
+            })?,
+            (None, None) => {
+                return Err(tpgp_error(
+                    py,
+                    "the model records no training configuration; pass config=",
+                ));
+            }
+        };
+        let (mut model, report) = py
+            .detach(|| {
+                add_demonstrations(&self.model, &demos, &config.train, warm_iter, &mut |_| {})
+            })
+            .or_raise(py)?;
+        let config =
+            serde_json::to_value(&config).map_err(|e| tpgp_error(py, format!("config: {e}")))?;
+        // The old model's recordings stay its sources (the new demonstrations come from arrays).
+        let mut provenance = Provenance::new(config);
+        if let Some(old) = &self.model.provenance {
+            (provenance.sources, provenance.validation) =
+                (old.sources.clone(), old.validation.clone());
+        }
+        model.provenance = Some(Box::new(provenance));
+        Ok(PyModel { model: Arc::new(model), report: Some(report) })
     }
 
     /// A :class:`Policy` for stepping this model in a control loop called ``rate`` times a
