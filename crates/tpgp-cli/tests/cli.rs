@@ -839,3 +839,51 @@ fn training_gives_the_same_model_on_one_thread_and_on_several() {
     };
     assert!(train("1") == train("3"), "a model trained on 1 thread differs from one on 3");
 }
+
+#[test]
+fn train_from_adds_demonstrations_to_a_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let train = root().join("data/two_frame/train");
+    let demo = |i: usize| train.join(format!("demo_00{i}.mcap")).display().to_string();
+    let config = dir.path().join("quick.json");
+    std::fs::write(&config, r#"{"phi_grid": 40, "gp": {"inducing": 30, "max_iter": 20}}"#).unwrap();
+    let m4 = dir.path().join("m4.json");
+    let first: Vec<String> = (0..4).map(demo).collect();
+    let mut args: Vec<&str> = vec!["-q", "train"];
+    args.extend(first.iter().map(String::as_str));
+    args.extend(["--config", s(&config), "-o", s(&m4)]);
+    ok(dir.path(), &args);
+
+    let m5 = dir.path().join("m5.json");
+    let new = demo(4);
+    let out = ok(dir.path(), &["train", "--from", s(&m4), &new, "-o", s(&m5)]);
+    assert!(out.contains("added 1 demonstrations to") && out.contains("(4 kept)"), "{out}");
+    assert!(out.contains("(15 iterations)"), "{out}");
+    let (old, grown) = (Model::load(&m4).unwrap(), Model::load(&m5).unwrap());
+    assert_eq!(grown.demonstrations.as_ref().map(Vec::len), Some(5));
+    assert_eq!(grown.train_points(), old.train_points() * 5 / 4);
+    let (p4, p5) = (old.provenance.unwrap(), grown.provenance.unwrap());
+    assert_eq!(p5.sources.len(), 5);
+    assert_eq!(p5.sources[4].path, new);
+    assert_eq!(p5.config, p4.config, "the recorded configuration carries over");
+    // Deterministic: the same addition writes the same file.
+    let again = dir.path().join("again.json");
+    ok(dir.path(), &["-q", "train", "--from", s(&m4), &new, "-o", s(&again)]);
+    assert_eq!(std::fs::read(&again).unwrap(), std::fs::read(&m5).unwrap());
+
+    // Refused: writing over the model it starts from, one that keeps no demonstrations,
+    // and flags that do not go with --from.
+    let e = fails(dir.path(), 2, &["train", "--from", s(&m4), &new, "-o", s(&m4)]);
+    assert!(e.contains("m4.json"), "{e}");
+    let mut bare = Model::load(&m4).unwrap();
+    bare.demonstrations = None;
+    let bare_path = dir.path().join("bare.json");
+    bare.save(&bare_path, &[]).unwrap();
+    let e = fails(dir.path(), 2, &["train", "--from", s(&bare_path), &new, "-o", "x.json"]);
+    assert!(e.contains("bare.json") && e.contains("keeps no training demonstrations"), "{e}");
+    let e = fails(dir.path(), 2, &["train", "--from", s(&m4), &new, "--no-select", "-o", "x.json"]);
+    assert!(e.contains("--no-select"), "{e}");
+    let e = fails(dir.path(), 2, &["train", &new, "--warm-iter", "3", "-o", "x.json"]);
+    assert!(e.contains("--from"), "{e}");
+    assert!(!dir.path().join("x.json").exists());
+}
