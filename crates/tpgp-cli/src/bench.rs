@@ -25,6 +25,8 @@ pub enum BenchCommand {
     Step(BenchStepArgs),
     /// The paper's section V experiments on the synthetic tasks: results.md and figures.
     Paper(crate::bench_paper::BenchPaperArgs),
+    /// Adding a demonstration to a model (train --from) against training from scratch.
+    Incremental(crate::bench_incremental::BenchIncrementalArgs),
 }
 
 /// File layouts of the read benchmark.
@@ -67,6 +69,7 @@ pub fn run(which: &BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Read(a) => read(a),
         BenchCommand::Step(a) => crate::bench_step::run(a),
         BenchCommand::Paper(a) => crate::bench_paper::run(a),
+        BenchCommand::Incremental(a) => crate::bench_incremental::run(a),
     }
 }
 

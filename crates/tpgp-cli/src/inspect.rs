@@ -32,6 +32,16 @@ fn print_model(path: &Path, model: &AnyModel) {
     match &model {
         AnyModel::Tpgp(m) => {
             println!("  {} training points, default step cap {}", m.train_points(), m.max_steps);
+            match &m.demonstrations {
+                Some(d) => println!(
+                    "  keeps its {} training demonstrations ({} samples): train --from can add to it",
+                    d.len(),
+                    d.iter().map(|d| d.len()).sum::<usize>()
+                ),
+                None => {
+                    println!("  keeps no training demonstrations: train --from cannot add to it")
+                }
+            }
             for (name, lp) in m.frame_names.iter().zip(&m.local_policies) {
                 println!("  local policy {name}: {} inducing points", lp.gp.num_inducing());
             }
@@ -149,6 +159,7 @@ fn model_json(path: &Path, model: &AnyModel) -> Value {
                 "gripper": m.auxiliary.gripper.is_some(),
             });
             doc["provenance"] = json!(m.provenance);
+            doc["kept_demonstrations"] = json!(m.demonstrations.as_ref().map(Vec::len));
         }
         AnyModel::TpGmm(m) => {
             let g = &m.gmm;

@@ -870,6 +870,8 @@ fn train_from_adds_demonstrations_to_a_model() {
     let again = dir.path().join("again.json");
     ok(dir.path(), &["-q", "train", "--from", s(&m4), &new, "-o", s(&again)]);
     assert_eq!(std::fs::read(&again).unwrap(), std::fs::read(&m5).unwrap());
+    let shown = ok(dir.path(), &["inspect", s(&m5)]);
+    assert!(shown.contains("keeps its 5 training demonstrations"), "{shown}");
 
     // Refused: writing over the model it starts from, one that keeps no demonstrations,
     // and flags that do not go with --from.

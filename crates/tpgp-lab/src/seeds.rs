@@ -15,6 +15,11 @@ use std::ops::RangeInclusive;
 /// Report seeds: `tpgp bench paper` for docs/results.md, and nothing else.
 pub const REPORT: RangeInclusive<u64> = 100..=119;
 
+/// Report seeds of the other benchmarks (`tpgp bench incremental`, docs/incremental.md):
+/// clean in the same sense as [`REPORT`], kept apart so that neither benchmark spends the
+/// other's.
+pub const BENCH_REPORT: RangeInclusive<u64> = 120..=139;
+
 /// What a seed has been used for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SeedRole {
@@ -23,9 +28,9 @@ pub enum SeedRole {
     Dev,
     /// Confirmed a dev choice and was then looked into (synth 8-13).
     Check,
-    /// Clean: no choice has used it ([`REPORT`]).
+    /// Clean: no choice has used it ([`REPORT`], [`BENCH_REPORT`]).
     Report,
-    /// Not assigned (120 and up): free for new dev or report ranges.
+    /// Not assigned (140 and up): free for new dev or report ranges.
     Unassigned,
 }
 
@@ -34,7 +39,7 @@ pub enum SeedRole {
 pub fn role(seed: u64) -> SeedRole {
     match seed {
         8..=13 => SeedRole::Check,
-        s if REPORT.contains(&s) => SeedRole::Report,
+        s if REPORT.contains(&s) || BENCH_REPORT.contains(&s) => SeedRole::Report,
         0..=99 => SeedRole::Dev,
         _ => SeedRole::Unassigned,
     }
@@ -72,12 +77,15 @@ pub fn section(seeds: &[u64]) -> String {
          | 0, 20, 21 | dev | the earlier results.md runs; failures on them were diagnosed and fixed |\n\
          | 7, 14-19, 22, 23 | dev | tests and diagnoses (e.g. a far-configuration failure on 14-19) |\n\
          | 8-13 | check | confirmed choices made on 1-6, then looked into |\n\
-         | 24-99 | dev | reserved for new dev work |\n\
+         | 24-99 | dev | reserved for new dev work (30: the first trial of `tpgp bench incremental`) |\n\
          | 1-9 (approach generator) | dev | the hand-over fix (issue 17) and its tests |\n\
-         | {}-{} | report | `tpgp bench paper` only: nothing chosen, tuned or diagnosed on them |\n\n",
+         | {}-{} | report | `tpgp bench paper` only: nothing chosen, tuned or diagnosed on them |\n         | {}-{} | report | the other benchmarks (`tpgp bench incremental`, docs/incremental.md) \
+         only |\n\n",
         describe(seeds),
         REPORT.start(),
-        REPORT.end()
+        REPORT.end(),
+        BENCH_REPORT.start(),
+        BENCH_REPORT.end()
     )
 }
 
@@ -93,7 +101,8 @@ mod tests {
         assert_eq!(role(20), SeedRole::Dev);
         assert_eq!(role(100), SeedRole::Report);
         assert_eq!(role(119), SeedRole::Report);
-        assert_eq!(role(120), SeedRole::Unassigned);
+        assert_eq!(role(120), SeedRole::Report);
+        assert_eq!(role(140), SeedRole::Unassigned);
         assert!(describe(&[100, 119]).starts_with("Every seed"));
         let d = describe(&[0, 100, 20]);
         assert!(d.contains("Seeds 0,20 are not"), "{d}");

@@ -6,9 +6,9 @@
 //! but every local GP starts from the model's own: its hyperparameters, and its inducing
 //! inputs except a share for the new data, which k-means++ re-places where the kept ones leave
 //! the data uncovered ([`SparseGp::fit_warm`]). From there a short optimisation
-//! ([`WarmStart::max_iter`] iterations instead of the cold fit's `gp.max_iter` on a subset
-//! plus a third on all points) and the fold refits get the same share of it as in cold
-//! training. The result is exactly what [`super::train_with_progress`] would give on all the
+//! ([`WarmStart::max_iter`] iterations instead of the cold fit's `gp.max_iter`), and the
+//! refits without each cross-fitting fold re-place their inducing inputs but keep the warm
+//! fit's hyperparameters ([`WarmStart::fold_config`]). The result is exactly what [`super::train_with_progress`] would give on all the
 //! demonstrations with that warm start, which is what the tests compare.
 
 use super::normalise::denormalise;
@@ -27,8 +27,7 @@ pub const WARM_MAX_ITER: usize = 15;
 pub struct WarmStart<'a> {
     /// The trained model whose local GPs the new ones start from.
     pub model: &'a Model,
-    /// Optimiser iterations of each local GP's refit, on all its data (the refits without each
-    /// cross-fitting fold get `max_iter / folds`, as in cold training).
+    /// Optimiser iterations of each local GP's refit, on all its data.
     pub max_iter: usize,
 }
 
@@ -58,6 +57,15 @@ impl WarmStart<'_> {
         let gp =
             SparseGpConfig { max_iter: self.max_iter, optimise_subset: 0, ..config.gp.clone() };
         TrainConfig { gp, ..config.clone() }
+    }
+
+    /// The refit without a cross-fitting fold ([`super::FoldRefit::Full`]): inducing inputs
+    /// re-placed by k-means++ on the other folds, as in cold training, but no iterations: the
+    /// hyperparameters stay the warm fit's. The cold share (`max_iter / folds`, 3 of 15) cost
+    /// 0.4 of the 1.2 s an addition took on data/three_frame, and a warm start moves the
+    /// hyperparameters little anyway (docs/incremental.md).
+    pub(super) fn fold_config(&self, config: SparseGpConfig) -> SparseGpConfig {
+        SparseGpConfig { max_iter: 0, ..config }
     }
 
     /// Fit frame `m`'s local GP on `x`, `y` (in training's units, which are the model's

@@ -528,7 +528,14 @@ fn train_from(
             .map_err(|source| TrainError::Mean { frame: frame(), source })?;
         let gp = match refit {
             FoldRefit::Posterior => lp.gp.refit(&data.x, &data.y),
-            FoldRefit::Full => lp.gp.refit_warm(&data.x, &data.y, &fold_gp(config, m, folds.len())),
+            FoldRefit::Full => {
+                let cfg = fold_gp(config, m, folds.len());
+                let cfg = match warm {
+                    Some(w) => w.fold_config(cfg),
+                    None => cfg,
+                };
+                lp.gp.refit_warm(&data.x, &data.y, &cfg)
+            }
         }
         .map_err(|source| TrainError::LocalPolicy { frame: frame(), source })?;
         Ok((gp, data.mean))
