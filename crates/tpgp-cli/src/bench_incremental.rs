@@ -20,7 +20,7 @@ pub struct BenchIncrementalArgs {
     #[arg(long, value_delimiter = ',', default_values_t = [Task::TwoFrame, Task::ThreeFrame])]
     pub tasks: Vec<Task>,
     /// Seeds of the synthetic sets (docs/results.md says which seeds are for what).
-    #[arg(long, value_delimiter = ',', default_values_t = [120u64, 121, 122], value_name = "SEEDS")]
+    #[arg(long, value_delimiter = ',', default_values_t = [123u64, 124, 125], value_name = "SEEDS")]
     pub seeds: Vec<u64>,
     /// Demonstrations of the grown model: it is trained on one fewer and given the last.
     #[arg(long, default_value_t = 10, value_name = "N")]

@@ -18,7 +18,8 @@ pub const REPORT: RangeInclusive<u64> = 100..=119;
 /// Report seeds of the other benchmarks (`tpgp bench incremental`, docs/incremental.md):
 /// clean in the same sense as [`REPORT`], kept apart so that neither benchmark spends the
 /// other's.
-pub const BENCH_REPORT: RangeInclusive<u64> = 120..=139;
+/// 120-122 were looked at before the warm start's iterations were chosen, so they are dev.
+pub const BENCH_REPORT: RangeInclusive<u64> = 123..=139;
 
 /// What a seed has been used for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -39,6 +40,7 @@ pub enum SeedRole {
 pub fn role(seed: u64) -> SeedRole {
     match seed {
         8..=13 => SeedRole::Check,
+        120..=122 => SeedRole::Dev,
         s if REPORT.contains(&s) || BENCH_REPORT.contains(&s) => SeedRole::Report,
         0..=99 => SeedRole::Dev,
         _ => SeedRole::Unassigned,
@@ -77,7 +79,8 @@ pub fn section(seeds: &[u64]) -> String {
          | 0, 20, 21 | dev | the earlier results.md runs; failures on them were diagnosed and fixed |\n\
          | 7, 14-19, 22, 23 | dev | tests and diagnoses (e.g. a far-configuration failure on 14-19) |\n\
          | 8-13 | check | confirmed choices made on 1-6, then looked into |\n\
-         | 24-99 | dev | reserved for new dev work (30: the first trial of `tpgp bench incremental`) |\n\
+         | 24-99 | dev | reserved for new dev work (30-32: `tpgp bench incremental`, 31-32 chose the warm start's 40 iterations) |\n\
+         | 120-122 | dev | the first `tpgp bench incremental` run, seen before the warm start's iterations were chosen |\n\
          | 1-9 (approach generator) | dev | the hand-over fix (issue 17) and its tests |\n\
          | {}-{} | report | `tpgp bench paper` only: nothing chosen, tuned or diagnosed on them |\n         | {}-{} | report | the other benchmarks (`tpgp bench incremental`, docs/incremental.md) \
          only |\n\n",
@@ -101,7 +104,8 @@ mod tests {
         assert_eq!(role(20), SeedRole::Dev);
         assert_eq!(role(100), SeedRole::Report);
         assert_eq!(role(119), SeedRole::Report);
-        assert_eq!(role(120), SeedRole::Report);
+        assert_eq!(role(120), SeedRole::Dev);
+        assert_eq!(role(123), SeedRole::Report);
         assert_eq!(role(140), SeedRole::Unassigned);
         assert!(describe(&[100, 119]).starts_with("Every seed"));
         let d = describe(&[0, 100, 20]);

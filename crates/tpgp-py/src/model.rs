@@ -507,7 +507,7 @@ impl PyModel {
     ///     With this model's dimension and frames (matched by name).
     /// config : TrainConfig or dict, optional
     ///     Training settings; default the configuration recorded in the model.
-    /// warm_iter : int, default 15
+    /// warm_iter : int, default 40
     ///     Optimiser iterations of each local GP's warm start.
     ///
     /// Returns

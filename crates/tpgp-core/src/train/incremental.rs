@@ -17,10 +17,12 @@ use crate::demo::Demonstration;
 use crate::gp::{GpError, SparseGp, SparseGpConfig};
 use crate::model::Model;
 
-/// Default optimiser iterations of a warm start ([`WarmStart::max_iter`]): the cold fit runs
-/// 150 on a subset and 50 more on all points, or 150 on all points (docs/incremental.md for
-/// what this trades).
-pub const WARM_MAX_ITER: usize = 15;
+/// Default optimiser iterations of a warm start ([`WarmStart::max_iter`]); the cold fit runs
+/// `gp.max_iter` (150). Chosen on dev seeds 31-32 of `tpgp bench incremental`: with 15 an
+/// addition was 9-13x faster than training from scratch but one of 60 held-out rollouts of
+/// three_frame missed a goal that every from-scratch model reached; with 40, 6-8x and none
+/// (docs/incremental.md).
+pub const WARM_MAX_ITER: usize = 40;
 
 /// Where incremental training starts.
 #[derive(Debug, Clone, Copy)]
@@ -61,9 +63,9 @@ impl WarmStart<'_> {
 
     /// The refit without a cross-fitting fold ([`super::FoldRefit::Full`]): inducing inputs
     /// re-placed by k-means++ on the other folds, as in cold training, but no iterations: the
-    /// hyperparameters stay the warm fit's. The cold share (`max_iter / folds`, 3 of 15) cost
-    /// 0.4 of the 1.2 s an addition took on data/three_frame, and a warm start moves the
-    /// hyperparameters little anyway (docs/incremental.md).
+    /// hyperparameters stay the warm fit's, which a warm start moves little anyway. With 15
+    /// warm iterations the cold share (`max_iter / folds`, 3) took 0.4 s of the 1.2 s an
+    /// addition took on data/three_frame (measured with another build running).
     pub(super) fn fold_config(&self, config: SparseGpConfig) -> SparseGpConfig {
         SparseGpConfig { max_iter: 0, ..config }
     }

@@ -134,7 +134,7 @@ class Model:
         self,
         demos: Sequence[Demonstration],
         config: TrainConfig | Mapping[str, Any] | None = None,
-        warm_iter: int = 15,
+        warm_iter: int = 40,
     ) -> Model: ...
     def policy(self, rate: float | None = None) -> Policy: ...
 
