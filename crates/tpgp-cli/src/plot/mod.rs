@@ -24,7 +24,9 @@ use tpgp_core::rollout::rollout;
 use crate::rollout::{StepLimits, load_model};
 use crate::{ReadArgs, usage};
 
+mod curve;
 mod draw;
+pub(crate) use curve::{Curve, write_curves};
 use draw::*;
 
 /// What to draw.

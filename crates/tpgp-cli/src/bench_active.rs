@@ -1,0 +1,194 @@
+//! `tpgp bench active`: learning curves of held-out success and Frechet against the number of
+//! demonstrations (issue 21), where each next demonstration is (a) the configuration
+//! [`tpgp_core::suggest`]'s score ranks least reliable or (b) a random one.
+//!
+//! Both strategies choose from the same pool of configurations, drawn by the synthetic
+//! generator's own distribution (the held-out configurations' too), so only the choice differs:
+//! random takes the pool's first, suggested the one with the highest score. The generator then
+//! demonstrates the chosen configuration, as a person would. Every model is trained from
+//! scratch with the default configuration (no validation search), seed 0.
+
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::Args;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use tpgp_core::Pose;
+use tpgp_core::file::write_atomic;
+use tpgp_core::model::Model;
+use tpgp_core::rollout::{RolloutOptions, rollout};
+use tpgp_core::suggest::Scorer;
+use tpgp_core::train::{TrainConfig, train};
+use tpgp_lab::evaluation::{score, summarise};
+use tpgp_lab::synth::{Task, TaskSet, demonstrate, generate, random_frames};
+
+use crate::plot::{Curve, write_curves};
+
+/// Arguments of `tpgp bench active`.
+#[derive(Debug, Args)]
+pub struct BenchActiveArgs {
+    /// Synthetic tasks.
+    #[arg(long, value_delimiter = ',', default_values_t = [Task::TwoFrame, Task::ThreeFrame])]
+    pub tasks: Vec<Task>,
+    /// Seeds of the synthetic sets (docs/results.md says which seeds are for what).
+    #[arg(long, value_delimiter = ',', default_values_t = [126u64, 127, 128], value_name = "SEEDS")]
+    pub seeds: Vec<u64>,
+    /// Most demonstrations; every set starts from 2.
+    #[arg(long, default_value_t = 10, value_name = "N")]
+    pub max: usize,
+    /// Held-out configurations per set.
+    #[arg(long, default_value_t = 20, value_name = "N")]
+    pub test: usize,
+    /// Configurations each choice is made from.
+    #[arg(long, default_value_t = 64, value_name = "N")]
+    pub pool: usize,
+    /// Directory for active.md and active.png (created if missing).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+}
+
+/// How the next demonstration's configuration is chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Strategy {
+    Suggested,
+    Random,
+}
+
+impl Strategy {
+    fn label(self) -> &'static str {
+        match self {
+            Strategy::Suggested => "suggested",
+            Strategy::Random => "random",
+        }
+    }
+}
+
+/// Held-out success share and mean Frechet of one model.
+struct Point {
+    demos: usize,
+    success: f64,
+    frechet: f64,
+}
+
+fn held_out(model: &Model, set: &TaskSet) -> anyhow::Result<(f64, f64)> {
+    let mut outcomes = Vec::with_capacity(set.test.len());
+    for demo in &set.test {
+        let path = rollout(model, &demo.positions()[0], demo.frames(), &RolloutOptions::default())?;
+        outcomes.push(score(set, demo, &path.positions));
+    }
+    let s = summarise(&outcomes);
+    Ok((s.success_rate, s.frechet))
+}
+
+/// A random stream for round `n` of set `seed`, the same for both strategies.
+fn stream(seed: u64, n: usize, what: u64) -> ChaCha8Rng {
+    ChaCha8Rng::seed_from_u64(seed.wrapping_mul(1_000_003) ^ ((n as u64) << 8) ^ what)
+}
+
+/// The learning curve of one strategy on one set.
+fn curve(
+    set: &TaskSet,
+    seed: u64,
+    strategy: Strategy,
+    args: &BenchActiveArgs,
+) -> anyhow::Result<Vec<Point>> {
+    let task = set.task;
+    let mut demos = set.train.clone();
+    let mut points = Vec::new();
+    loop {
+        let (model, _) = train(&demos, &set.frame_names, &TrainConfig::default())
+            .with_context(|| format!("{task} seed {seed}: training on {}", demos.len()))?;
+        let (success, frechet) = held_out(&model, set)?;
+        points.push(Point { demos: demos.len(), success, frechet });
+        if demos.len() >= args.max {
+            return Ok(points);
+        }
+        let n = demos.len();
+        let mut pool_rng = stream(seed, n, 1);
+        let pool: Vec<Vec<Pose>> =
+            (0..args.pool).map(|_| random_frames(task, &mut pool_rng)).collect();
+        let chosen = match strategy {
+            Strategy::Random => 0,
+            Strategy::Suggested => {
+                let scorer = Scorer::new(&model)?;
+                let mut best = (0, f64::NEG_INFINITY);
+                for (i, frames) in pool.iter().enumerate() {
+                    let total = scorer.score(&task.start(), frames)?.total;
+                    if total > best.1 {
+                        best = (i, total);
+                    }
+                }
+                best.0
+            }
+        };
+        demos.push(demonstrate(task, &pool[chosen], &mut stream(seed, n, 2))?);
+    }
+}
+
+/// Run the benchmark: a table per task, and with `--out` active.md and active.png.
+pub fn run(args: &BenchActiveArgs) -> anyhow::Result<()> {
+    if args.max < 3 || args.test == 0 || args.pool == 0 || args.seeds.is_empty() {
+        crate::usage!("--max must be at least 3, --test and --pool at least 1, and --seeds not empty");
+    }
+    let strategies = [Strategy::Suggested, Strategy::Random];
+    let mut md = String::new();
+    writeln!(
+        md,
+        "Held-out success and Frechet against the number of demonstrations; each next demonstration is the most unreliable of {} candidate configurations by `tpgp suggest`'s score (suggested) or the first of them (random). Seeds {:?}, {} held out per set; every model trained from scratch with the default configuration.\n",
+        args.pool, args.seeds, args.test
+    )?;
+    let mut panels = Vec::new();
+    for &task in &args.tasks {
+        let mut table: Vec<(Strategy, u64, Vec<Point>)> = Vec::new();
+        for &seed in &args.seeds {
+            let set = generate(task, 2, args.test, seed)
+                .with_context(|| format!("{task} seed {seed}"))?;
+            for s in strategies {
+                table.push((s, seed, curve(&set, seed, s, args)?));
+            }
+        }
+        writeln!(md, "## {task}\n")?;
+        let ns: Vec<usize> = (2..=args.max).collect();
+        let header: Vec<String> = ns.iter().map(usize::to_string).collect();
+        writeln!(md, "| strategy | seed | success at 2..{} | Frechet at {} | 100 % from |", args.max, args.max)?;
+        writeln!(md, "|---|---|---|---|---|")?;
+        let mut curves = Vec::new();
+        for (k, s) in strategies.iter().enumerate() {
+            let rows: Vec<&(Strategy, u64, Vec<Point>)> =
+                table.iter().filter(|r| r.0 == *s).collect();
+            for (_, seed, points) in &rows {
+                let success: Vec<String> = points.iter().map(|p| format!("{:.2}", p.success)).collect();
+                // The fewest demonstrations from which every larger set reached 100 %.
+                let from = points
+                    .iter()
+                    .rposition(|p| p.success < 1.0)
+                    .map_or(Some(points[0].demos), |i| points.get(i + 1).map(|p| p.demos));
+                writeln!(
+                    md,
+                    "| {} | {seed} | {} | {:.3} | {} |",
+                    s.label(),
+                    success.join(" "),
+                    points.last().map_or(f64::NAN, |p| p.frechet),
+                    from.map_or("not reached".into(), |n| n.to_string())
+                )?;
+            }
+            let mean_at = |i: usize| {
+                rows.iter().map(|r| r.2[i].success).sum::<f64>() / rows.len() as f64
+            };
+            let points = ns.iter().enumerate().map(|(i, n)| (*n as f64, mean_at(i))).collect();
+            curves.push(Curve { label: s.label().into(), colour: k, points });
+        }
+        writeln!(md, "\n(success columns: {} demonstrations)\n", header.join(", "))?;
+        panels.push((task.to_string(), "held-out success (mean over seeds)".to_string(), (0.0, 1.05), curves));
+    }
+    print!("{md}");
+    if let Some(dir) = &args.out {
+        std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
+        write_atomic(&dir.join("active.md"), format!("# Which demonstration next\n\n{md}").as_bytes(), &[])?;
+        write_curves(&dir.join("active.png"), "suggested against random next demonstrations", &panels)?;
+        println!("wrote {} and {}", dir.join("active.md").display(), dir.join("active.png").display());
+    }
+    Ok(())
+}

@@ -1,0 +1,83 @@
+//! Learning curves (`tpgp bench active`): a value against the number of demonstrations, one
+//! line per strategy, one panel per task, written as PNG.
+
+use super::*;
+
+/// One line of a panel.
+pub(crate) struct Curve {
+    /// Legend text.
+    pub label: String,
+    /// Colour index ([`frame_colour`]'s palette).
+    pub colour: usize,
+    /// (demonstrations, value) points.
+    pub points: Vec<(f64, f64)>,
+}
+
+/// Write `panels` (title, y-axis label, y range, lines) side by side as a PNG at `path`.
+pub(crate) fn write_curves(
+    path: &Path,
+    title: &str,
+    panels: &[(String, String, (f64, f64), Vec<Curve>)],
+) -> anyhow::Result<()> {
+    ensure_font()?;
+    let cols = u32::try_from(panels.len().max(1)).context("too many panels")?;
+    let size = (480 * cols, 400);
+    let mut rgb = vec![0u8; size.0 as usize * size.1 as usize * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area();
+        draw_curves(&root, title, panels, cols as usize)
+            .map_err(|e| anyhow::anyhow!("drawing failed: {e}"))?;
+        root.present().map_err(|e| anyhow::anyhow!("drawing the PNG failed: {e}"))?;
+    }
+    let bytes = encode_png(&rgb, size.0, size.1)?;
+    Ok(write_atomic(path, &bytes, &[])?)
+}
+
+fn draw_curves<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    panels: &[(String, String, (f64, f64), Vec<Curve>)],
+    cols: usize,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    root.fill(&WHITE)?;
+    let area = root.titled(title, ("sans-serif", 20))?;
+    for (cell, (name, y_desc, (y0, y1), curves)) in area.split_evenly((1, cols)).iter().zip(panels)
+    {
+        let xs = curves.iter().flat_map(|c| c.points.iter().map(|p| p.0));
+        let (x0, x1) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x), b.max(x)));
+        let (x0, x1) = if x0 < x1 { (x0, x1) } else { (0.0, 1.0) };
+        let mut chart = ChartBuilder::on(cell)
+            .caption(name, ("sans-serif", 16))
+            .margin(MARGIN)
+            .x_label_area_size(X_LABEL_AREA)
+            .y_label_area_size(Y_LABEL_AREA)
+            .build_cartesian_2d(x0..x1, *y0..*y1)?;
+        chart
+            .configure_mesh()
+            .x_desc("demonstrations")
+            .y_desc(y_desc.as_str())
+            .max_light_lines(0)
+            .bold_line_style(RGBColor(225, 225, 225))
+            .label_style(("sans-serif", 14))
+            .axis_desc_style(("sans-serif", 16))
+            .draw()?;
+        for c in curves {
+            let colour = frame_colour(c.colour);
+            chart
+                .draw_series(LineSeries::new(c.points.iter().copied(), colour.stroke_width(3)))?
+                .label(c.label.as_str())
+                .legend(move |(x, y)| {
+                    PathElement::new([(x, y), (x + 20, y)], colour.stroke_width(3))
+                });
+            chart.draw_series(c.points.iter().map(|p| Circle::new(*p, 4, colour.filled())))?;
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::LowerRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(RGBColor(200, 200, 200))
+            .label_font(("sans-serif", 14))
+            .draw()?;
+    }
+    Ok(())
+}
