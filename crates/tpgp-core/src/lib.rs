@@ -57,6 +57,7 @@ pub mod parallel;
 pub mod policy;
 pub mod provenance;
 pub mod rollout;
+pub mod suggest;
 pub mod train;
 pub mod tuning;
 mod validate;
