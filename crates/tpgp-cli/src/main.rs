@@ -13,6 +13,7 @@ mod output;
 mod plot;
 mod progress;
 mod rollout;
+mod suggest;
 mod synth;
 mod train;
 
@@ -146,6 +147,8 @@ enum Command {
     Eval(eval::EvalArgs),
     /// List topics, schemas, message counts and duration, and what tpgp would read.
     Inspect(inspect::InspectArgs),
+    /// Suggest frame configurations to demonstrate next: where the model is least reliable.
+    Suggest(suggest::SuggestArgs),
     /// Write a synthetic task's train/ and test/ sets as ROS 2 MCAP files.
     Synth(synth::SynthArgs),
     /// Draw demonstrations, rollouts, relevance or alignment as PNG or SVG.
@@ -164,6 +167,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Rollout(a) => rollout::run(&a),
         Command::Eval(a) => eval::run(&a, quiet),
         Command::Inspect(a) => inspect::run(&a),
+        Command::Suggest(a) => suggest::run(&a),
         Command::Synth(a) => synth::run(&a, quiet),
         Command::Plot(a) => plot::run(&a),
         Command::Bench { which } => bench::run(&which),
