@@ -1,12 +1,11 @@
 //! `tpgp suggest`: the frame configurations where a model is least reliable, as a table, as
 //! JSON, and as `--frame` arguments `tpgp rollout` (or a demonstrator) takes as they are.
 
-use std::f64::consts::PI;
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
 use clap::Args;
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::Vector3;
 use serde_json::{Value, json};
 use tpgp_core::Pose;
 use tpgp_core::mcap::read_scene;
@@ -193,45 +192,13 @@ fn parse_box(
             ),
         }
     }
-    let axes = if dim == 2 { 4 } else { 6 };
-    if v.len() != axes && v.len() != axes + 2 {
-        usage!("--box {name}: {} values given; expected {layout} for a {dim}D model", v.len());
-    }
     let Some(m) = names.iter().position(|n| n == &name) else {
         usage!("--box {name}: the model has no frame '{name}'; its frames are {}", names.join(", "))
     };
-    let shown = demonstrated.and_then(|d| d.frames.get(m)).copied();
-    let (yaw, reference) = match (v.get(axes..axes + 2), shown) {
-        (Some(&[lo, hi]), s) => {
-            // A 2D yaw is the heading itself; a 3D one turns the demonstrated rotation.
-            let reference = match (dim, s) {
-                (3, Some(s)) => s.reference,
-                _ => UnitQuaternion::identity(),
-            };
-            ((lo, hi), reference)
-        }
-        (_, Some(s)) => (s.yaw, s.reference),
-        (_, None) => ((-PI, PI), UnitQuaternion::identity()),
-    };
-    for (k, axis) in ["x", "y", "z"].iter().enumerate().take(axes / 2) {
-        let (lo, hi) = (v[2 * k], v[2 * k + 1]);
-        if lo > hi {
-            usage!("--box {name}: {axis} range is {lo}..{hi}; expected min <= max");
-        }
-    }
-    if yaw.0 > yaw.1 || yaw.1 - yaw.0 > 2.0 * PI {
-        usage!(
-            "--box {name}: yaw range is {}..{}; expected min <= max, at most 2 pi apart",
-            yaw.0,
-            yaw.1
-        );
-    }
-    let z = if dim == 3 { (v[4], v[5]) } else { (0.0, 0.0) };
-    let b = FrameBox {
-        min: Vector3::new(v[0], v[2], z.0),
-        max: Vector3::new(v[1], v[3], z.1),
-        yaw,
-        reference,
+    let shown = demonstrated.and_then(|d| d.frames.get(m));
+    let b = match FrameBox::from_ranges(dim, m, &v, shown) {
+        Ok(b) => b,
+        Err(e) => usage!("--box {name}: {e}"),
     };
     Ok((m, b))
 }

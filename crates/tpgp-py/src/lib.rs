@@ -17,6 +17,7 @@ mod metrics;
 mod model;
 mod policy;
 mod pose_forms;
+mod suggest;
 mod synth;
 mod tpgmm;
 
@@ -38,6 +39,7 @@ fn _tpgp(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(io::py_read_demonstrations, m)?)?;
     m.add_function(wrap_pyfunction!(io::py_read_scene, m)?)?;
     m.add_function(wrap_pyfunction!(synth::synth, m)?)?;
+    m.add_function(wrap_pyfunction!(suggest::suggest, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::frechet, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::goal_distances, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::success, m)?)?;

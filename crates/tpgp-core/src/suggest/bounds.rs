@@ -54,6 +54,71 @@ impl FrameBox {
         }
     }
 
+    /// A box from flat ranges, as the CLI's `--box` and Python's `box=` give them:
+    /// `xmin, xmax, ymin, ymax[, yawmin, yawmax]` in 2D, `xmin, xmax, ymin, ymax, zmin, zmax[,
+    /// yawmin, yawmax]` in 3D. A 2D yaw is the heading itself; a 3D one turns `demonstrated`'s
+    /// reference rotation (the identity without one). Without a yaw range, `demonstrated`'s
+    /// (a full turn without one). `frame` only names the frame in errors.
+    pub fn from_ranges(
+        dim: usize,
+        frame: usize,
+        values: &[f64],
+        demonstrated: Option<&FrameBox>,
+    ) -> Result<Self, SuggestError> {
+        let (axes, layout) = if dim == 2 {
+            (4, "xmin,xmax,ymin,ymax[,yawmin,yawmax] for a 2D model")
+        } else {
+            (6, "xmin,xmax,ymin,ymax,zmin,zmax[,yawmin,yawmax] for a 3D model")
+        };
+        if values.len() != axes && values.len() != axes + 2 {
+            return Err(SuggestError::BoxValues { frame, got: values.len(), expected: layout });
+        }
+        let (yaw, reference) = match (values.get(axes..axes + 2), demonstrated) {
+            (Some(&[lo, hi]), Some(d)) if dim == 3 => ((lo, hi), d.reference),
+            (Some(&[lo, hi]), _) => ((lo, hi), UnitQuaternion::identity()),
+            (_, Some(d)) => (d.yaw, d.reference),
+            (_, None) => {
+                ((-std::f64::consts::PI, std::f64::consts::PI), UnitQuaternion::identity())
+            }
+        };
+        let z = if dim == 3 { (values[4], values[5]) } else { (0.0, 0.0) };
+        let b = FrameBox {
+            min: Vector3::new(values[0], values[2], z.0),
+            max: Vector3::new(values[1], values[3], z.1),
+            yaw,
+            reference,
+        };
+        b.validate(dim, frame)?;
+        Ok(b)
+    }
+
+    fn validate(&self, dim: usize, frame: usize) -> Result<(), SuggestError> {
+        let b = self;
+        for (k, axis) in ["x", "y", "z"].into_iter().enumerate() {
+            let (min, max) = (b.min[k], b.max[k]);
+            if !(min.is_finite() && max.is_finite() && min <= max) {
+                return Err(SuggestError::BadBox { frame, axis, min, max });
+            }
+        }
+        let (min, max) = b.yaw;
+        if !(min.is_finite() && max.is_finite() && min <= max && max - min <= TAU) {
+            return Err(SuggestError::BadBox { frame, axis: "yaw", min, max });
+        }
+        if dim == 2 && (b.min.z != 0.0 || b.max.z != 0.0) {
+            return Err(SuggestError::BadBox { frame, axis: "z", min: b.min.z, max: b.max.z });
+        }
+        let q = b.reference.quaternion();
+        if ![q.i, q.j, q.k, q.w].iter().all(|v| v.is_finite()) {
+            return Err(SuggestError::BadBox {
+                frame,
+                axis: "reference rotation",
+                min: q.w,
+                max: q.w,
+            });
+        }
+        Ok(())
+    }
+
     /// The turn about world z that takes `reference` to `rotation`, in (-pi, pi].
     pub fn yaw_of(&self, rotation: &UnitQuaternion<f64>) -> f64 {
         (rotation * self.reference.inverse()).euler_angles().2
@@ -127,28 +192,7 @@ impl FrameBounds {
             return Err(SuggestError::FrameCount { what: "the box", expected: frames, got });
         }
         for (frame, b) in self.frames.iter().enumerate() {
-            for (k, axis) in ["x", "y", "z"].into_iter().enumerate() {
-                let (min, max) = (b.min[k], b.max[k]);
-                if !(min.is_finite() && max.is_finite() && min <= max) {
-                    return Err(SuggestError::BadBox { frame, axis, min, max });
-                }
-            }
-            let (min, max) = b.yaw;
-            if !(min.is_finite() && max.is_finite() && min <= max && max - min <= TAU) {
-                return Err(SuggestError::BadBox { frame, axis: "yaw", min, max });
-            }
-            if dim == 2 && (b.min.z != 0.0 || b.max.z != 0.0) {
-                return Err(SuggestError::BadBox { frame, axis: "z", min: b.min.z, max: b.max.z });
-            }
-            let q = b.reference.quaternion();
-            if ![q.i, q.j, q.k, q.w].iter().all(|v| v.is_finite()) {
-                return Err(SuggestError::BadBox {
-                    frame,
-                    axis: "reference rotation",
-                    min: q.w,
-                    max: q.w,
-                });
-            }
+            b.validate(dim, frame)?;
         }
         Ok(())
     }

@@ -80,6 +80,16 @@ pub enum SuggestError {
         /// The range's upper end.
         max: f64,
     },
+    /// A box was given with the wrong number of values.
+    #[error("box of frame {frame}: {got} values given; expected {expected}")]
+    BoxValues {
+        /// Frame index.
+        frame: usize,
+        /// Values given.
+        got: usize,
+        /// The layout expected.
+        expected: &'static str,
+    },
     /// A setting is out of range.
     #[error("{what} is {value}; expected {expected}")]
     BadSetting {
@@ -265,8 +275,8 @@ fn demos<'a>(
     }
 }
 
-/// Mean of the demonstrations' first positions.
-fn mean_start(demos: &[crate::demo::Demonstration]) -> Vector3<f64> {
+/// Mean of the demonstrations' first positions: the default start of [`suggest`].
+pub fn mean_start(demos: &[crate::demo::Demonstration]) -> Vector3<f64> {
     let firsts: Vec<Vector3<f64>> =
         demos.iter().filter_map(|d| d.positions().first().copied()).collect();
     firsts.iter().fold(Vector3::zeros(), |a, p| a + p) / firsts.len().max(1) as f64

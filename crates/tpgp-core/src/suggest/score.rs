@@ -123,7 +123,8 @@ impl Scorer {
             let Some(pose) = frames.get(g.frame) else { continue };
             let at = pose.point_to_world(&g.local);
             let closest = positions.iter().map(|p| (p - at).norm()).fold(f64::INFINITY, f64::min);
-            if !(closest <= g.tolerance) {
+            // A NaN distance (a diverged rollout) is a miss too.
+            if closest.is_nan() || closest > g.tolerance {
                 missed += 1;
                 miss_distance += ((closest - g.tolerance) / self.scale).min(1.0);
             }

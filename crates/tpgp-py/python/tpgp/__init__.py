@@ -29,7 +29,7 @@ from __future__ import annotations
 
 from . import metrics
 from ._errors import TpgpError, TpgpFileNotFoundError, TpgpIOError
-from ._tpgp import Demonstration, Model, Policy, Rollout, Step, TaskSet, TpGmmModel, TrainConfig, __version__, load, read_demonstrations, read_scene, synth, train
+from ._tpgp import Demonstration, Model, Policy, Rollout, Step, TaskSet, TpGmmModel, TrainConfig, __version__, load, read_demonstrations, read_scene, suggest, synth, train
 
 __all__ = [
     "Demonstration",
@@ -48,6 +48,7 @@ __all__ = [
     "metrics",
     "read_demonstrations",
     "read_scene",
+    "suggest",
     "synth",
     "train",
 ]

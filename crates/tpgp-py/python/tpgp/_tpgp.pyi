@@ -30,6 +30,7 @@ __all__ = [
     "read_demonstrations",
     "read_scene",
     "success",
+    "suggest",
     "synth",
     "train",
 ]
@@ -280,6 +281,17 @@ class TaskSet:
     def world_goals(self, frames: _Frames) -> _FloatArray: ...
 
 def synth(task: str, n_train: int = 10, n_test: int = 20, seed: int = 0) -> TaskSet: ...
+def suggest(
+    model: Model,
+    n: int = 5,
+    candidates: int = 256,
+    seed: int = 0,
+    around: Demonstration | _Frames | None = None,
+    box: Mapping[str, ArrayLike] | None = None,
+    start: ArrayLike | None = None,
+    radius: float = 0.25,
+    min_separation: float = 0.1,
+) -> list[dict[str, Any]]: ...
 def frechet(a: ArrayLike, b: ArrayLike) -> float: ...
 def goal_distances(positions: ArrayLike, frames: _Frames) -> _FloatArray: ...
 def success(positions: ArrayLike, frames: _Frames, tol: float) -> bool: ...
