@@ -35,7 +35,8 @@ def test_a_box_and_around(trained, two_frame_set):
     for s in found:
         x, y, yaw = s["frames"]["frame1"]
         assert 2 <= x <= 4 and -1 <= y <= 1 and -1e-9 <= yaw <= 0.5 + 1e-9
-    demo = two_frame_set.test[0]
+    # A training demonstration: inside the demonstrated range, so the neighbourhood is not cut.
+    demo = two_frame_set.train[1]
     near = tpgp.suggest(trained, n=1, candidates=16, around=demo, radius=0.05)
     assert np.allclose(near[0]["start"], demo.positions[0])
     lo, hi = demonstrated_range(two_frame_set, "frame2")
