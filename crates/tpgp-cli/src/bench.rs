@@ -27,6 +27,8 @@ pub enum BenchCommand {
     Paper(crate::bench_paper::BenchPaperArgs),
     /// Adding a demonstration to a model (train --from) against training from scratch.
     Incremental(crate::bench_incremental::BenchIncrementalArgs),
+    /// Learning curves: the suggested next demonstration against a random one.
+    Active(crate::bench_active::BenchActiveArgs),
 }
 
 /// File layouts of the read benchmark.
@@ -70,6 +72,7 @@ pub fn run(which: &BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Step(a) => crate::bench_step::run(a),
         BenchCommand::Paper(a) => crate::bench_paper::run(a),
         BenchCommand::Incremental(a) => crate::bench_incremental::run(a),
+        BenchCommand::Active(a) => crate::bench_active::run(a),
     }
 }
 

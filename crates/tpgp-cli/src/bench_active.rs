@@ -130,7 +130,9 @@ fn curve(
 /// Run the benchmark: a table per task, and with `--out` active.md and active.png.
 pub fn run(args: &BenchActiveArgs) -> anyhow::Result<()> {
     if args.max < 3 || args.test == 0 || args.pool == 0 || args.seeds.is_empty() {
-        crate::usage!("--max must be at least 3, --test and --pool at least 1, and --seeds not empty");
+        crate::usage!(
+            "--max must be at least 3, --test and --pool at least 1, and --seeds not empty"
+        );
     }
     let strategies = [Strategy::Suggested, Strategy::Random];
     let mut md = String::new();
@@ -152,14 +154,16 @@ pub fn run(args: &BenchActiveArgs) -> anyhow::Result<()> {
         writeln!(md, "## {task}\n")?;
         let ns: Vec<usize> = (2..=args.max).collect();
         let header: Vec<String> = ns.iter().map(usize::to_string).collect();
-        writeln!(md, "| strategy | seed | success at 2..{} | Frechet at {} | 100 % from |", args.max, args.max)?;
+        writeln!(md, "| strategy | seed | held-out success | mean Frechet | 100 % from |")?;
         writeln!(md, "|---|---|---|---|---|")?;
-        let mut curves = Vec::new();
+        let (mut curves, mut frechets) = (Vec::new(), Vec::new());
         for (k, s) in strategies.iter().enumerate() {
             let rows: Vec<&(Strategy, u64, Vec<Point>)> =
                 table.iter().filter(|r| r.0 == *s).collect();
             for (_, seed, points) in &rows {
-                let success: Vec<String> = points.iter().map(|p| format!("{:.2}", p.success)).collect();
+                let list = |f: fn(&Point) -> f64| {
+                    points.iter().map(|p| format!("{:.2}", f(p))).collect::<Vec<_>>().join(" ")
+                };
                 // The fewest demonstrations from which every larger set reached 100 %.
                 let from = points
                     .iter()
@@ -167,28 +171,52 @@ pub fn run(args: &BenchActiveArgs) -> anyhow::Result<()> {
                     .map_or(Some(points[0].demos), |i| points.get(i + 1).map(|p| p.demos));
                 writeln!(
                     md,
-                    "| {} | {seed} | {} | {:.3} | {} |",
+                    "| {} | {seed} | {} | {} | {} |",
                     s.label(),
-                    success.join(" "),
-                    points.last().map_or(f64::NAN, |p| p.frechet),
+                    list(|p| p.success),
+                    list(|p| p.frechet),
                     from.map_or("not reached".into(), |n| n.to_string())
                 )?;
             }
-            let mean_at = |i: usize| {
-                rows.iter().map(|r| r.2[i].success).sum::<f64>() / rows.len() as f64
+            let line = |f: fn(&Point) -> f64| -> Vec<(f64, f64)> {
+                let mean =
+                    |i: usize| rows.iter().map(|r| f(&r.2[i])).sum::<f64>() / rows.len() as f64;
+                ns.iter().enumerate().map(|(i, n)| (*n as f64, mean(i))).collect()
             };
-            let points = ns.iter().enumerate().map(|(i, n)| (*n as f64, mean_at(i))).collect();
-            curves.push(Curve { label: s.label().into(), colour: k, points });
+            let label = s.label().to_string();
+            curves.push(Curve { label: label.clone(), colour: k, points: line(|p| p.success) });
+            frechets.push(Curve { label, colour: k, points: line(|p| p.frechet) });
         }
-        writeln!(md, "\n(success columns: {} demonstrations)\n", header.join(", "))?;
-        panels.push((task.to_string(), "held-out success (mean over seeds)".to_string(), (0.0, 1.05), curves));
+        writeln!(md, "\n(one value per demonstration count: {})\n", header.join(", "))?;
+        let top = frechets.iter().flat_map(|c| c.points.iter().map(|p| p.1)).fold(0.0, f64::max);
+        let name = task.to_string();
+        panels.push((
+            name.clone(),
+            "held-out success (mean over seeds)".into(),
+            (0.0, 1.05),
+            curves,
+        ));
+        panels.push((name, "mean Frechet (mean over seeds)".into(), (0.0, top * 1.1), frechets));
     }
     print!("{md}");
     if let Some(dir) = &args.out {
-        std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
-        write_atomic(&dir.join("active.md"), format!("# Which demonstration next\n\n{md}").as_bytes(), &[])?;
-        write_curves(&dir.join("active.png"), "suggested against random next demonstrations", &panels)?;
-        println!("wrote {} and {}", dir.join("active.md").display(), dir.join("active.png").display());
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("{}: cannot create", dir.display()))?;
+        write_atomic(
+            &dir.join("active.md"),
+            format!("# Which demonstration next\n\n{md}").as_bytes(),
+            &[],
+        )?;
+        write_curves(
+            &dir.join("active.png"),
+            "suggested against random next demonstrations",
+            &panels,
+        )?;
+        println!(
+            "wrote {} and {}",
+            dir.join("active.md").display(),
+            dir.join("active.png").display()
+        );
     }
     Ok(())
 }

@@ -4,6 +4,7 @@
 //! Exit codes: 0 success, 1 runtime error (bad file, failed training, ...), 2 usage error.
 
 mod bench;
+mod bench_active;
 mod bench_incremental;
 mod bench_paper;
 mod bench_step;

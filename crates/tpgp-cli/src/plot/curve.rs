@@ -13,19 +13,20 @@ pub(crate) struct Curve {
     pub points: Vec<(f64, f64)>,
 }
 
-/// Write `panels` (title, y-axis label, y range, lines) side by side as a PNG at `path`.
+/// Write `panels` (title, y-axis label, y range, lines) as a PNG at `path`, two to a row.
 pub(crate) fn write_curves(
     path: &Path,
     title: &str,
     panels: &[(String, String, (f64, f64), Vec<Curve>)],
 ) -> anyhow::Result<()> {
     ensure_font()?;
-    let cols = u32::try_from(panels.len().max(1)).context("too many panels")?;
-    let size = (480 * cols, 400);
+    let cols = panels.len().clamp(1, 2);
+    let rows = u32::try_from(panels.len().div_ceil(cols).max(1)).context("too many panels")?;
+    let size = (480 * cols as u32, 400 * rows + 30);
     let mut rgb = vec![0u8; size.0 as usize * size.1 as usize * 3];
     {
         let root = BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area();
-        draw_curves(&root, title, panels, cols as usize)
+        draw_curves(&root, title, panels, (rows as usize, cols))
             .map_err(|e| anyhow::anyhow!("drawing failed: {e}"))?;
         root.present().map_err(|e| anyhow::anyhow!("drawing the PNG failed: {e}"))?;
     }
@@ -37,14 +38,14 @@ fn draw_curves<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     title: &str,
     panels: &[(String, String, (f64, f64), Vec<Curve>)],
-    cols: usize,
+    grid: (usize, usize),
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     root.fill(&WHITE)?;
     let area = root.titled(title, ("sans-serif", 20))?;
-    for (cell, (name, y_desc, (y0, y1), curves)) in area.split_evenly((1, cols)).iter().zip(panels)
-    {
+    for (cell, (name, y_desc, (y0, y1), curves)) in area.split_evenly(grid).iter().zip(panels) {
         let xs = curves.iter().flat_map(|c| c.points.iter().map(|p| p.0));
-        let (x0, x1) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x), b.max(x)));
+        let (x0, x1) =
+            xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x), b.max(x)));
         let (x0, x1) = if x0 < x1 { (x0, x1) } else { (0.0, 1.0) };
         let mut chart = ChartBuilder::on(cell)
             .caption(name, ("sans-serif", 16))
@@ -55,6 +56,8 @@ fn draw_curves<DB: DrawingBackend>(
         chart
             .configure_mesh()
             .x_desc("demonstrations")
+            .x_labels((x1 - x0).round() as usize + 1)
+            .x_label_formatter(&|x| format!("{x:.0}"))
             .y_desc(y_desc.as_str())
             .max_light_lines(0)
             .bold_line_style(RGBColor(225, 225, 225))
