@@ -15,7 +15,8 @@ use std::ops::RangeInclusive;
 /// Report seeds: `tpgp bench paper` for docs/results.md, and nothing else.
 pub const REPORT: RangeInclusive<u64> = 100..=119;
 
-/// Report seeds of the other benchmarks (`tpgp bench incremental`, docs/incremental.md):
+/// Report seeds of the other benchmarks (`tpgp bench incremental` 123-125, `tpgp bench active`
+/// 126-128; docs/incremental.md, docs/active.md):
 /// clean in the same sense as [`REPORT`], kept apart so that neither benchmark spends the
 /// other's.
 /// 120-122 were looked at before the warm start's iterations were chosen, so they are dev.
@@ -79,11 +80,11 @@ pub fn section(seeds: &[u64]) -> String {
          | 0, 20, 21 | dev | the earlier results.md runs; failures on them were diagnosed and fixed |\n\
          | 7, 14-19, 22, 23 | dev | tests and diagnoses (e.g. a far-configuration failure on 14-19) |\n\
          | 8-13 | check | confirmed choices made on 1-6, then looked into |\n\
-         | 24-99 | dev | reserved for new dev work (30-32: `tpgp bench incremental`, 31-32 chose the warm start's 40 iterations) |\n\
+         | 24-99 | dev | reserved for new dev work (30-33: trials of `tpgp bench incremental` and `active`; 31-32 chose the warm start's 40 iterations) |\n\
          | 120-122 | dev | the first `tpgp bench incremental` run, seen before the warm start's iterations were chosen |\n\
          | 1-9 (approach generator) | dev | the hand-over fix (issue 17) and its tests |\n\
-         | {}-{} | report | `tpgp bench paper` only: nothing chosen, tuned or diagnosed on them |\n         | {}-{} | report | the other benchmarks (`tpgp bench incremental`, docs/incremental.md) \
-         only |\n\n",
+         | {}-{} | report | `tpgp bench paper` only: nothing chosen, tuned or diagnosed on them |\n         | {}-{} | report | the other benchmarks only: `tpgp bench incremental` 123-125 \
+         (docs/incremental.md), `tpgp bench active` 126-128 (docs/active.md) |\n\n",
         describe(seeds),
         REPORT.start(),
         REPORT.end(),

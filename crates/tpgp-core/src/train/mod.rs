@@ -424,6 +424,7 @@ fn train_from(
         }
         None => config,
     };
+    // The model keeps the demonstrations as given (before any normalisation).
     let given = demos;
     let (centre, data_scale) =
         if config.normalise { data_frame(demos) } else { (Vector3::zeros(), 1.0) };
