@@ -231,6 +231,9 @@ fn train_tpgp(
     Ok(PyModel { model: Arc::new(model), report: Some(report) })
 }
 
+// `Model.add`'s default `warm_iter` is the core's.
+const _: () = assert!(tpgp_core::train::WARM_MAX_ITER == 40);
+
 /// Load a model file written by ``save`` or by ``tpgp train``: a :class:`Model`, or a
 /// :class:`TpGmmModel` for a file of ``method="tpgmm"`` (``tpgp train --method tpgmm``).
 ///
@@ -516,7 +519,8 @@ impl PyModel {
     ///     A new model trained on both; this one is unchanged.
     ///
     /// The GIL is released while training.
-    #[pyo3(signature = (demos, config=None, warm_iter=tpgp_core::train::WARM_MAX_ITER))]
+    // A literal, so that the signature Python shows has the value (checked below).
+    #[pyo3(signature = (demos, config=None, warm_iter=40))]
     fn add(
         &self,
         py: Python<'_>,
