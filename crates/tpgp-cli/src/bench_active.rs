@@ -24,7 +24,7 @@ use tpgp_core::train::{TrainConfig, train};
 use tpgp_lab::evaluation::{score, summarise};
 use tpgp_lab::synth::{Task, TaskSet, demonstrate, generate, random_frames};
 
-use crate::plot::{Curve, write_curves};
+use crate::plot::{Curve, Panel, write_curves};
 
 /// Arguments of `tpgp bench active`.
 #[derive(Debug, Args)]
@@ -190,13 +190,18 @@ pub fn run(args: &BenchActiveArgs) -> anyhow::Result<()> {
         writeln!(md, "\n(one value per demonstration count: {})\n", header.join(", "))?;
         let top = frechets.iter().flat_map(|c| c.points.iter().map(|p| p.1)).fold(0.0, f64::max);
         let name = task.to_string();
-        panels.push((
-            name.clone(),
-            "held-out success (mean over seeds)".into(),
-            (0.0, 1.05),
+        panels.push(Panel {
+            title: name.clone(),
+            y_desc: "held-out success (mean over seeds)".into(),
+            y_range: (0.0, 1.05),
             curves,
-        ));
-        panels.push((name, "mean Frechet (mean over seeds)".into(), (0.0, top * 1.1), frechets));
+        });
+        panels.push(Panel {
+            title: name,
+            y_desc: "mean Frechet (mean over seeds)".into(),
+            y_range: (0.0, top * 1.1),
+            curves: frechets,
+        });
     }
     print!("{md}");
     if let Some(dir) = &args.out {

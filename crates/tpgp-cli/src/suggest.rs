@@ -35,8 +35,9 @@ pub struct SuggestArgs {
     /// Number of configurations to suggest.
     #[arg(short, long, value_name = "K", default_value_t = 5)]
     pub n: usize,
-    /// Where a frame may be instead of its demonstrated range: NAME=xmin,xmax,ymin,ymax[,yawmin,
-    /// yawmax] for a 2D model, NAME=xmin,xmax,ymin,ymax,zmin,zmax[,yawmin,yawmax] for a 3D one
+    /// Where a frame may be instead of its demonstrated range:
+    /// `NAME=xmin,xmax,ymin,ymax[,yawmin,yawmax]` for a 2D model,
+    /// `NAME=xmin,xmax,ymin,ymax,zmin,zmax[,yawmin,yawmax]` for a 3D one
     /// (yaw in radians about z, in 3D relative to the frame's first demonstrated rotation;
     /// without it, the demonstrated yaw range). Frames without --box keep their demonstrated
     /// range.

@@ -83,7 +83,8 @@ pub fn section(seeds: &[u64]) -> String {
          | 24-99 | dev | reserved for new dev work (30-33: trials of `tpgp bench incremental` and `active`; 31-32 chose the warm start's 40 iterations) |\n\
          | 120-122 | dev | the first `tpgp bench incremental` run, seen before the warm start's iterations were chosen |\n\
          | 1-9 (approach generator) | dev | the hand-over fix (issue 17) and its tests |\n\
-         | {}-{} | report | `tpgp bench paper` only: nothing chosen, tuned or diagnosed on them |\n         | {}-{} | report | the other benchmarks only: `tpgp bench incremental` 123-125 \
+         | {}-{} | report | `tpgp bench paper` only: nothing chosen, tuned or diagnosed on them |\n\
+         | {}-{} | report | the other benchmarks only: `tpgp bench incremental` 123-125 \
          (docs/incremental.md), `tpgp bench active` 126-128 (docs/active.md) |\n\n",
         describe(seeds),
         REPORT.start(),

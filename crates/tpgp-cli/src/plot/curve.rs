@@ -13,12 +13,20 @@ pub(crate) struct Curve {
     pub points: Vec<(f64, f64)>,
 }
 
-/// Write `panels` (title, y-axis label, y range, lines) as a PNG at `path`, two to a row.
-pub(crate) fn write_curves(
-    path: &Path,
-    title: &str,
-    panels: &[(String, String, (f64, f64), Vec<Curve>)],
-) -> anyhow::Result<()> {
+/// One chart: its title, y-axis label, y range and lines.
+pub(crate) struct Panel {
+    /// Title above the chart.
+    pub title: String,
+    /// The y axis' label.
+    pub y_desc: String,
+    /// The y axis' range.
+    pub y_range: (f64, f64),
+    /// The lines.
+    pub curves: Vec<Curve>,
+}
+
+/// Write `panels` as a PNG at `path`, two to a row.
+pub(crate) fn write_curves(path: &Path, title: &str, panels: &[Panel]) -> anyhow::Result<()> {
     ensure_font()?;
     let cols = panels.len().clamp(1, 2);
     let rows = u32::try_from(panels.len().div_ceil(cols).max(1)).context("too many panels")?;
@@ -37,12 +45,13 @@ pub(crate) fn write_curves(
 fn draw_curves<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     title: &str,
-    panels: &[(String, String, (f64, f64), Vec<Curve>)],
+    panels: &[Panel],
     grid: (usize, usize),
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     root.fill(&WHITE)?;
     let area = root.titled(title, ("sans-serif", 20))?;
-    for (cell, (name, y_desc, (y0, y1), curves)) in area.split_evenly(grid).iter().zip(panels) {
+    for (cell, panel) in area.split_evenly(grid).iter().zip(panels) {
+        let Panel { title: name, y_desc, y_range: (y0, y1), curves } = panel;
         let xs = curves.iter().flat_map(|c| c.points.iter().map(|p| p.0));
         let (x0, x1) =
             xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x), b.max(x)));

@@ -26,7 +26,7 @@ use crate::{ReadArgs, usage};
 
 mod curve;
 mod draw;
-pub(crate) use curve::{Curve, write_curves};
+pub(crate) use curve::{Curve, Panel, write_curves};
 use draw::*;
 
 /// What to draw.
