@@ -424,7 +424,8 @@ impl Model {
         if let Some(a) = &self.attractor {
             CompiledAttractor::new(a, frames, d)?;
         }
-        // Each kept demonstration was validated on reading; as a set they must fit the model.
+        // The kept demonstrations (reading checked only their quaternions): each valid, one
+        // consistent set, and of the model's dimension and frames.
         if let Some(demos) = &self.demonstrations {
             validate_set(demos, 1).map_err(InvalidModel::Demonstrations)?;
             let first = &demos[0];
