@@ -2,27 +2,33 @@
 //! demonstrations (issue 21), where each next demonstration is (a) the configuration
 //! [`tpgp_core::suggest`]'s score ranks least reliable or (b) a random one.
 //!
-//! Both strategies choose from the same pool of configurations, drawn by the synthetic
-//! generator's own distribution (the held-out configurations' too), so only the choice differs:
-//! random takes the pool's first, suggested the one with the highest score. The generator then
-//! demonstrates the chosen configuration, as a person would. Every model is trained from
-//! scratch with the default configuration (no validation search), seed 0.
+//! Both strategies choose from the same pool of configurations, drawn by the generator's own
+//! distribution (the held-out configurations' too), so only the choice differs: random takes
+//! the pool's first, suggested the one with the highest score. The generator then demonstrates
+//! the chosen configuration, as a person would. Two generators: the synthetic tasks
+//! ([`tpgp_lab::synth`]) and the second generator written apart from it
+//! ([`tpgp_lab::approach`]: goals approached along an axis and dwelt on, a distractor frame).
+//! Every model is trained from scratch with the default configuration (no validation search),
+//! seed 0.
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Args;
+use nalgebra::Vector3;
+use rand::Rng;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use tpgp_core::Pose;
 use tpgp_core::file::write_atomic;
+use tpgp_core::metrics::{frechet, ordered_success};
 use tpgp_core::model::Model;
 use tpgp_core::rollout::{RolloutOptions, rollout};
 use tpgp_core::suggest::Scorer;
 use tpgp_core::train::{TrainConfig, train};
-use tpgp_lab::evaluation::{score, summarise};
-use tpgp_lab::synth::{Task, TaskSet, demonstrate, generate, random_frames};
+use tpgp_core::{Demonstration, Pose};
+use tpgp_lab::approach::{self, Scene};
+use tpgp_lab::synth::{self, Task, TaskSet};
 
 use crate::plot::{Curve, Panel, write_curves};
 
@@ -32,6 +38,9 @@ pub struct BenchActiveArgs {
     /// Synthetic tasks.
     #[arg(long, value_delimiter = ',', default_values_t = [Task::TwoFrame, Task::ThreeFrame])]
     pub tasks: Vec<Task>,
+    /// Scenes of the second generator (approach_reach, approach_grasp_place).
+    #[arg(long, value_delimiter = ',', default_values_t = [Scene::Reach])]
+    pub scenes: Vec<Scene>,
     /// Seeds of the synthetic sets (docs/results.md says which seeds are for what).
     #[arg(long, value_delimiter = ',', default_values_t = [126u64, 127, 128], value_name = "SEEDS")]
     pub seeds: Vec<u64>,
@@ -65,6 +74,57 @@ impl Strategy {
     }
 }
 
+/// A generator of configurations and their demonstrations.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Source {
+    Synth(Task),
+    Approach(Scene),
+}
+
+impl Source {
+    fn name(self) -> String {
+        match self {
+            Source::Synth(t) => t.to_string(),
+            Source::Approach(s) => s.to_string(),
+        }
+    }
+
+    /// 2 training demonstrations and `test` held-out configurations.
+    fn generate(self, test: usize, seed: u64) -> anyhow::Result<TaskSet<Source>> {
+        let s = match self {
+            Source::Synth(t) => synth::generate(t, 2, test, seed).map(|s| relabel(s, self))?,
+            Source::Approach(c) => {
+                approach::generate(c, 2, test, seed).map(|s| relabel(s, self))?
+            }
+        };
+        Ok(s)
+    }
+
+    /// A configuration drawn as the held-out ones are: start and frame poses.
+    fn draw(self, rng: &mut impl Rng) -> (Vector3<f64>, Vec<Pose>) {
+        match self {
+            Source::Synth(t) => (t.start(), synth::random_frames(t, rng)),
+            Source::Approach(c) => approach::random_configuration(c, rng),
+        }
+    }
+
+    fn demonstrate(
+        self,
+        (start, frames): &(Vector3<f64>, Vec<Pose>),
+        rng: &mut impl Rng,
+    ) -> anyhow::Result<Demonstration> {
+        Ok(match self {
+            Source::Synth(t) => synth::demonstrate_from(t, *start, frames, rng)?,
+            Source::Approach(c) => approach::demonstrate(c, *start, frames, rng)?,
+        })
+    }
+}
+
+fn relabel<T>(s: TaskSet<T>, source: Source) -> TaskSet<Source> {
+    let TaskSet { dim, frame_names, goals, tolerance, train, test, .. } = s;
+    TaskSet { task: source, dim, frame_names, goals, tolerance, train, test }
+}
+
 /// Held-out success share and mean Frechet of one model.
 struct Point {
     demos: usize,
@@ -72,14 +132,16 @@ struct Point {
     frechet: f64,
 }
 
-fn held_out(model: &Model, set: &TaskSet) -> anyhow::Result<(f64, f64)> {
-    let mut outcomes = Vec::with_capacity(set.test.len());
+fn held_out(model: &Model, set: &TaskSet<Source>) -> anyhow::Result<(f64, f64)> {
+    let (mut reached, mut total) = (0usize, 0.0);
     for demo in &set.test {
         let path = rollout(model, &demo.positions()[0], demo.frames(), &RolloutOptions::default())?;
-        outcomes.push(score(set, demo, &path.positions));
+        let goals = set.world_goals(demo.frames());
+        reached += usize::from(ordered_success(&path.positions, &goals, set.tolerance));
+        total += frechet(&path.positions, demo.positions());
     }
-    let s = summarise(&outcomes);
-    Ok((s.success_rate, s.frechet))
+    let n = set.test.len().max(1) as f64;
+    Ok((reached as f64 / n, total / n))
 }
 
 /// A random stream for round `n` of set `seed`, the same for both strategies.
@@ -89,12 +151,12 @@ fn stream(seed: u64, n: usize, what: u64) -> ChaCha8Rng {
 
 /// The learning curve of one strategy on one set.
 fn curve(
-    set: &TaskSet,
+    set: &TaskSet<Source>,
     seed: u64,
     strategy: Strategy,
     args: &BenchActiveArgs,
 ) -> anyhow::Result<Vec<Point>> {
-    let task = set.task;
+    let (source, task) = (set.task, set.task.name());
     let mut demos = set.train.clone();
     let mut points = Vec::new();
     loop {
@@ -107,15 +169,15 @@ fn curve(
         }
         let n = demos.len();
         let mut pool_rng = stream(seed, n, 1);
-        let pool: Vec<Vec<Pose>> =
-            (0..args.pool).map(|_| random_frames(task, &mut pool_rng)).collect();
+        let pool: Vec<(Vector3<f64>, Vec<Pose>)> =
+            (0..args.pool).map(|_| source.draw(&mut pool_rng)).collect();
         let chosen = match strategy {
             Strategy::Random => 0,
             Strategy::Suggested => {
                 let scorer = Scorer::new(&model)?;
                 let mut best = (0, f64::NEG_INFINITY);
-                for (i, frames) in pool.iter().enumerate() {
-                    let total = scorer.score(&task.start(), frames)?.total;
+                for (i, (start, frames)) in pool.iter().enumerate() {
+                    let total = scorer.score(start, frames)?.total;
                     if total > best.1 {
                         best = (i, total);
                     }
@@ -123,7 +185,7 @@ fn curve(
                 best.0
             }
         };
-        demos.push(demonstrate(task, &pool[chosen], &mut stream(seed, n, 2))?);
+        demos.push(source.demonstrate(&pool[chosen], &mut stream(seed, n, 2))?);
     }
 }
 
@@ -142,11 +204,13 @@ pub fn run(args: &BenchActiveArgs) -> anyhow::Result<()> {
         args.pool, args.seeds, args.test
     )?;
     let mut panels = Vec::new();
-    for &task in &args.tasks {
+    let sources = args.tasks.iter().map(|t| Source::Synth(*t));
+    for source in sources.chain(args.scenes.iter().map(|s| Source::Approach(*s))) {
+        let task = source.name();
         let mut table: Vec<(Strategy, u64, Vec<Point>)> = Vec::new();
         for &seed in &args.seeds {
-            let set = generate(task, 2, args.test, seed)
-                .with_context(|| format!("{task} seed {seed}"))?;
+            let set =
+                source.generate(args.test, seed).with_context(|| format!("{task} seed {seed}"))?;
             for s in strategies {
                 table.push((s, seed, curve(&set, seed, s, args)?));
             }

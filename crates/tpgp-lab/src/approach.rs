@@ -250,6 +250,12 @@ pub fn generate_shifted(
         .collect()
 }
 
+/// A start and frame poses drawn as [`generate`] draws its training and held-out ones (for
+/// benchmarks that choose among such configurations, `tpgp bench active`).
+pub fn random_configuration(scene: Scene, rng: &mut impl Rng) -> (Vector3<f64>, Vec<Pose>) {
+    configuration(scene, None, rng)
+}
+
 /// A start and frame poses, in distribution or under `shift`.
 fn configuration(
     scene: Scene,
