@@ -373,8 +373,9 @@ fn run_incremental(args: &TrainArgs, from: &Path, quiet: bool) -> anyhow::Result
     model.save(&args.output, &inputs(args))?;
 
     println!(
-        "added {} demonstrations to {} ({kept} kept): trained on {}, {} per frame after alignment, {}D, every local GP from the model's ({} iterations)",
+        "added {} demonstration{} to {} ({kept} kept): trained on {}, {} per frame after alignment, {}D, every local GP from the model's ({} iterations)",
         demos.len(),
+        if demos.len() == 1 { "" } else { "s" },
         from.display(),
         report.demos,
         report.samples,
