@@ -136,12 +136,7 @@ pub fn run(args: &SuggestArgs) -> anyhow::Result<()> {
 /// The `--box` values as bounds: the given frames' boxes, the others' demonstrated ranges.
 fn boxes(model: &Model, specs: &[String]) -> anyhow::Result<FrameBounds> {
     let names = &model.frame_names;
-    let demonstrated = model
-        .demonstrations
-        .as_deref()
-        .filter(|d| !d.is_empty())
-        .map(|d| FrameBounds::demonstrated(d, names.len()))
-        .transpose()?;
+    let demonstrated = FrameBounds::of_model(model)?;
     let mut given: Vec<Option<FrameBox>> = vec![None; names.len()];
     for text in specs {
         let (m, b) = parse_box(model.dim, text, names, demonstrated.as_ref())?;
@@ -150,19 +145,14 @@ fn boxes(model: &Model, specs: &[String]) -> anyhow::Result<FrameBounds> {
         }
         given[m] = Some(b);
     }
-    let mut frames = Vec::with_capacity(names.len());
-    for (m, g) in given.into_iter().enumerate() {
-        match (g, &demonstrated) {
-            (Some(b), _) => frames.push(b),
-            (None, Some(d)) => frames.push(d.frames[m]),
-            (None, None) => usage!(
-                "--box {}=... is missing: the model keeps no demonstrations to take that frame's \
-                 range from, so every frame needs a --box",
-                names[m]
-            ),
-        }
+    match FrameBounds::filled(given, demonstrated.as_ref()) {
+        Ok(bounds) => Ok(bounds),
+        Err(m) => usage!(
+            "--box {}=... is missing: the model keeps no demonstrations to take that frame's \
+             range from, so every frame needs a --box",
+            names[m]
+        ),
     }
-    Ok(FrameBounds { frames })
 }
 
 /// Parse one `--box NAME=RANGES` into the frame's index and box; `demonstrated` gives the yaw

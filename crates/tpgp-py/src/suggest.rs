@@ -128,13 +128,7 @@ fn mean_start(m: &tpgp_core::model::Model) -> Option<Vector3<f64>> {
 /// `box=` as bounds: given frames' boxes, the others' demonstrated ranges.
 fn bounds(m: &tpgp_core::model::Model, given: &Bound<'_, PyDict>) -> PyResult<FrameBounds> {
     let names = &m.frame_names;
-    let demonstrated = m
-        .demonstrations
-        .as_deref()
-        .filter(|d| !d.is_empty())
-        .map(|d| FrameBounds::demonstrated(d, names.len()))
-        .transpose()
-        .or_raise(given.py())?;
+    let demonstrated = FrameBounds::of_model(m).or_raise(given.py())?;
     let mut frames: Vec<Option<FrameBox>> = vec![None; names.len()];
     for (key, value) in given.iter() {
         let name: String = key.extract().map_err(|_| {
@@ -152,19 +146,11 @@ fn bounds(m: &tpgp_core::model::Model, given: &Bound<'_, PyDict>) -> PyResult<Fr
             .map_err(|e| PyValueError::new_err(format!("box['{name}']: {e}")))?;
         frames[i] = Some(b);
     }
-    let mut out = Vec::with_capacity(names.len());
-    for (i, f) in frames.into_iter().enumerate() {
-        match (f, &demonstrated) {
-            (Some(b), _) => out.push(b),
-            (None, Some(d)) => out.push(d.frames[i]),
-            (None, None) => {
-                return Err(PyValueError::new_err(format!(
-                    "box: '{}' is missing; the model keeps no demonstrations to take its range \
-                     from, so box= must give every frame",
-                    names[i]
-                )));
-            }
-        }
-    }
-    Ok(FrameBounds { frames: out })
+    FrameBounds::filled(frames, demonstrated.as_ref()).map_err(|i| {
+        PyValueError::new_err(format!(
+            "box: '{}' is missing; the model keeps no demonstrations to take its range from, so \
+             box= must give every frame",
+            names[i]
+        ))
+    })
 }

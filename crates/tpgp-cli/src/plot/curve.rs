@@ -83,13 +83,7 @@ fn draw_curves<DB: DrawingBackend>(
                 });
             chart.draw_series(c.points.iter().map(|p| Circle::new(*p, 4, colour.filled())))?;
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(RGBColor(200, 200, 200))
-            .label_font(("sans-serif", 14))
-            .draw()?;
+        legend_at(&mut chart, SeriesLabelPosition::LowerRight)?;
     }
     Ok(())
 }

@@ -149,6 +149,29 @@ impl FrameBox {
 }
 
 impl FrameBounds {
+    /// [`FrameBounds::demonstrated`] of the demonstrations `model` keeps; `None` when it keeps
+    /// none.
+    pub fn of_model(model: &crate::model::Model) -> Result<Option<Self>, SuggestError> {
+        let demos = model.demonstrations.as_deref().filter(|d| !d.is_empty());
+        demos.map(|d| Self::demonstrated(d, model.frames())).transpose()
+    }
+
+    /// Bounds from a box per frame where `given` has one, else `demonstrated`'s; `Err(m)`
+    /// names the first frame that has neither.
+    pub fn filled(
+        given: Vec<Option<FrameBox>>,
+        demonstrated: Option<&FrameBounds>,
+    ) -> Result<Self, usize> {
+        let frames = given
+            .into_iter()
+            .enumerate()
+            .map(|(m, g)| {
+                g.or_else(|| demonstrated.and_then(|d| d.frames.get(m).copied())).ok_or(m)
+            })
+            .collect::<Result<_, _>>()?;
+        Ok(FrameBounds { frames })
+    }
+
     /// The range of the demonstrated frame poses, unpadded: every frame's origin within the
     /// smallest box holding it in every demonstration, its yaw (relative to the first
     /// demonstration's rotation of it) within the demonstrated range. Errors when there are no
