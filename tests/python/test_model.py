@@ -261,3 +261,37 @@ def test_add_demonstrations(two_frame_set, tmp_path):
     assert np.isfinite(out.positions).all() and out.phi[-1] >= 1.0
     with pytest.raises(tpgp.TpgpError, match="at least 1 warm-start iteration"):
         first.add(two_frame_set.train[4:], warm_iter=0)
+
+
+def test_select_chooses_the_configuration_by_validation(two_frame_set):
+    demos = two_frame_set.train
+    chosen = tpgp.train(demos, config=FAST_CONFIG, seed=0, select=True)
+    validation = chosen.provenance["validation"]
+    # Every variant of `tpgp train`'s search, each demonstration held out once in 3 folds.
+    assert [row["variant"] for row in validation["table"]] == [
+        "as_configured",
+        "disjoint",
+        "no_additions",
+        "disjoint_no_additions",
+    ]
+    assert (validation["folds"], validation["demos"]) == (3, len(demos))
+    assert all(0.0 <= row["own_success"] <= 1.0 for row in validation["table"])
+    stored = json.loads(chosen.to_json())["model"]["gains"]
+    assert {k: stored[k] for k in ("p_v", "p_phi", "k_corr")} == {
+        k: validation["gains"][k] for k in ("p_v", "p_phi", "k_corr")
+    }
+    # The recorded configuration is the winner's: it trains the same model without a search.
+    config = chosen.provenance["config"]
+    assert config.get("tune") is None
+    again = tpgp.train(demos, config=config, seed=0)
+    assert again.provenance.get("validation") is None
+    demo = two_frame_set.test[0]
+    a = chosen.rollout(demo.positions[0], demo.frames).positions
+    b = again.rollout(demo.positions[0], demo.frames).positions
+    assert np.array_equal(a, b)
+    # Without select, no search.
+    assert tpgp.train(demos, config=FAST_CONFIG, seed=0).provenance.get("validation") is None
+    with pytest.raises(tpgp.TpgpError, match="3"):
+        tpgp.train(demos[:2], config=FAST_CONFIG, select=True)
+    with pytest.raises(ValueError, match="select"):
+        tpgp.train(demos, method="tpgmm", select=True)

@@ -858,7 +858,7 @@ fn train_from_adds_demonstrations_to_a_model() {
     let new = demo(4);
     let out = ok(dir.path(), &["train", "--from", s(&m4), &new, "-o", s(&m5)]);
     assert!(out.contains("added 1 demonstration to") && out.contains("(4 kept)"), "{out}");
-    assert!(out.contains("(40 iterations)"), "{out}");
+    assert!(out.contains("(30 iterations)"), "{out}");
     let (old, grown) = (Model::load(&m4).unwrap(), Model::load(&m5).unwrap());
     assert_eq!(grown.demonstrations.as_ref().map(Vec::len), Some(5));
     assert_eq!(grown.train_points(), old.train_points() * 5 / 4);

@@ -12,7 +12,7 @@ use tpgp_core::model::Model;
 use tpgp_core::provenance::Provenance;
 use tpgp_core::rollout::{RolloutOptions, Settle, Trajectory, rollout};
 use tpgp_core::train::{TrainReport, add_demonstrations};
-use tpgp_core::tuning::{TunedConfig, train_tuned};
+use tpgp_core::tuning::{TuneConfig, TunedConfig, train_tuned};
 use tpgp_lab::baseline::AnyModel;
 
 use crate::batch;
@@ -169,6 +169,15 @@ fn reframed(
 ///     :class:`TpGmmModel`: it reached the goals of every held-out configuration of the
 ///     synthetic two- and three-frame tasks, but plans the whole trajectory for fixed frames
 ///     (no per-step policy, no relevance weights).
+/// select : bool, default False
+///     Choose the configuration by leave-demonstrations-out validation on ``demos``, as
+///     ``tpgp train`` does unless given ``--no-select``: the paper's split and the additions
+///     to the paper on or off, and the rollout gains, each candidate trained on two thirds of
+///     the demonstrations and rolled out from the others' starts (needs 3 or more; about 12
+///     trainings' time). The model is trained with the winner; its ``provenance`` holds the
+///     validation table (``"validation"``) and the configuration chosen (``"config"``). A
+///     ``config`` with its own search (a dict with ``"tune"``) keeps it. Only with
+///     ``method="tpgp"``.
 ///
 /// Returns
 /// -------
@@ -176,17 +185,23 @@ fn reframed(
 ///
 /// The GIL is released while training.
 #[pyfunction]
-#[pyo3(name = "train", signature = (demos, config=None, seed=None, method="tpgp"))]
+#[pyo3(name = "train", signature = (demos, config=None, seed=None, method="tpgp", select=false))]
 pub fn py_train<'py>(
     py: Python<'py>,
     demos: &Bound<'py, PyAny>,
     config: Option<&Bound<'py, PyAny>>,
     seed: Option<u64>,
     method: &str,
+    select: bool,
 ) -> PyResult<Bound<'py, PyAny>> {
     let (demos, names) = collect_demos(py, demos)?;
     match method {
-        "tpgp" => Ok(Bound::new(py, train_tpgp(py, demos, names, config, seed)?)?.into_any()),
+        "tpgp" => {
+            Ok(Bound::new(py, train_tpgp(py, demos, names, config, seed, select)?)?.into_any())
+        }
+        "tpgmm" if select => Err(PyValueError::new_err(
+            "select: the validation search is for method='tpgp'; TP-GMM has no candidates",
+        )),
         "tpgmm" => {
             Ok(Bound::new(py, crate::tpgmm::train(py, demos, names, config, seed)?)?.into_any())
         }
@@ -218,21 +233,33 @@ fn train_tpgp(
     names: Vec<String>,
     config: Option<&Bound<'_, PyAny>>,
     seed: Option<u64>,
+    select: bool,
 ) -> PyResult<PyModel> {
     let mut config = given_config(py, config)?.unwrap_or_default();
     if let Some(seed) = seed {
         config.train.seed = seed;
     }
-    let (mut model, report, _) =
+    if select && config.tune.is_none() {
+        config.tune = Some(TuneConfig::selection());
+    }
+    let (mut model, report, validation) =
         py.detach(|| train_tuned(&demos, &names, &config, &mut |_| {})).or_raise(py)?;
-    let config =
-        serde_json::to_value(&config).map_err(|e| tpgp_error(py, format!("config: {e}")))?;
-    model.provenance = Some(Box::new(Provenance::new(config)));
+    // As `tpgp train` records it: the configuration the model was trained with, which trains
+    // it again without the search.
+    let trained_with = match &validation {
+        Some(v) => TunedConfig::from(v.config(&config.train)),
+        None => config,
+    };
+    let trained_with =
+        serde_json::to_value(&trained_with).map_err(|e| tpgp_error(py, format!("config: {e}")))?;
+    let mut provenance = Provenance::new(trained_with);
+    provenance.validation = validation;
+    model.provenance = Some(Box::new(provenance));
     Ok(PyModel { model: Arc::new(model), report: Some(report) })
 }
 
 // `Model.add`'s default `warm_iter` is the core's.
-const _: () = assert!(tpgp_core::train::WARM_MAX_ITER == 40);
+const _: () = assert!(tpgp_core::train::WARM_MAX_ITER == 30);
 
 /// Load a model file written by ``save`` or by ``tpgp train``: a :class:`Model`, or a
 /// :class:`TpGmmModel` for a file of ``method="tpgmm"`` (``tpgp train --method tpgmm``).
@@ -510,7 +537,7 @@ impl PyModel {
     ///     With this model's dimension and frames (matched by name).
     /// config : TrainConfig or dict, optional
     ///     Training settings; default the configuration recorded in the model.
-    /// warm_iter : int, default 40
+    /// warm_iter : int, default 30
     ///     Optimiser iterations of each local GP's warm start.
     ///
     /// Returns
@@ -520,7 +547,7 @@ impl PyModel {
     ///
     /// The GIL is released while training.
     // A literal, so that the signature Python shows has the value (checked below).
-    #[pyo3(signature = (demos, config=None, warm_iter=40))]
+    #[pyo3(signature = (demos, config=None, warm_iter=30))]
     fn add(
         &self,
         py: Python<'_>,

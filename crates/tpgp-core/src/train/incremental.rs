@@ -18,11 +18,10 @@ use crate::gp::{GpError, SparseGp, SparseGpConfig};
 use crate::model::Model;
 
 /// Default optimiser iterations of a warm start ([`WarmStart::max_iter`]); the cold fit runs
-/// `gp.max_iter` (150). Chosen on dev seeds 31-32 of `tpgp bench incremental`: with 15 an
-/// addition was 9-13x faster than training from scratch but one of 60 held-out rollouts of
-/// three_frame missed a goal that every from-scratch model reached; with 40, 6-8x and none
-/// (docs/incremental.md).
-pub const WARM_MAX_ITER: usize = 40;
+/// `gp.max_iter` (150). Chosen on dev seeds 31-32 of `tpgp bench incremental`: with 15 or 25
+/// iterations one of 60 held-out rollouts of three_frame missed a goal that every
+/// from-scratch model reached; with 30 and 40, none, and 30 is the faster (docs/incremental.md).
+pub const WARM_MAX_ITER: usize = 30;
 
 /// Where incremental training starts.
 #[derive(Debug, Clone, Copy)]

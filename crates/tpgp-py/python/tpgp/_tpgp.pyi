@@ -135,7 +135,7 @@ class Model:
         self,
         demos: Sequence[Demonstration],
         config: TrainConfig | Mapping[str, Any] | None = None,
-        warm_iter: int = 40,
+        warm_iter: int = 30,
     ) -> Model: ...
     def policy(self, rate: float | None = None) -> Policy: ...
 
@@ -233,6 +233,7 @@ def train(
     config: TrainConfig | Mapping[str, Any] | None = None,
     seed: int | None = None,
     method: Literal["tpgp"] = "tpgp",
+    select: bool = False,
 ) -> Model: ...
 @overload
 def train(
@@ -241,6 +242,7 @@ def train(
     seed: int | None = None,
     *,
     method: Literal["tpgmm"],
+    select: Literal[False] = False,
 ) -> TpGmmModel: ...
 def load(path: _PathLike) -> Model | TpGmmModel: ...
 def read_demonstrations(
