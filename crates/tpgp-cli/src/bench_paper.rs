@@ -1,13 +1,16 @@
 //! `tpgp bench paper`: runs the paper's experiments ([`tpgp_lab::paper`]) and writes
 //! `results.md`, `results.json` and the figures into the output directory.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use clap::Args;
+use nalgebra::Vector3;
 use plotters::style::RGBColor;
 use tpgp_core::file::write_atomic;
-use tpgp_lab::paper::{self, Figure, OtherPath, Panel, PaperOptions};
+use tpgp_core::mcap::{ReadOptions, read_demonstrations};
+use tpgp_lab::paper::{self, ExternalSet, Figure, OtherPath, Panel, PaperOptions};
+use tpgp_lab::synth::{Goal, TaskSet};
 
 use crate::plot::{self, paths_scene, plane_points, relevance_scene, write_panels};
 use crate::usage;
@@ -30,6 +33,67 @@ pub struct BenchPaperArgs {
     /// Held-out configurations per set (default 20, 5 with --quick).
     #[arg(long, value_name = "N")]
     pub test: Option<usize>,
+    /// Also score the LASA handwriting shapes written by `python3 scripts/lasa.py DIR`
+    /// (DIR/SHAPE/train and DIR/SHAPE/test recordings; the goal is the `goal` frame's origin,
+    /// within 2 LASA units).
+    #[arg(long, value_name = "DIR")]
+    pub lasa: Option<PathBuf>,
+}
+
+/// LASA units (about mm; the shapes span about 45) within which the goal counts as reached,
+/// as in docs/generalisation.md.
+const LASA_TOLERANCE: f64 = 2.0;
+
+/// The shapes under `dir` (each a folder with train/ and test/ recordings, in name order).
+fn lasa_sets(dir: &Path) -> anyhow::Result<Vec<ExternalSet>> {
+    let entries = std::fs::read_dir(dir)
+        .with_context(|| format!("--lasa {}: cannot read the directory", dir.display()))?;
+    let mut shapes: Vec<PathBuf> = entries
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .filter(|p| p.join("train").is_dir() && p.join("test").is_dir())
+        .collect();
+    shapes.sort();
+    if shapes.is_empty() {
+        anyhow::bail!(
+            "--lasa {}: no SHAPE/train and SHAPE/test folders (write them with python3 scripts/lasa.py {})",
+            dir.display(),
+            dir.display()
+        );
+    }
+    let mut sets = Vec::with_capacity(shapes.len());
+    for shape in shapes {
+        let read = |part: &str, frames: Option<Vec<String>>| {
+            let options = ReadOptions { frames, ..ReadOptions::default() };
+            read_demonstrations(&[shape.join(part)], &options)
+                .with_context(|| format!("--lasa: reading {}", shape.join(part).display()))
+        };
+        let train = read("train", None)?;
+        let frame_names = train.first().map(|r| r.frame_names.clone()).unwrap_or_default();
+        let Some(goal) = frame_names.iter().position(|f| f == "goal") else {
+            anyhow::bail!(
+                "--lasa {}: the recordings have frames {}; expected a 'goal' frame",
+                shape.display(),
+                frame_names.join(", ")
+            );
+        };
+        let test = read("test", Some(frame_names.clone()))?;
+        let name = shape.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        let demos = |r: Vec<tpgp_core::mcap::Recording>| r.into_iter().map(|r| r.demo).collect();
+        sets.push(ExternalSet {
+            name: format!("lasa {name}"),
+            set: TaskSet {
+                task: name,
+                dim: 2,
+                frame_names,
+                goals: vec![Goal { frame: goal, local: Vector3::zeros() }],
+                tolerance: LASA_TOLERANCE,
+                train: demos(train),
+                test: demos(test),
+            },
+        });
+    }
+    Ok(sets)
 }
 
 /// Git commit of the working tree, with "-dirty" when it has changes ("unknown" outside git).
@@ -91,6 +155,10 @@ pub fn run(args: &BenchPaperArgs) -> anyhow::Result<()> {
         // Before anything is written: figures and tables in a tracked docs/ would make the
         // tree dirty by the time the header is composed.
         commit: commit(),
+        external: match &args.lasa {
+            Some(dir) => lasa_sets(dir)?,
+            None => Vec::new(),
+        },
     };
     if let Err(e) = options.check() {
         usage!("--{e}");

@@ -7,7 +7,8 @@ use support::ok;
 use tpgp_core::metrics::ordered_success;
 use tpgp_core::rollout::{RolloutOptions, rollout};
 use tpgp_core::train::{TrainConfig, train};
-use tpgp_lab::evaluation::{score_moving, tpgp_moving};
+use tpgp_lab::approach::{self, Scene};
+use tpgp_lab::evaluation::{score, score_moving, tpgp_moving};
 use tpgp_lab::synth::{Shift, Task, generate, generate_moving};
 
 fn result<'a>(json: &'a serde_json::Value, task: &str, method: &str) -> &'a serde_json::Value {
@@ -131,4 +132,20 @@ fn quick_suite_writes_every_table_and_figure_and_reports_what_it_measured() {
         assert_eq!(r["ood"]["far"]["configurations"], n_test, "{label}");
         assert!(md.contains(&format!("| two_frame | {label} |")), "{label}");
     }
+    // The second generator's reach scene (--quick: the default only), recomputed: held-out
+    // success, and the distractor's largest relevance along the held-out rollouts.
+    assert!(md.contains("## Data we did not write with `synth`"));
+    let set = approach::generate(Scene::Reach, n_train, n_test, 0).unwrap();
+    let (model, _) = train(&set.train, &set.frame_names, &TrainConfig::default()).unwrap();
+    let (mut reached, mut peak) = (0, 0.0_f64);
+    for d in &set.test {
+        let traj =
+            rollout(&model, &d.positions()[0], d.frames(), &RolloutOptions::default()).unwrap();
+        reached += usize::from(score(&set, d, &traj.positions).success);
+        peak = traj.alpha.iter().fold(peak, |p, a| p.max(a[2]));
+    }
+    let row = md.lines().find(|l| l.starts_with("| approach_reach | TPGP |")).expect("reach row");
+    let cells: Vec<&str> = row.split('|').map(str::trim).collect();
+    assert_eq!(cells[3], format!("{:.0} %", 100.0 * reached as f64 / n_test as f64), "{row}");
+    assert_eq!(cells[10], format!("{peak:.3}"), "{row}");
 }

@@ -91,7 +91,7 @@ pub struct Outcome {
 /// training or test demonstrations).
 ///
 /// An empty path (a method that failed) scores infinitely far from everything.
-pub fn score(set: &TaskSet, demo: &Demonstration, path: &[Vector3<f64>]) -> Outcome {
+pub fn score<T>(set: &TaskSet<T>, demo: &Demonstration, path: &[Vector3<f64>]) -> Outcome {
     let goals = set.world_goals(demo.frames());
     Outcome {
         goal_distances: goal_distances(path, &goals),

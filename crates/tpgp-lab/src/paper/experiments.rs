@@ -14,6 +14,7 @@ use super::figure::{
     train_test_panels,
 };
 use super::report::{fmt_distance, fmt_summary, metrics_table, pct};
+use super::sources::{ExternalSet, data_we_did_not_write};
 use super::suite::{Evaluated, Suite, Switch, Variant, within};
 
 /// What the experiments share: the suite, the run's size, and the output so far.
@@ -24,6 +25,8 @@ pub(crate) struct Run {
     /// results.md below its header.
     pub(crate) md: String,
     pub(crate) figures: Vec<Figure>,
+    /// Sets from outside the generators ([`PaperOptions::external`]).
+    pub(crate) external: Vec<ExternalSet>,
 }
 
 impl Run {
@@ -36,7 +39,7 @@ impl Run {
 pub(crate) type Experiment = (&'static str, fn(&mut Run) -> Result<(), PaperError>);
 
 /// Every experiment, in the order of results.md.
-pub(crate) const ALL: [Experiment; 9] = [
+pub(crate) const ALL: [Experiment; 10] = [
     ("Table I", variance_minimisation),
     ("Tables II, III, writing, pick-and-place", baseline_comparison),
     ("irrelevant frame", irrelevant_frame),
@@ -46,6 +49,7 @@ pub(crate) const ALL: [Experiment; 9] = [
     ("out of distribution", out_of_distribution),
     ("generalisation", generalisation),
     ("switches", switches),
+    ("data we did not write", data_we_did_not_write),
 ];
 
 /// Fig. 6 and Table I: variance minimisation on the two-frame task.
@@ -402,13 +406,14 @@ fn switches(run: &mut Run) -> Result<(), PaperError> {
     run.md += "## Generalisation switches, one at a time\n\n";
     let (tasks, switches): (&[Task], Vec<Switch>) = if run.quick {
         // Debug-build tests run --quick: one task, and no validation tuning (minutes there).
-        (&[Task::TwoFrame], Switch::ALL.into_iter().filter(|s| *s != Switch::Tuned).collect())
+        let searched = [Switch::Tuned, Switch::Selected];
+        (&[Task::TwoFrame], Switch::ALL.into_iter().filter(|s| !searched.contains(s)).collect())
     } else {
         (&COMPARED, Switch::ALL.to_vec())
     };
     run.md += "The default with one switch changed: **+** switched on (off by default), **-** a part of the default switched off. Why each is on or off, over six other seeds: `docs/generalisation.md`. OOD: every out-of-distribution set pooled.";
     if run.quick {
-        run.md += " With `--quick`: two_frame only, and no validation-tuned row.";
+        run.md += " With `--quick`: two_frame only, and no validation-tuned or -selected row.";
     }
     run.md += "\n\n| task | configuration | success test | OOD | Fréchet test | final error test | OOD |\n|---|---|---:|---:|---:|---:|---:|\n";
     for &task in tasks {

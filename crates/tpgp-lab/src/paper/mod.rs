@@ -13,12 +13,14 @@
 mod experiments;
 mod figure;
 mod report;
+mod sources;
 mod suite;
 
 use std::fmt::Write as _;
 use std::time::Instant;
 
 pub use figure::{Figure, OtherPath, Panel};
+pub use sources::ExternalSet;
 pub use suite::MethodError;
 
 use crate::synth::Task;
@@ -41,6 +43,9 @@ pub struct PaperOptions {
     pub test: usize,
     /// The code's version named in the header and in results.json (a git commit).
     pub commit: String,
+    /// Sets from outside the generators, scored beside the second generator's scenes (the
+    /// LASA shapes of scripts/lasa.py: `tpgp bench paper --lasa`).
+    pub external: Vec<ExternalSet>,
 }
 
 /// What went wrong.
@@ -103,8 +108,13 @@ pub fn run(options: &PaperOptions) -> Result<PaperReport, PaperError> {
     options.check()?;
     let clock = Instant::now();
     let suite = suite::Suite::new(options.seeds.clone(), options.train, options.test);
-    let mut run =
-        experiments::Run { suite, quick: options.quick, md: String::new(), figures: vec![] };
+    let mut run = experiments::Run {
+        suite,
+        quick: options.quick,
+        md: String::new(),
+        figures: vec![],
+        external: options.external.clone(),
+    };
     let mut times = Vec::new();
     for (name, experiment) in experiments::ALL {
         let t = Instant::now();

@@ -37,6 +37,9 @@ pub enum MethodError {
     /// Generating the configurations.
     #[error(transparent)]
     Synth(#[from] SynthError),
+    /// Generating the second generator's configurations.
+    #[error(transparent)]
+    Approach(#[from] crate::approach::ApproachError),
 }
 
 /// Attach `what` (method, task, seed) to a method's error.
@@ -81,6 +84,9 @@ pub(crate) enum Switch {
     NoConfidence,
     /// Gains chosen by leave-demonstrations-out validation (`tuning::train_tuned`).
     Tuned,
+    /// The split, the additions and the gains chosen by that validation, as `tpgp train`
+    /// does without `--no-select` (`TuneConfig::selection`).
+    Selected,
     /// The classifier's samples weighted by their speed, 1 (`TrainConfig::speed_weighting`).
     SpeedWeighting,
     /// No phase attractor.
@@ -92,9 +98,10 @@ pub(crate) enum Switch {
 }
 
 impl Switch {
-    pub(crate) const ALL: [Switch; 7] = [
+    pub(crate) const ALL: [Switch; 8] = [
         Switch::Mean,
         Switch::Tuned,
+        Switch::Selected,
         Switch::SpeedWeighting,
         Switch::NoConfidence,
         Switch::NoAttractor,
@@ -107,6 +114,7 @@ impl Switch {
             Switch::Mean => "+ mean function",
             Switch::NoConfidence => "- confidence blending",
             Switch::Tuned => "+ validation-tuned gains",
+            Switch::Selected => "+ validation-selected configuration (tpgp train)",
             Switch::SpeedWeighting => "+ speed-weighted classifier",
             Switch::NoAttractor => "- attractor",
             Switch::NoFeedforward => "- attractor feedforward",
@@ -119,6 +127,7 @@ impl Switch {
             Switch::Mean => c.train.mean = Some(MeanConfig::default()),
             Switch::NoConfidence => c.train.gains.confidence = 0.0,
             Switch::Tuned => c.tune = Some(TuneConfig::default()),
+            Switch::Selected => c.tune = Some(TuneConfig::selection()),
             Switch::SpeedWeighting => c.train.speed_weighting = 1.0,
             Switch::NoAttractor => c.train.attractor = None,
             Switch::NoFeedforward => c.train.gains.feedforward = 0.0,
@@ -143,7 +152,11 @@ impl Variant {
     }
 
     /// Train on `demos`.
-    fn fit(self, demos: &[Demonstration], frame_names: &[String]) -> Result<Trained, MethodError> {
+    pub(crate) fn fit(
+        self,
+        demos: &[Demonstration],
+        frame_names: &[String],
+    ) -> Result<Trained, MethodError> {
         Ok(match self {
             Variant::TpGmmLqr => {
                 Trained::TpGmm(TpGmm::fit(demos, &TpGmmConfig::default())?, Reproduction::Lqr)
@@ -197,7 +210,11 @@ pub(crate) enum Trained {
 
 impl Trained {
     /// Reproduce from `start` for fixed `frames`.
-    fn reproduce(&self, start: &Vector3<f64>, frames: &[Pose]) -> Result<Repro, MethodError> {
+    pub(crate) fn reproduce(
+        &self,
+        start: &Vector3<f64>,
+        frames: &[Pose],
+    ) -> Result<Repro, MethodError> {
         Ok(match self {
             Trained::Tpgp(model) => {
                 let traj = rollout(model, start, frames, &RolloutOptions::default())?;
@@ -228,7 +245,7 @@ impl Trained {
         })
     }
 
-    fn model(&self) -> Option<&Model> {
+    pub(crate) fn model(&self) -> Option<&Model> {
         match self {
             Trained::Tpgp(m) => Some(m),
             Trained::TpGmm(..) => None,
