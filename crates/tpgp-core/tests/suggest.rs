@@ -212,3 +212,49 @@ fn bad_settings_are_errors() {
     let start = Some(set.train[0].positions()[0]);
     assert!(suggest(&bare, &SuggestConfig { bounds, start, ..quick(1) }).is_ok());
 }
+
+/// In 3D (the second generator's grasp-and-place: millimetres, frames tilted up to 45
+/// degrees): the goals are found at the frames' origins in order, suggestions lie in the
+/// demonstrated range with the first demonstration's tilt turned about the vertical, and a
+/// configuration with the frames at opposite corners of that range is less reliable than
+/// every demonstrated one.
+#[test]
+fn in_3d_suggestions_keep_the_demonstrated_tilt_and_find_the_uncovered() {
+    use tpgp_lab::approach::{GRASP_TOLERANCE, Scene, generate};
+    let set = generate(Scene::GraspPlace, 8, 0, 5).unwrap();
+    let mut c = TrainConfig::default();
+    (c.phi_grid, c.gp.inducing, c.gp.max_iter) = (40, 30, 20);
+    let model = train(&set.train, &set.frame_names, &c).unwrap().0;
+    let scorer = Scorer::new(&model).unwrap();
+    let frames: Vec<usize> = scorer.goals().iter().map(|g| g.frame).collect();
+    assert_eq!(frames, [0, 1], "{:?}", scorer.goals());
+    for g in scorer.goals() {
+        assert!(g.local.norm() < GRASP_TOLERANCE, "goal {g:?} off the frame's origin");
+    }
+    let found = suggest(&model, &quick(4)).unwrap();
+    assert_eq!(found.suggestions.len(), 4);
+    let tilt = |p: &Pose| (p.rotation * Vector3::z()).angle(&Vector3::z());
+    for s in &found.suggestions {
+        assert!(found.bounds.contains(&s.frames), "{:?}", s.frames);
+        for (m, pose) in s.frames.iter().enumerate() {
+            let ts = set.train.iter().map(|d| d.frames()[m].translation);
+            let lo = ts.clone().fold(Vector3::repeat(f64::INFINITY), |a, t| a.inf(&t));
+            let hi = ts.fold(Vector3::repeat(f64::NEG_INFINITY), |a, t| a.sup(&t));
+            let t = pose.translation;
+            assert!((0..3).all(|k| t[k] >= lo[k] - 1e-9 && t[k] <= hi[k] + 1e-9), "{m}: {t:?}");
+            let reference = tilt(&set.train[0].frames()[m]);
+            assert!((tilt(pose) - reference).abs() < 1e-9, "frame {m}: tilt {}", tilt(pose));
+        }
+    }
+    let demonstrated = set
+        .train
+        .iter()
+        .map(|d| scorer.score(&d.positions()[0], d.frames()).unwrap().total)
+        .fold(f64::MIN, f64::max);
+    let bounds = FrameBounds::demonstrated(&set.train, 2).unwrap();
+    let mut corners = set.train[0].frames().to_vec();
+    (corners[0].translation, corners[1].translation) = (bounds.frames[0].max, bounds.frames[1].min);
+    assert!(bounds.contains(&corners));
+    let poor = scorer.score(&set.train[0].positions()[0], &corners).unwrap();
+    assert!(poor.total > demonstrated, "corners {poor:?}, demonstrated at most {demonstrated}");
+}
