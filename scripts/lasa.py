@@ -24,6 +24,11 @@ recordings) and OUT/SHAPE/test/ demonstrations 5 and 6 in 3 configurations each 
 test recordings are human demonstrations and frame configurations training never saw.
 Recordings keep every 5th sample of LASA's 1000 and the last (201 samples, about 2.5 s).
 
+OUT/SHAPE/human.json holds the 7 human demonstrations themselves, before placement and with the
+same samples kept (`{"shape", "times": [[s...]...], "positions": [[[x, y]...]...]}`), for
+benchmarks that place them at configurations of their own choosing (`tpgp bench active --lasa
+OUT`; `tpgp_lab::human` places them as `place` below does).
+
 Messages (plain `mcap` writer, json encoding, as tests/interop's json_plain fixtures):
 foxglove.PoseInFrame on /ee_pose and foxglove.FrameTransforms on /tf_static.
 """
@@ -147,6 +152,7 @@ def main():
         if data is None:
             sys.exit(f"lasa.py: no LASA shape named {shape!r}")
         rng = random.Random(f"lasa-{shape}")
+        human = {"shape": shape, "times": [], "positions": []}
         for part, demos, configs in [("train", range(0, 5), 2), ("test", range(5, 7), 3)]:
             folder = out / shape / part
             folder.mkdir(parents=True, exist_ok=True)
@@ -156,10 +162,15 @@ def main():
                 keep = list(range(0, n - 1, KEEP_EVERY)) + [n - 1]  # the last sample, at the origin
                 pos = [(float(demo.pos[0][i]), float(demo.pos[1][i])) for i in keep]
                 times = [float(demo.t[0][i]) for i in keep]
+                human["times"].append(times)
+                human["positions"].append([list(p) for p in pos])
                 for c in range(configs):
                     frames = frames_for(rng)
                     write(folder / f"demo{d}_config{c}.mcap", times, place(pos, frames), frames)
-        print(f"{out / shape}: 10 train, 6 test recordings")
+        tmp = out / shape / "human.json.part"
+        tmp.write_text(json.dumps(human))
+        tmp.replace(out / shape / "human.json")
+        print(f"{out / shape}: 10 train, 6 test recordings, human.json")
 
 
 if __name__ == "__main__":

@@ -7,12 +7,16 @@
 //! the pool's first, suggested the one with the highest score. The generator then demonstrates
 //! the chosen configuration, as a person would. Two generators: the synthetic tasks
 //! ([`tpgp_lab::synth`]) and the second generator written apart from it
-//! ([`tpgp_lab::approach`]: goals approached along an axis and dwelt on, a distractor frame).
+//! ([`tpgp_lab::approach`]: goals approached along an axis and dwelt on, a distractor frame);
+//! and with `--lasa` human demonstrations, the LASA shapes, placed at the chosen configuration
+//! ([`tpgp_lab::human`]; the human is drawn from the five training ones, the same for both
+//! strategies, and the held-out configurations are demonstrated by the other two).
 //! Every model is trained from scratch with the default configuration (no validation search),
 //! seed 0.
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
+use std::sync::Arc;
 
 use anyhow::Context;
 use clap::Args;
@@ -28,6 +32,7 @@ use tpgp_core::suggest::Scorer;
 use tpgp_core::train::{TrainConfig, train};
 use tpgp_core::{Demonstration, Pose};
 use tpgp_lab::approach::{self, Scene};
+use tpgp_lab::human::{HumanShape, TRAIN_HUMANS};
 use tpgp_lab::synth::{self, Task, TaskSet};
 
 use crate::plot::{Curve, Panel, write_curves};
@@ -56,6 +61,9 @@ pub struct BenchActiveArgs {
     /// Directory for active.md and active.png (created if missing).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
+    /// Also the LASA shapes exported by `python3 scripts/lasa.py DIR` (DIR/SHAPE/human.json).
+    #[arg(long, value_name = "DIR")]
+    pub lasa: Option<PathBuf>,
 }
 
 /// How the next demonstration's configuration is chosen.
@@ -75,54 +83,85 @@ impl Strategy {
 }
 
 /// A generator of configurations and their demonstrations.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone)]
 enum Source {
     Synth(Task),
     Approach(Scene),
+    Human(Arc<HumanShape>),
 }
 
 impl Source {
-    fn name(self) -> String {
+    fn name(&self) -> String {
         match self {
             Source::Synth(t) => t.to_string(),
             Source::Approach(s) => s.to_string(),
+            Source::Human(h) => format!("lasa {}", h.shape),
         }
     }
 
     /// 2 training demonstrations and `test` held-out configurations.
-    fn generate(self, test: usize, seed: u64) -> anyhow::Result<TaskSet<Source>> {
+    fn generate(&self, test: usize, seed: u64) -> anyhow::Result<TaskSet<Source>> {
         let s = match self {
-            Source::Synth(t) => synth::generate(t, 2, test, seed).map(|s| relabel(s, self))?,
+            Source::Synth(t) => synth::generate(*t, 2, test, seed).map(|s| relabel(s, self))?,
             Source::Approach(c) => {
-                approach::generate(c, 2, test, seed).map(|s| relabel(s, self))?
+                approach::generate(*c, 2, test, seed).map(|s| relabel(s, self))?
             }
+            Source::Human(h) => h
+                .task_set(2, test, &mut ChaCha8Rng::seed_from_u64(seed))
+                .map(|s| relabel(s, self))?,
         };
         Ok(s)
     }
 
     /// A configuration drawn as the held-out ones are: start and frame poses.
-    fn draw(self, rng: &mut impl Rng) -> (Vector3<f64>, Vec<Pose>) {
+    fn draw(&self, rng: &mut impl Rng) -> (Vector3<f64>, Vec<Pose>) {
         match self {
-            Source::Synth(t) => (t.start(), synth::random_frames(t, rng)),
-            Source::Approach(c) => approach::random_configuration(c, rng),
+            Source::Synth(t) => (t.start(), synth::random_frames(*t, rng)),
+            Source::Approach(c) => approach::random_configuration(*c, rng),
+            Source::Human(_) => HumanShape::random_configuration(rng),
         }
     }
 
     fn demonstrate(
-        self,
+        &self,
         (start, frames): &(Vector3<f64>, Vec<Pose>),
         rng: &mut impl Rng,
     ) -> anyhow::Result<Demonstration> {
         Ok(match self {
-            Source::Synth(t) => synth::demonstrate_from(t, *start, frames, rng)?,
-            Source::Approach(c) => approach::demonstrate(c, *start, frames, rng)?,
+            Source::Synth(t) => synth::demonstrate_from(*t, *start, frames, rng)?,
+            Source::Approach(c) => approach::demonstrate(*c, *start, frames, rng)?,
+            // One of the training humans; the held-out configurations have the others.
+            Source::Human(h) => h.place(rng.random_range(0..TRAIN_HUMANS), frames)?,
         })
     }
 }
 
-fn relabel<T>(s: TaskSet<T>, source: Source) -> TaskSet<Source> {
+/// The shapes under `dir` (DIR/SHAPE/human.json, in name order).
+fn lasa_shapes(dir: &std::path::Path) -> anyhow::Result<Vec<Source>> {
+    let entries = std::fs::read_dir(dir)
+        .with_context(|| format!("--lasa {}: cannot read the directory", dir.display()))?;
+    let mut files: Vec<PathBuf> = entries
+        .filter_map(Result::ok)
+        .map(|e| e.path().join("human.json"))
+        .filter(|p| p.is_file())
+        .collect();
+    files.sort();
+    if files.is_empty() {
+        anyhow::bail!(
+            "--lasa {}: no SHAPE/human.json (write them with python3 scripts/lasa.py {})",
+            dir.display(),
+            dir.display()
+        );
+    }
+    files
+        .iter()
+        .map(|f| Ok(Source::Human(Arc::new(HumanShape::read(f).context("--lasa")?))))
+        .collect()
+}
+
+fn relabel<T>(s: TaskSet<T>, source: &Source) -> TaskSet<Source> {
     let TaskSet { dim, frame_names, goals, tolerance, train, test, .. } = s;
-    TaskSet { task: source, dim, frame_names, goals, tolerance, train, test }
+    TaskSet { task: source.clone(), dim, frame_names, goals, tolerance, train, test }
 }
 
 /// Held-out success share and mean Frechet of one model.
@@ -156,7 +195,7 @@ fn curve(
     strategy: Strategy,
     args: &BenchActiveArgs,
 ) -> anyhow::Result<Vec<Point>> {
-    let (source, task) = (set.task, set.task.name());
+    let (source, task) = (&set.task, set.task.name());
     let mut demos = set.train.clone();
     let mut points = Vec::new();
     loop {
@@ -204,8 +243,12 @@ pub fn run(args: &BenchActiveArgs) -> anyhow::Result<()> {
         args.pool, args.seeds, args.test
     )?;
     let mut panels = Vec::new();
-    let sources = args.tasks.iter().map(|t| Source::Synth(*t));
-    for source in sources.chain(args.scenes.iter().map(|s| Source::Approach(*s))) {
+    let mut sources: Vec<Source> = args.tasks.iter().map(|t| Source::Synth(*t)).collect();
+    sources.extend(args.scenes.iter().map(|s| Source::Approach(*s)));
+    if let Some(dir) = &args.lasa {
+        sources.extend(lasa_shapes(dir)?);
+    }
+    for source in sources {
         let task = source.name();
         let mut table: Vec<(Strategy, u64, Vec<Point>)> = Vec::new();
         for &seed in &args.seeds {

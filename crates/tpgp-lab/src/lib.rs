@@ -6,6 +6,8 @@
 //!   out-of-distribution configurations;
 //! - [`approach`]: a second generator, written apart from `synth` with another motion model
 //!   (goals approached along a direction and dwelt on, grasp and place, tilted frames, mm);
+//! - [`human`]: human demonstrations (the LASA shapes scripts/lasa.py exports) placed into
+//!   two-frame tasks at any configuration;
 //! - [`baseline`]: the paper's comparison method, TP-GMM with GMR tracked by an LQR
 //!   (TPGMM-LQR), and its model file;
 //! - [`evaluation`]: scoring a reproduction against a configuration, summaries and
@@ -20,6 +22,7 @@
 pub mod approach;
 pub mod baseline;
 pub mod evaluation;
+pub mod human;
 pub mod paper;
 pub mod seeds;
 pub mod synth;
