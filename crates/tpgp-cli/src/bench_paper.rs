@@ -9,6 +9,7 @@ use nalgebra::Vector3;
 use plotters::style::RGBColor;
 use tpgp_core::file::write_atomic;
 use tpgp_core::mcap::{ReadOptions, read_demonstrations};
+use tpgp_lab::human::LASA_TOLERANCE;
 use tpgp_lab::paper::{self, ExternalSet, Figure, OtherPath, Panel, PaperOptions};
 use tpgp_lab::synth::{Goal, TaskSet};
 
@@ -39,10 +40,6 @@ pub struct BenchPaperArgs {
     #[arg(long, value_name = "DIR")]
     pub lasa: Option<PathBuf>,
 }
-
-/// LASA units (about mm; the shapes span about 45) within which the goal counts as reached,
-/// as in docs/generalisation.md.
-const LASA_TOLERANCE: f64 = 2.0;
 
 /// The shapes under `dir` (each a folder with train/ and test/ recordings, in name order).
 fn lasa_sets(dir: &Path) -> anyhow::Result<Vec<ExternalSet>> {

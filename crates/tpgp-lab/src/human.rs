@@ -17,10 +17,11 @@ use tpgp_core::demo::{DemoError, Demonstration};
 
 use crate::synth::{Goal, TaskSet};
 
-/// LASA units (about mm; a shape spans about 45) within which the goal counts as reached.
+/// LASA units (about mm; a shape spans about 45) within which the goal counts as reached, as in
+/// docs/generalisation.md.
 pub const LASA_TOLERANCE: f64 = 2.0;
 
-/// The human demonstrations the first `TRAIN_HUMANS` of which training draws from; the rest
+/// How many of a shape's human demonstrations (the first ones) training draws from; the others
 /// demonstrate the held-out configurations (LASA has 7 per shape).
 pub const TRAIN_HUMANS: usize = 5;
 
@@ -54,6 +55,14 @@ pub enum HumanError {
         /// The file.
         path: PathBuf,
         /// What is wrong.
+        why: String,
+    },
+    /// Placement needs the `start` and `goal` frames and a demonstration of 2 or more samples.
+    #[error("cannot place human demonstration {index}: {why}")]
+    Place {
+        /// The demonstration.
+        index: usize,
+        /// What is missing.
         why: String,
     },
     /// A placed demonstration failed validation.
@@ -90,12 +99,18 @@ impl HumanShape {
 
     /// Human demonstration `index` placed between the `start` and `goal` frames of `frames`.
     pub fn place(&self, index: usize, frames: &[Pose]) -> Result<Demonstration, HumanError> {
-        let (a, b) = (&frames[0], &frames[1]);
-        let pos = &self.positions[index % self.positions.len()];
-        let times = self.times[index % self.times.len()].clone();
+        let why = |why: String| HumanError::Place { index, why };
+        let [a, b] = frames else {
+            return Err(why(format!("{} frames given, expected start and goal", frames.len())));
+        };
+        let (Some(pos), Some(times)) = (self.positions.get(index), self.times.get(index)) else {
+            return Err(why(format!("the shape has {} demonstrations", self.positions.len())));
+        };
         let local = |p: &[f64; 2]| Vector3::new(p[0], p[1], 0.0);
-        let p0 = local(&pos[0]);
         let n = pos.len();
+        let Some(p0) = pos.first().filter(|_| n >= 2).map(local) else {
+            return Err(why(format!("{n} samples, at least 2 needed")));
+        };
         let placed = pos
             .iter()
             .enumerate()
@@ -107,7 +122,7 @@ impl HumanShape {
                 from_start * (1.0 - w) + from_goal * w
             })
             .collect();
-        Ok(Demonstration::new(2, times, placed, frames.to_vec())?)
+        Ok(Demonstration::new(2, times.clone(), placed, frames.to_vec())?)
     }
 
     /// The start position and the frames (`start`, `goal`) drawn as scripts/lasa.py draws
@@ -135,7 +150,13 @@ impl HumanShape {
         n_test: usize,
         rng: &mut impl Rng,
     ) -> Result<TaskSet<String>, HumanError> {
-        let held_out = self.positions.len() - TRAIN_HUMANS;
+        let held_out = self.positions.len().saturating_sub(TRAIN_HUMANS);
+        if held_out == 0 {
+            return Err(HumanError::Place {
+                index: TRAIN_HUMANS,
+                why: format!("none to hold out: the shape has {}", self.positions.len()),
+            });
+        }
         let mut one = |human: usize| {
             let (_, frames) = Self::random_configuration(rng);
             self.place(human, &frames)
@@ -201,6 +222,11 @@ mod tests {
         let set = s.task_set(6, 4, &mut rng).unwrap();
         assert_eq!((set.train.len(), set.test.len()), (6, 4));
         // Which human each demonstration is: the one that, placed at its frames, gives it.
+        assert!(matches!(
+            s.place(7, &set.train[0].frames().to_vec()),
+            Err(HumanError::Place { .. })
+        ));
+        assert!(matches!(s.place(0, &set.train[0].frames()[..1]), Err(HumanError::Place { .. })));
         let human = |d: &Demonstration| {
             (0..7).find(|&k| s.place(k, d.frames()).unwrap().positions() == d.positions())
         };
