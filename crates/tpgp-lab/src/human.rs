@@ -222,10 +222,7 @@ mod tests {
         let set = s.task_set(6, 4, &mut rng).unwrap();
         assert_eq!((set.train.len(), set.test.len()), (6, 4));
         // Which human each demonstration is: the one that, placed at its frames, gives it.
-        assert!(matches!(
-            s.place(7, &set.train[0].frames().to_vec()),
-            Err(HumanError::Place { .. })
-        ));
+        assert!(matches!(s.place(7, set.train[0].frames()), Err(HumanError::Place { .. })));
         assert!(matches!(s.place(0, &set.train[0].frames()[..1]), Err(HumanError::Place { .. })));
         let human = |d: &Demonstration| {
             (0..7).find(|&k| s.place(k, d.frames()).unwrap().positions() == d.positions())
