@@ -173,11 +173,11 @@ fn reframed(
 ///     Choose the configuration by leave-demonstrations-out validation on ``demos``, as
 ///     ``tpgp train`` does unless given ``--no-select``: the paper's split and the additions
 ///     to the paper on or off, and the rollout gains, each candidate trained on two thirds of
-///     the demonstrations and rolled out from the others' starts (needs 3 or more; about 12
-///     trainings' time). The model is trained with the winner; its ``provenance`` holds the
-///     validation table (``"validation"``) and the configuration chosen (``"config"``). A
-///     ``config`` with its own search (a dict with ``"tune"``) keeps it. Only with
-///     ``method="tpgp"``.
+///     the demonstrations and rolled out from the others' starts (needs 3 or more; 12 such
+///     trainings, 7-8 times one training's time on data/three_frame with 2 cores). The model
+///     is trained with the winner; its ``provenance`` holds the validation table
+///     (``"validation"``) and the configuration chosen (``"config"``). A ``config`` with its
+///     own search (a dict with ``"tune"``) keeps it. Only with ``method="tpgp"``.
 ///
 /// Returns
 /// -------
