@@ -25,13 +25,13 @@ use rand::Rng;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use tpgp_core::file::write_atomic;
-use tpgp_core::metrics::{frechet, ordered_success};
 use tpgp_core::model::Model;
 use tpgp_core::rollout::{RolloutOptions, rollout};
 use tpgp_core::suggest::Scorer;
 use tpgp_core::train::{TrainConfig, train};
 use tpgp_core::{Demonstration, Pose};
 use tpgp_lab::approach::{self, Scene};
+use tpgp_lab::evaluation::{score, summarise};
 use tpgp_lab::human::{HumanShape, TRAIN_HUMANS};
 use tpgp_lab::synth::{self, Task, TaskSet};
 
@@ -172,15 +172,13 @@ struct Point {
 }
 
 fn held_out(model: &Model, set: &TaskSet<Source>) -> anyhow::Result<(f64, f64)> {
-    let (mut reached, mut total) = (0usize, 0.0);
+    let mut outcomes = Vec::with_capacity(set.test.len());
     for demo in &set.test {
         let path = rollout(model, &demo.positions()[0], demo.frames(), &RolloutOptions::default())?;
-        let goals = set.world_goals(demo.frames());
-        reached += usize::from(ordered_success(&path.positions, &goals, set.tolerance));
-        total += frechet(&path.positions, demo.positions());
+        outcomes.push(score(set, demo, &path.positions));
     }
-    let n = set.test.len().max(1) as f64;
-    Ok((reached as f64 / n, total / n))
+    let s = summarise(&outcomes);
+    Ok((s.success_rate, s.frechet))
 }
 
 /// A random stream for round `n` of set `seed`, the same for both strategies.

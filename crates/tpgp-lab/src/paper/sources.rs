@@ -50,7 +50,11 @@ fn score_configs<T: Sync>(
     let results = tpgp_core::parallel::map(configs, |d| -> Result<_, MethodError> {
         let start = d.positions().first().copied().unwrap_or_else(Vector3::zeros);
         let r = method.reproduce(&start, d.frames())?;
-        let alpha = r.alpha.iter().flatten().flat_map(|row| unvisited.iter().map(|&m| row[m]));
+        let alpha = r
+            .alpha
+            .iter()
+            .flatten()
+            .flat_map(|row| unvisited.iter().filter_map(|&m| row.get(m).copied()));
         let peak = alpha.fold(0.0_f64, f64::max);
         Ok((score(set, d, &r.positions), peak))
     });
