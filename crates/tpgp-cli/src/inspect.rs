@@ -48,12 +48,13 @@ fn print_model(path: &Path, model: &AnyModel) {
             println!("  relevance classifier: {} inducing points", m.classifier.inducing.len());
             let g = &m.gains;
             println!(
-                "  gains: p_v {}, p_phi {}, k_corr {}, c_phi {}, confidence {}",
+                "  gains: p_v {}, p_phi {}, k_corr {}, c_phi {}, confidence {} (cap {})",
                 g.p_v,
                 g.p_phi,
                 g.k_corr,
                 m.c_phi(),
-                g.confidence
+                g.confidence,
+                g.confidence_cap
             );
             // The two additions to the paper the default training makes (TrainConfig::paper()
             // has neither), so a user can tell which rules a model file runs.

@@ -16,6 +16,16 @@
 //! particular), which beats the relevant frames wherever their costs are poor (at a hand-over,
 //! where the demonstrations' timing disagrees, the just-reached frame's variance rises along
 //! phi and J_g counts against it); with `lambda_v` a frame must also be certain to win.
+//!
+//! An option, off by default, for stretches where no frame explains the motion (leaving a
+//! start that is fixed in the world, which no frame's local policy predicts): a constant per
+//! frame in its latent function, with prior variance `bias_var` (a constant kernel
+//! component). There the costs are noise, and without the constant the loss hands the weight
+//! to whichever frame the noise favours, at times one no demonstration visits (0.95-0.99 on 9
+//! of 40 two_frame_irrelevant sets). With it, a frame the demonstrations follow nowhere has a
+//! low constant, and noise at one phi cannot lift it there; it also moves the weights of the
+//! frames that are followed, and cost letter and pick_place success on some sets, so it is
+//! not the default (docs/generalisation.md).
 
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -48,6 +58,11 @@ pub struct ClassifierConfig {
     pub lengthscale: f64,
     /// Kernel signal variance.
     pub signal_var: f64,
+    /// Prior variance of each frame's constant latent offset (module docs); 0: none (the
+    /// default and the paper's). 4 kept the unvisited frame out on every set measured; much
+    /// larger (16 against `signal_var` 1) and the constant of the frame followed longest held
+    /// a frame followed briefly down where it should win.
+    pub bias_var: f64,
     /// Weight lambda_g of the variance term J_g (eq. 15); 0 gives the paper's ablation.
     pub lambda_g: f64,
     /// Weight lambda_v of the uncertainty cost (module docs); 0 gives the paper's loss.
@@ -67,6 +82,7 @@ impl Default for ClassifierConfig {
             inducing: 20,
             lengthscale: 0.08,
             signal_var: 1.0,
+            bias_var: 0.0,
             lambda_g: 1.0,
             lambda_v: 0.5,
             variance_change: VarianceChange::Prediction,
@@ -147,7 +163,7 @@ fn costs(data: &RelevanceData, lambda_g: f64, lambda_v: f64) -> Vec<f64> {
 
 /// A trained relevance classifier.
 ///
-/// Latent function of frame m: `f_m(phi) = sum_j k(phi, z_j) coefficients[m * M + j]` with
+/// Latent function of frame m: `f_m(phi) = bias[m] + sum_j k(phi, z_j) coefficients[m * M + j]` with
 /// `k(a, b) = signal_var * exp(-(a - b)^2 / (2 lengthscale^2))`; `alpha = softmax(f)`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Classifier {
@@ -161,6 +177,9 @@ pub struct Classifier {
     pub signal_var: f64,
     /// frames x M row-major coefficients of the latent functions.
     pub coefficients: Vec<f64>,
+    /// Each frame's constant latent offset (empty: none).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub bias: Vec<f64>,
 }
 
 /// Jitter on the diagonal of the classifier's K(Z,Z), relative to the signal variance.
@@ -217,7 +236,7 @@ impl Classifier {
         let out = &mut out[..frames];
         for (f, o) in out.iter_mut().enumerate() {
             let c = self.coefficients.get(f * m..(f + 1) * m).unwrap_or(&[]);
-            let mut s = 0.0;
+            let mut s = self.bias.get(f).copied().unwrap_or(0.0);
             for (e, b) in kernel.iter().zip(c) {
                 s += self.signal_var * e * b;
             }
@@ -350,7 +369,11 @@ impl Classifier {
                 return Err(ClassifierError::Config(format!("{name} must be positive, got {v}")));
             }
         }
-        for (name, v) in [("lambda_g", config.lambda_g), ("lambda_v", config.lambda_v)] {
+        for (name, v) in [
+            ("lambda_g", config.lambda_g),
+            ("lambda_v", config.lambda_v),
+            ("bias_var", config.bias_var),
+        ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(ClassifierError::Config(format!("{name} must be >= 0, got {v}")));
             }
@@ -364,27 +387,39 @@ impl Classifier {
         // Whitened features: f(phi) = k(phi, Z) L^-T u, so features = K_xZ L^-T.
         let kxz = DMatrix::from_fn(n, mc, |i, j| kernel(data.phi[i], inducing[j], ls, sv));
         let l = chol.l();
-        let features =
+        let whitened =
             l.solve_lower_triangular(&kxz.transpose()).map(|f| f.transpose()).ok_or_else(not_pd)?;
+        // The constant component, whitened: one more feature, sqrt(bias_var) everywhere.
+        let with_bias = config.bias_var > 0.0;
+        let features =
+            if with_bias { whitened.insert_column(mc, config.bias_var.sqrt()) } else { whitened };
+        let np = features.ncols();
         let cost = costs(data, config.lambda_g, config.lambda_v);
         let opts = LbfgsOptions { max_iter: config.max_iter, ..LbfgsOptions::default() };
         let result = minimize(
             |u, g| objective(u, &features, &cost, &data.weight, frames, config.prior_weight, g),
-            vec![0.0; frames * mc],
+            vec![0.0; frames * np],
             &opts,
         )
         .map_err(|e| ClassifierError::Optimiser(e.to_string()))?;
         // Coefficients beta_m = L^-T u_m so that f_m(phi) = k(phi, Z) beta_m.
         let mut coefficients = vec![0.0; frames * mc];
+        let mut bias = Vec::new();
         for m in 0..frames {
-            let um = DVector::from_column_slice(&result.x[m * mc..(m + 1) * mc]);
+            let um = DVector::from_column_slice(&result.x[m * np..m * np + mc]);
             let beta = l.transpose().solve_upper_triangular(&um).ok_or_else(not_pd)?;
             coefficients[m * mc..(m + 1) * mc].copy_from_slice(beta.as_slice());
+            if with_bias {
+                bias.push(config.bias_var.sqrt() * result.x[m * np + mc]);
+            }
         }
         if let Some(index) = coefficients.iter().position(|c| !c.is_finite()) {
             return Err(ClassifierError::NonFinite { what: "fitted coefficients", index });
         }
-        Ok(Classifier { frames, inducing, lengthscale: ls, signal_var: sv, coefficients })
+        if let Some(index) = bias.iter().position(|c| !c.is_finite()) {
+            return Err(ClassifierError::NonFinite { what: "fitted bias", index });
+        }
+        Ok(Classifier { frames, inducing, lengthscale: ls, signal_var: sv, coefficients, bias })
     }
 }
 
@@ -421,9 +456,11 @@ mod tests {
         let cfg = ClassifierConfig { inducing: 6, ..Default::default() };
         let mc = cfg.inducing;
         let inducing: Vec<f64> = (0..mc).map(|j| j as f64 / (mc - 1) as f64).collect();
-        let feats = DMatrix::from_fn(40, mc, |i, j| kernel(d.phi[i], inducing[j], 0.2, 1.0) * 0.7);
+        // With the per-frame constant's feature (sqrt(bias_var) = 2) as the last column.
+        let feats = DMatrix::from_fn(40, mc, |i, j| kernel(d.phi[i], inducing[j], 0.2, 1.0) * 0.7)
+            .insert_column(mc, 2.0);
         let cost = costs(&d, 0.5, 0.3);
-        let u: Vec<f64> = (0..3 * mc).map(|i| ((i * 37 % 11) as f64 - 5.0) * 0.3).collect();
+        let u: Vec<f64> = (0..3 * (mc + 1)).map(|i| ((i * 37 % 11) as f64 - 5.0) * 0.3).collect();
         let mut g = vec![0.0; u.len()];
         objective(&u, &feats, &cost, &d.weight, 3, 0.7, &mut g);
         let mut scratch = vec![0.0; u.len()];
@@ -461,7 +498,8 @@ mod tests {
     #[test]
     fn stored_coefficients_are_the_optimum() {
         let d = switching_data(60);
-        let cfg = ClassifierConfig { inducing: 8, max_iter: 2000, ..Default::default() };
+        let cfg =
+            ClassifierConfig { inducing: 8, max_iter: 2000, bias_var: 2.0, ..Default::default() };
         let c = Classifier::fit(&d, 3, &cfg).unwrap();
         let mc = cfg.inducing;
         let kzz = DMatrix::from_fn(mc, mc, |a, b| {
@@ -473,11 +511,16 @@ mod tests {
         let kxz = DMatrix::from_fn(60, mc, |i, j| {
             kernel(d.phi[i], c.inducing[j], c.lengthscale, c.signal_var)
         });
-        let features = &kxz * l_inv.transpose();
-        let mut u = vec![0.0; 3 * mc];
+        // The constant component: one more feature, sqrt(bias_var), whose parameter is the
+        // bias over sqrt(bias_var).
+        let sb = cfg.bias_var.sqrt();
+        let features = (&kxz * l_inv.transpose()).insert_column(mc, sb);
+        let np = mc + 1;
+        let mut u = vec![0.0; 3 * np];
         for m in 0..3 {
             let beta = DVector::from_column_slice(&c.coefficients[m * mc..(m + 1) * mc]);
-            u[m * mc..(m + 1) * mc].copy_from_slice((l.transpose() * beta).as_slice());
+            u[m * np..m * np + mc].copy_from_slice((l.transpose() * beta).as_slice());
+            u[m * np + mc] = c.bias[m] / sb;
         }
         let mut g = vec![0.0; u.len()];
         // The costs written out from their definition.
@@ -491,6 +534,41 @@ mod tests {
         objective(&u, &features, &cost, &d.weight, 3, cfg.prior_weight, &mut g);
         let worst = g.iter().fold(0.0f64, |a, b| a.max(b.abs()));
         assert!(worst < 1e-4, "gradient at the stored coefficients: {worst}");
+    }
+
+    /// Where no frame explains the motion (here phi < 0.08, as when leaving a start fixed in
+    /// the world) the costs are noise that happens to favour frame 2, which explains nothing
+    /// anywhere else. With the per-frame constant frame 2 stays out there too; without it
+    /// (the paper's loss) it takes the weight.
+    #[test]
+    fn constant_keeps_a_frame_followed_nowhere_out_where_costs_are_noise() {
+        let mut d = RelevanceData::default();
+        for i in 0..200 {
+            let phi = i as f64 / 199.0;
+            d.phi.push(phi);
+            d.similarity.extend(if phi < 0.08 {
+                [-0.17, -0.21, 0.39]
+            } else if phi < 0.5 {
+                [0.9, -0.2, -0.3]
+            } else {
+                [-0.2, 0.9, -0.3]
+            });
+            d.variance_sign.extend([0.0, 0.0, 0.0]);
+            d.uncertainty.extend([0.3, 0.3, 0.45]);
+            d.weight.push(1.0);
+        }
+        let worst_at_start = |cfg: &ClassifierConfig| {
+            let c = Classifier::fit(&d, 3, cfg).unwrap();
+            let mut a = [0.0; 3];
+            (0..=16).fold(0.0f64, |w, k| {
+                c.weights(k as f64 / 200.0, &mut a);
+                w.max(a[2])
+            })
+        };
+        let with = worst_at_start(&ClassifierConfig { bias_var: 4.0, ..Default::default() });
+        assert!(with < 0.05, "frame 2's weight at the start with the constant: {with}");
+        let without = worst_at_start(&ClassifierConfig::default());
+        assert!(without > 0.5, "frame 2's weight at the start without the constant: {without}");
     }
 
     /// With the uncertainty cost, a frame whose other costs tie with the relevant one's but

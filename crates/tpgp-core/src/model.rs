@@ -82,6 +82,14 @@ pub struct StepGains {
     /// certain at the current state counts for more, as a product of Gaussians weighs frames
     /// in TP-GMM. 0 is the paper's blending (eq. 17).
     pub confidence: f64,
+    /// Largest relative precision (prior over predictive variance) the confidence blending
+    /// credits a frame with, so that it lifts a frame's weight at most `cap^beta` times its
+    /// relevance. For: a frame no demonstration follows has its data spread over the whole
+    /// workspace, so its GP is certain almost everywhere, and between goals, where the
+    /// followed frames' GPs are not, the unbounded blending gives it much of the weight.
+    /// 0 (the default): no bound, because pick-and-place relies on the blending lifting the
+    /// right frame by more than 100x where the classifier is wrong (docs/generalisation.md).
+    pub confidence_cap: f64,
     /// Bound each frame's progress correction (eq. 18) from below: its vote
     /// `p_phi (phi_corr_m - phi)` is raised to at least -1 before the relevance weighting, so
     /// one frame can stop the progress but not reverse it, and phi never decreases. Why: where
@@ -121,6 +129,7 @@ impl Default for StepGains {
             p_phi: 10.0,
             k_corr: 10,
             confidence: 1.0,
+            confidence_cap: 0.0,
             monotone_phi: true,
             pull: 0.07,
             feedforward: 0.4,

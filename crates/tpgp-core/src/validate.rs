@@ -366,6 +366,10 @@ impl Model {
         len("classifier.coefficients", c.coefficients.len(), frames * c.inducing.len())?;
         finite("classifier.inducing", &c.inducing)?;
         finite("classifier.coefficients", &c.coefficients)?;
+        if !c.bias.is_empty() {
+            len("classifier.bias", c.bias.len(), frames)?;
+            finite("classifier.bias", &c.bias)?;
+        }
         const POSITIVE: &str = "a finite value > 0";
         const SHARE: &str = "a value in 0..=1";
         setting("classifier.lengthscale", c.lengthscale, f64::MIN_POSITIVE, f64::MAX, POSITIVE)?;
@@ -376,6 +380,7 @@ impl Model {
         setting("gains.p_v", g.p_v, 0.0, MAX_GAIN, "a value in 0..=1000")?;
         setting("gains.p_phi", g.p_phi, 0.0, MAX_GAIN, "a value in 0..=1000")?;
         setting("gains.confidence", g.confidence, 0.0, MAX_GAIN, "a value in 0..=1000")?;
+        setting("gains.confidence_cap", g.confidence_cap, 0.0, 1e12, "a value in 0..=1e12")?;
         setting("gains.pull", g.pull, 0.0, 1.0, SHARE)?;
         setting("gains.feedforward", g.feedforward, 0.0, 1.0, SHARE)?;
         setting("gains.relevance_floor", g.relevance_floor, 0.0, 1.0, SHARE)?;

@@ -120,3 +120,56 @@ fn zero_confidence_is_the_paper_blending_and_files_keep_the_exponent() {
     let err = train(&set.train, &set.frame_names, &config).unwrap_err();
     assert!(err.to_string().contains("gains.confidence"), "{err}");
 }
+
+/// `gains.confidence_cap`: the variance is floored at prior / cap, so no frame's weight rises
+/// above cap^beta times its classifier weight; the real-time step and the reference agree.
+#[test]
+fn cap_bounds_how_far_blending_lifts_a_frame() {
+    for task in [Task::TwoFrame, Task::PickPlace] {
+        let (beta, cap) = (1.0, 5.0);
+        let mut model = trained(task, beta);
+        model.gains.confidence_cap = cap;
+        let policy = Policy::new(&model).unwrap();
+        let mut ws = policy.workspace();
+        let mut out = policy.output();
+        let mut classifier = vec![0.0; model.frames()];
+        let mut bound = 0;
+        for (p, frames, phi) in states(task) {
+            let input = StepInput { position: p, frames: &frames, phi };
+            let want = step_naive(&model, &input).unwrap();
+            policy.step(&mut ws, &input, &mut out).unwrap();
+            model.classifier.weights(phi.clamp(0.0, 1.0), &mut classifier);
+            for m in 0..model.frames() {
+                let gp = &model.local_policies[m].gp;
+                let prior = gp.output_scale * gp.output_scale * gp.signal_var;
+                if out.variance()[m] < prior / cap {
+                    bound += 1;
+                }
+                let (a, c) = (out.alpha()[m], classifier[m]);
+                assert!(
+                    a <= cap.powf(beta) * c * (1.0 + 1e-9) + 1e-300,
+                    "{task} frame {m}: {a} vs {c}"
+                );
+                assert!(
+                    (a - want.alpha[m]).abs() <= 1e-9,
+                    "{task} frame {m}: {a} vs {}",
+                    want.alpha[m]
+                );
+            }
+        }
+        // The cap must bind somewhere, or the test proves nothing.
+        assert!(bound > 0, "{task}: no variance below prior / cap");
+        // Files keep the cap, and refuse a negative one and a constant per frame that does
+        // not match the frames (the classifier's `bias_var` option writes one).
+        let path = std::path::Path::new("m.json");
+        assert_eq!(Model::from_json(&model.to_json(), path).unwrap().gains.confidence_cap, cap);
+        let mut bad = model.clone();
+        bad.gains.confidence_cap = -1.0;
+        let err = Model::from_json(&bad.to_json(), path).unwrap_err();
+        assert!(err.to_string().contains("gains.confidence_cap"), "{err}");
+        let mut bad = model.clone();
+        bad.classifier.bias = vec![0.0; model.frames() + 1];
+        let err = Model::from_json(&bad.to_json(), path).unwrap_err();
+        assert!(err.to_string().contains("classifier.bias"), "{err}");
+    }
+}

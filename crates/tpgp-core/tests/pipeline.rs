@@ -58,6 +58,29 @@ fn irrelevant_frame_gets_no_weight() {
     }
 }
 
+/// Leaving a start fixed in the world no frame's local policy predicts the motion, and on some
+/// sets the noise there favours the frame no demonstration visits (dev seed 22 of the
+/// generator: weight 0.99 from phi 0 to 0.05). The classifier's per-frame constant
+/// (`bias_var`, off by default) keeps it out there too.
+#[test]
+fn classifier_constant_keeps_the_irrelevant_frame_out_at_the_start() {
+    let set = generate(Task::TwoFrameIrrelevant, 10, 0, 22).unwrap();
+    let irrelevant = set.frame_names.iter().position(|n| n == "frame3").expect("frame3 exists");
+    let largest = |config: &TrainConfig| {
+        let model = fit(&set, config);
+        let mut alpha = vec![0.0; model.frames()];
+        (0..=200).fold(0.0f64, |w, k| {
+            model.classifier.weights(k as f64 / 200.0, &mut alpha);
+            w.max(alpha[irrelevant])
+        })
+    };
+    let mut with = TrainConfig::default();
+    with.classifier.bias_var = 4.0;
+    let (on, off) = (largest(&with), largest(&TrainConfig::default()));
+    assert!(on < 0.05, "irrelevant frame's largest weight with the constant: {on}");
+    assert!(off > 0.5, "without the constant the start is given to it: {off}");
+}
+
 /// The paper's Fig. 9 claim, on the method without the attractor: there variance minimisation
 /// is what keeps a rollout near the demonstrations. The default's attractor (gain 0.07) does
 /// much of that job too: on this set it reaches every held-out goal with p_v = 0 as well, so

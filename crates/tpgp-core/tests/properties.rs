@@ -301,6 +301,7 @@ fn classifier() -> impl Strategy<Value = Classifier> {
                     lengthscale: 10f64.powf(log_ls),
                     signal_var: 10f64.powf(log_sv),
                     coefficients: c.into_iter().map(|v| v * mag).collect(),
+                    bias: Vec::new(),
                 })
         },
     )

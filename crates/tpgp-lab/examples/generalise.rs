@@ -10,7 +10,7 @@
 //! tune (0/1: gains by validation, `TuneConfig::default()`), attractor (its gain; 0 switches
 //! it off; put it before knots_a, floor and ff, which it resets), knots_a (its knots), floor
 //! (its `relevance_floor`), ff (its `feedforward`), lambda_v (the classifier's uncertainty
-//! cost), vchange (0: g along the demonstration, the paper's; 1: along the prediction),
+//! cost), bias (the classifier's `bias_var`), cap (`gains.confidence_cap`), vchange (0: g along the demonstration, the paper's; 1: along the prediction),
 //! departure (0/1: departure knots), refit (0: cross-fitting refits q(u) only; 1: everything,
 //! `FoldRefit::Full`), prior (the classifier's `prior_weight`), dwell
 //! (`dwell_speed_share`), disjoint (0: cross-fitting; else the disjoint split's classifier
@@ -61,6 +61,7 @@ fn parse_variant(spec: &str) -> (String, Method) {
             "normalise" => c.normalise = f != 0.0,
             "lambda_g" => c.classifier.lambda_g = f,
             "lambda_v" => c.classifier.lambda_v = f,
+            "bias" => c.classifier.bias_var = f,
             "vchange" => {
                 c.classifier.variance_change = if f == 0.0 {
                     tpgp_core::classifier::VarianceChange::Demonstration
@@ -86,6 +87,7 @@ fn parse_variant(spec: &str) -> (String, Method) {
                 }
             }
             "confidence" => c.gains.confidence = f,
+            "cap" => c.gains.confidence_cap = f,
             "monotone" => c.gains.monotone_phi = f != 0.0,
             "speed" => c.speed_weighting = f,
             "tune" => tune = (f != 0.0).then(TuneConfig::default),

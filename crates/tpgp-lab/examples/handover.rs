@@ -1,5 +1,6 @@
 //! Diagnostic: relevance along rollouts on the approach scenes.
-//! `handover SEED SCENE [split]`
+//! `handover SEED SCENE [split]`; env CONF (`gains.confidence`), CAP (`gains.confidence_cap`),
+//! BIAS (`classifier.bias_var`), PW, LAMBDA_V and switches, as read below.
 use tpgp_core::metrics::{goal_distances, ordered_success};
 use tpgp_core::rollout::{RolloutOptions, rollout};
 use tpgp_core::train::{Split, TrainConfig, train};
@@ -15,6 +16,12 @@ fn main() {
     }
     if let Ok(c) = std::env::var("CONF") {
         config.gains.confidence = c.parse().unwrap();
+    }
+    if let Ok(c) = std::env::var("BIAS") {
+        config.classifier.bias_var = c.parse().unwrap();
+    }
+    if let Ok(c) = std::env::var("CAP") {
+        config.gains.confidence_cap = c.parse().unwrap();
     }
     if let Ok(c) = std::env::var("PW") {
         config.classifier.prior_weight = c.parse().unwrap();

@@ -216,7 +216,8 @@ impl Policy {
         }
         if g.confidence > 0.0 {
             for ((a, fp), v) in out.alpha.iter_mut().zip(&self.frames).zip(&out.variance) {
-                *a = confidence_log_weight(*a, fp.prior_variance(), *v, g.confidence);
+                let prior = fp.prior_variance();
+                *a = confidence_log_weight(*a, prior, *v, g.confidence, g.confidence_cap);
             }
             normalise_log_weights(&mut out.alpha);
         }
@@ -328,10 +329,18 @@ impl Policy {
 }
 
 /// `ln(alpha) + beta ln(prior / variance)`: a relevance weight times its frame's relative
-/// precision to the power beta, in logs. The variance is floored at 1e-12 of the prior so a
-/// GP that interpolates exactly cannot claim infinite certainty.
-pub(crate) fn confidence_log_weight(alpha: f64, prior: f64, variance: f64, beta: f64) -> f64 {
-    alpha.ln() + beta * (prior / variance.max(prior * 1e-12)).ln()
+/// precision to the power beta, in logs. The variance is floored at `prior / cap`
+/// ([`crate::model::StepGains::confidence_cap`]; without a cap at 1e-12 of the prior, so a GP
+/// that interpolates exactly cannot claim infinite certainty).
+pub(crate) fn confidence_log_weight(
+    alpha: f64,
+    prior: f64,
+    variance: f64,
+    beta: f64,
+    cap: f64,
+) -> f64 {
+    let floor = if cap > 0.0 { prior / cap } else { prior * 1e-12 };
+    alpha.ln() + beta * (prior / variance.max(floor)).ln()
 }
 
 impl Policy {

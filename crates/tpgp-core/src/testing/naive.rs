@@ -207,12 +207,15 @@ pub fn step_naive_with(
         out.neighbours.push(chosen);
     }
     if g.confidence > 0.0 {
-        // alpha_m (S_m / Sigma_m)^beta, renormalised (the variance floored at 1e-12 S_m).
+        // alpha_m (S_m / Sigma_m)^beta, renormalised (the variance floored at S_m / cap, or
+        // 1e-12 S_m without a cap).
         let mut w: Vec<f64> = (0..frames)
             .map(|m| {
                 let gp = &model.local_policies[m].gp;
                 let prior = gp.output_scale * gp.output_scale * gp.signal_var;
-                alpha[m] * (prior / out.variance[m].max(prior * 1e-12)).powf(g.confidence)
+                let floor =
+                    if g.confidence_cap > 0.0 { prior / g.confidence_cap } else { prior * 1e-12 };
+                alpha[m] * (prior / out.variance[m].max(floor)).powf(g.confidence)
             })
             .collect();
         let total: f64 = w.iter().sum();

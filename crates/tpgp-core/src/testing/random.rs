@@ -154,6 +154,7 @@ pub fn random_model(
         lengthscale: 0.15,
         signal_var: 1.0,
         coefficients: (0..frames * mc).map(|_| 2.0 * normal(&mut rng)).collect(),
+        bias: Vec::new(),
     };
     let orientations = (0..frames)
         .flat_map(|_| samples.iter())

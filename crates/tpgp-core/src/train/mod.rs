@@ -155,8 +155,8 @@ impl TrainConfig {
     /// it splits; half each is the plain reading). Alignment, the variance-gradient sign and
     /// the rotation in eq. 17 stay corrected, since the paper's versions are bugs, not choices.
     /// No speed weighting of the classifier's costs, no tuning of the gains (the paper's gains
-    /// are fixed), no attractor, the paper's classifier loss (no uncertainty cost, g read
-    /// along the demonstration) and its warp through one knot per frame (no departure knots).
+    /// are fixed), no attractor, the paper's classifier (no uncertainty cost, g read along
+    /// the demonstration, no per-frame constant) and its warp through one knot per frame (no departure knots).
     /// Keeps the paper's tables reproducible while the default moves on.
     pub fn paper() -> Self {
         Self {
@@ -169,6 +169,7 @@ impl TrainConfig {
             gains: StepGains::paper(),
             classifier: ClassifierConfig {
                 lambda_v: 0.0,
+                bias_var: 0.0,
                 variance_change: VarianceChange::Demonstration,
                 ..ClassifierConfig::default()
             },
@@ -310,6 +311,7 @@ fn check_config(c: &TrainConfig) -> Result<(), TrainError> {
         ("gains.p_v", g.p_v),
         ("gains.p_phi", g.p_phi),
         ("gains.confidence", g.confidence),
+        ("gains.confidence_cap", g.confidence_cap),
         ("gains.pull", g.pull),
         ("speed_weighting", c.speed_weighting),
     ] {

@@ -1,0 +1,45 @@
+//! Diagnostic: the classifier's largest weight on two_frame_irrelevant's irrelevant frame
+//! (frame3) over phi, per seed, and its weights from phi 0 to 0.2 (default training).
+//! `start_weight SEEDS` (e.g. `22-61` or `9,11`); env BIAS sets `classifier.bias_var`,
+//! LAMBDA_V `classifier.lambda_v`, SPEED `speed_weighting`.
+use tpgp_core::train::{TrainConfig, train};
+use tpgp_lab::synth::{Task, generate};
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let spec = args.first().map_or("22-30", |s| s.as_str());
+    let seeds: Vec<u64> = if let Some((a, b)) = spec.split_once('-') {
+        (a.parse().unwrap()..=b.parse().unwrap()).collect()
+    } else {
+        spec.split(',').map(|s| s.parse().unwrap()).collect()
+    };
+    let mut config = TrainConfig::default();
+    if let Ok(c) = std::env::var("LAMBDA_V") {
+        config.classifier.lambda_v = c.parse().unwrap();
+    }
+    if let Ok(c) = std::env::var("BIAS") {
+        config.classifier.bias_var = c.parse().unwrap();
+    }
+    if let Ok(c) = std::env::var("SPEED") {
+        config.speed_weighting = c.parse().unwrap();
+    }
+    for seed in seeds {
+        let set = generate(Task::TwoFrameIrrelevant, 10, 20, seed).unwrap();
+        let (model, _) = train(&set.train, &set.frame_names, &config).unwrap();
+        let mut a = vec![0.0; 3];
+        let (mut worst, mut at) = (0.0f64, 0.0);
+        let mut curve = String::new();
+        for k in 0..=100 {
+            let phi = k as f64 / 100.0;
+            model.classifier.weights(phi, &mut a);
+            if a[2] > worst {
+                worst = a[2];
+                at = phi;
+            }
+            if k % 5 == 0 && k <= 20 {
+                curve += &format!(" {phi:.2}:[{:.2},{:.2},{:.2}]", a[0], a[1], a[2]);
+            }
+        }
+        println!("seed {seed}: frame3 max {worst:.3} at phi {at:.2} |{curve}");
+    }
+}
