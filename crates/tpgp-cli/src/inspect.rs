@@ -45,7 +45,11 @@ fn print_model(path: &Path, model: &AnyModel) {
             for (name, lp) in m.frame_names.iter().zip(&m.local_policies) {
                 println!("  local policy {name}: {} inducing points", lp.gp.num_inducing());
             }
-            println!("  relevance classifier: {} inducing points", m.classifier.inducing.len());
+            println!(
+                "  relevance classifier: {} inducing points{}",
+                m.classifier.inducing.len(),
+                if m.classifier.bias.is_empty() { "" } else { ", a constant per frame" }
+            );
             let g = &m.gains;
             println!(
                 "  gains: p_v {}, p_phi {}, k_corr {}, c_phi {}, confidence {} (cap {})",

@@ -139,13 +139,13 @@ fn cap_bounds_how_far_blending_lifts_a_frame() {
             let want = step_naive(&model, &input).unwrap();
             policy.step(&mut ws, &input, &mut out).unwrap();
             model.classifier.weights(phi.clamp(0.0, 1.0), &mut classifier);
-            for m in 0..model.frames() {
+            for (m, &c) in classifier.iter().enumerate() {
                 let gp = &model.local_policies[m].gp;
                 let prior = gp.output_scale * gp.output_scale * gp.signal_var;
                 if out.variance()[m] < prior / cap {
                     bound += 1;
                 }
-                let (a, c) = (out.alpha()[m], classifier[m]);
+                let a = out.alpha()[m];
                 assert!(
                     a <= cap.powf(beta) * c * (1.0 + 1e-9) + 1e-300,
                     "{task} frame {m}: {a} vs {c}"

@@ -140,6 +140,8 @@ impl TpGmmModel {
 }
 
 /// Either kind of model file.
+// One value per loaded file, so the variants' size difference costs nothing worth a Box.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq)]
 pub enum AnyModel {
     /// A TPGP model (`tpgp-model`).
