@@ -43,7 +43,9 @@ pub enum VarianceChange {
     Demonstration,
     /// Along the local policy's own predicted displacement at fixed progress (the directional
     /// derivative of its variance): "does following this frame's prediction lead to
-    /// certainty", the question the paper asks of g.
+    /// certainty", the question the paper asks of g. No change worth the name reads as
+    /// -(1 - u), u the frame's relative variance there: a frame that is already certain stays
+    /// so, which counts as much as getting there.
     #[default]
     Prediction,
 }
@@ -138,7 +140,8 @@ pub struct RelevanceData {
     pub phi: Vec<f64>,
     /// `n x frames` row-major cosine similarities `C_s(T_m^-1 ds^(m), y^(0))` (eq. 12).
     pub similarity: Vec<f64>,
-    /// `n x frames` row-major signs of the local variance change `g^(m)` along the demonstration.
+    /// `n x frames` row-major `g^(m)` in [-1, 1]: the sign of the local variance change (how
+    /// the caller reads it: [`VarianceChange`]).
     pub variance_sign: Vec<f64>,
     /// Per-sample weight (0 drops a sample, e.g. during a dwell).
     pub weight: Vec<f64>,

@@ -81,6 +81,38 @@ fn classifier_constant_keeps_the_irrelevant_frame_out_at_the_start() {
     assert!(off > 0.5, "without the constant the start is given to it: {off}");
 }
 
+/// Pick-and-place dwells at the grasp; only the object matters from the start until the lift.
+/// On dev seed 33 of the generator the place frame took the classifier's weight during the
+/// approach and the grasp (phi 0.18-0.36) and 15 of 20 held-out rollouts missed the object:
+/// there the object frame is certain and its variance does not change, which the variance
+/// sign g read as 0, while the place frame's variance fell along its prediction (-1). Now no
+/// change reads as staying certain. Along every held-out rollout the place frame keeps at most
+/// half the weight until the object is reached, and the rollouts reach both goals.
+#[test]
+fn pick_place_relevance_stays_on_the_object_until_the_grasp() {
+    let set = generate(Task::PickPlace, 10, 20, 33).unwrap();
+    let model = fit(&set, &TrainConfig::default());
+    let place = set.frame_names.iter().position(|n| n == "place").expect("a place frame");
+    let mut ok = 0;
+    for demo in &set.test {
+        let r = rollout(&model, &demo.positions()[0], demo.frames(), &RolloutOptions::default())
+            .unwrap();
+        let goals = set.world_goals(demo.frames());
+        ok += usize::from(metrics::ordered_success(&r.positions, &goals, set.tolerance));
+        let grasp = r.positions.iter().position(|p| (p - goals[0]).norm() <= set.tolerance);
+        let until = grasp.unwrap_or(r.positions.len());
+        if let Some(i) = r.alpha[..until].iter().position(|a| a[place] > 0.5) {
+            panic!(
+                "the place frame takes over at phi {:.2}, {:.3} from the object (reached: {})",
+                r.phi[i],
+                (r.positions[i] - goals[0]).norm(),
+                grasp.is_some()
+            );
+        }
+    }
+    assert!(ok >= 19, "held-out success {ok}/20");
+}
+
 /// The paper's Fig. 9 claim, on the method without the attractor: there variance minimisation
 /// is what keeps a rollout near the demonstrations. The default's attractor (gain 0.07) does
 /// much of that job too: on this set it reaches every held-out goal with p_v = 0 as well, so

@@ -86,7 +86,14 @@ fn frame_view(
     };
     for i in 0..n {
         view.variance_sign.push(match along {
-            VarianceChange::Prediction => sign(along_prediction[i]),
+            // No change worth the name reads as staying as certain as the frame is, -(1 - u):
+            // a frame already certain cannot get more certain, and 0 there let a less certain
+            // frame whose variance falls (its prediction points into its data) win with the
+            // full -1 (pick_place: the place frame during the approach to the object).
+            VarianceChange::Prediction => match sign(along_prediction[i]) {
+                0.0 => -(1.0 - view.uncertainty[i]),
+                g => g,
+            },
             // The paper's: the variance at the next training input minus this one's; no
             // change is no sign (`signum` would give +1, a penalty).
             VarianceChange::Demonstration => {
