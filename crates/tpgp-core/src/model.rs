@@ -86,9 +86,10 @@ pub struct StepGains {
     /// credits a frame with, so that it lifts a frame's weight at most `cap^beta` times its
     /// relevance. For: a frame no demonstration follows has its data spread over the whole
     /// workspace, so its GP is certain almost everywhere, and between goals, where the
-    /// followed frames' GPs are not, the unbounded blending gives it much of the weight.
-    /// 0 (the default): no bound, because pick-and-place relies on the blending lifting the
-    /// right frame by more than 100x where the classifier is wrong (docs/generalisation.md).
+    /// followed frames' GPs are not, the unbounded blending gave it much of the weight
+    /// (docs/generalisation.md). 0: no bound. A model or configuration file that leaves it
+    /// out reads 0, so models written before it roll out as they did.
+    #[serde(default)]
     pub confidence_cap: f64,
     /// Bound each frame's progress correction (eq. 18) from below: its vote
     /// `p_phi (phi_corr_m - phi)` is raised to at least -1 before the relevance weighting, so
@@ -129,7 +130,7 @@ impl Default for StepGains {
             p_phi: 10.0,
             k_corr: 10,
             confidence: 1.0,
-            confidence_cap: 0.0,
+            confidence_cap: 5.0,
             monotone_phi: true,
             pull: 0.07,
             feedforward: 0.4,
@@ -145,6 +146,7 @@ impl StepGains {
     pub fn paper() -> Self {
         Self {
             confidence: 0.0,
+            confidence_cap: 0.0,
             monotone_phi: false,
             pull: 0.0,
             feedforward: 0.0,

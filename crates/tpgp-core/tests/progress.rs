@@ -10,7 +10,8 @@ use tpgp_lab::synth::{Shift, Task, generate, generate_shifted};
 #[test]
 fn far_frames_stall_the_papers_progress_and_not_the_bounded_one() {
     // Seed 23, far configurations 1-3: found by listing where the two rules differ
-    // (two_frame, far, seeds 7-23); the paper's rule stops at phi ~0.52 on all three.
+    // (two_frame, far, seeds 7-23); the paper's rule stopped at phi ~0.52 on all three (0.62
+    // on configuration 1 since the classifier reads no variance change as staying certain).
     // Found without confidence-weighted blending (then the default); with it the paper's rule
     // also finishes configuration 2, so the blending is left at the paper's here. Since the
     // classifier's hand-over fix (issue 17) the paper's rule finishes configuration 2 anyway:
@@ -41,7 +42,8 @@ fn far_frames_stall_the_papers_progress_and_not_the_bounded_one() {
         };
         assert!(phi_on >= 1.0 && ok_on, "config {j}: bounded rule ends at phi {phi_on}");
         assert!(steps_on < model.max_steps, "config {j}: {steps_on} steps");
-        if phi_off < 0.6 && steps_off == model.max_steps && !ok_off {
+        // Stalled: out of steps short of the end, a goal missed (phi 0.52-0.62 so far).
+        if phi_off < 1.0 && steps_off == model.max_steps && !ok_off {
             stalled.push(j);
         } else {
             assert!(phi_off >= 1.0, "config {j}: paper's rule ends at phi {phi_off} unstalled");
