@@ -68,7 +68,9 @@ fn blended_step_agrees_with_the_reference_and_the_closed_form() {
             let precision = |m: usize| {
                 let gp = &model.local_policies[m].gp;
                 let prior = gp.output_scale * gp.output_scale * gp.signal_var;
-                (prior / out.variance()[m].max(prior * 1e-12)).powf(beta)
+                let cap = model.gains.confidence_cap;
+                let floor = if cap > 0.0 { prior / cap } else { prior * 1e-12 };
+                (prior / out.variance()[m].max(floor)).powf(beta)
             };
             let raw: Vec<f64> = (0..model.frames()).map(|m| classifier[m] * precision(m)).collect();
             let total: f64 = raw.iter().sum();
