@@ -24,8 +24,8 @@
 //! to whichever frame the noise favours, at times one no demonstration visits (0.95-0.99 on 9
 //! of 40 two_frame_irrelevant sets). With it, a frame the demonstrations follow nowhere has a
 //! low constant, and noise at one phi cannot lift it there; it also moves the weights of the
-//! frames that are followed, and cost letter and pick_place success on some sets, so it is
-//! not the default (docs/generalisation.md).
+//! frames that are followed, and cost letter success on some sets, so it is not the default
+//! (docs/generalisation.md).
 
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
