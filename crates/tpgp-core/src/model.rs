@@ -87,8 +87,9 @@ pub struct StepGains {
     /// relevance. For: a frame no demonstration follows has its data spread over the whole
     /// workspace, so its GP is certain almost everywhere, and between goals, where the
     /// followed frames' GPs are not, the unbounded blending gave it much of the weight
-    /// (docs/generalisation.md). 0: no bound. A model or configuration file that leaves it
-    /// out reads 0, so models written before it roll out as they did.
+    /// (docs/generalisation.md). The default training's is 5; 0: no bound. A model or
+    /// configuration file that leaves it out reads 0, so models written before it roll out
+    /// as they did.
     #[serde(default)]
     pub confidence_cap: f64,
     /// Bound each frame's progress correction (eq. 18) from below: its vote

@@ -23,7 +23,8 @@
 //! 4. displacement d = sum_m alpha_m R_m (mu_m + v_m) (eq. 17 with the rotation back to the
 //!    world that the paper omits); with confidence-weighted blending (`gains.confidence` =
 //!    beta > 0, off in the paper) alpha_m is first replaced by alpha_m (S_m / Sigma_m)^beta,
-//!    renormalised, where S_m is the GP's prior variance, and that alpha is used from here on;
+//!    renormalised, where S_m is the GP's prior variance and Sigma_m is floored at
+//!    S_m / `gains.confidence_cap`, and that alpha is used from here on;
 //!    when the model has an attractor (the default training adds one, the paper has none), d
 //!    also gets gain (x* - p), x* the alpha-weighted product of the frames' Gaussians of the
 //!    demonstrated positions at phi ([`crate::attractor`]);

@@ -156,7 +156,8 @@ impl TrainConfig {
     /// the rotation in eq. 17 stay corrected, since the paper's versions are bugs, not choices.
     /// No speed weighting of the classifier's costs, no tuning of the gains (the paper's gains
     /// are fixed), no attractor, the paper's classifier (no uncertainty cost, g read along
-    /// the demonstration, no per-frame constant) and its warp through one knot per frame (no departure knots).
+    /// the demonstration, no per-frame constant) and its warp through one knot per frame (no
+    /// departure knots).
     /// Keeps the paper's tables reproducible while the default moves on.
     pub fn paper() -> Self {
         Self {
