@@ -286,6 +286,9 @@ pub const FORMAT_VERSION: u32 = FORMAT.version;
 /// Largest [`Model::max_steps`] a model file may hold (training writes a few hundred).
 pub const MAX_STEPS: usize = 1_000_000;
 
+/// The largest [`StepGains::confidence_cap`] a model file may hold (and training accepts).
+pub const MAX_CONFIDENCE_CAP: f64 = 1e12;
+
 /// Errors reading or writing a model file: the file layer's one error.
 pub type ModelError = FileError;
 

@@ -312,7 +312,6 @@ fn check_config(c: &TrainConfig) -> Result<(), TrainError> {
         ("gains.p_v", g.p_v),
         ("gains.p_phi", g.p_phi),
         ("gains.confidence", g.confidence),
-        ("gains.confidence_cap", g.confidence_cap),
         ("gains.pull", g.pull),
         ("speed_weighting", c.speed_weighting),
     ] {
@@ -326,6 +325,11 @@ fn check_config(c: &TrainConfig) -> Result<(), TrainError> {
         if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
             return bad(name, "in 0..=1", v.to_string());
         }
+    }
+    // The model file refuses a larger cap, so training must not write one.
+    let cap = g.confidence_cap;
+    if !(cap.is_finite() && (0.0..=crate::model::MAX_CONFIDENCE_CAP).contains(&cap)) {
+        return bad("gains.confidence_cap", "in 0..=1e12", cap.to_string());
     }
     if g.k_corr == 0 {
         return bad("gains.k_corr", "at least 1", "0".into());
