@@ -40,55 +40,79 @@ fn states(task: Task) -> Vec<(Vector3<f64>, Vec<tpgp_core::Pose>, f64)> {
     out
 }
 
+/// The prior variance S_m of frame m's local GP.
+fn prior(model: &Model, m: usize) -> f64 {
+    let gp = &model.local_policies[m].gp;
+    gp.output_scale * gp.output_scale * gp.signal_var
+}
+
+/// Without a cap and with the default training's (`gains.confidence_cap`: the variance is
+/// floored at prior / cap, so no frame's weight rises above cap^beta times its classifier
+/// weight).
 #[test]
 fn blended_step_agrees_with_the_reference_and_the_closed_form() {
     for task in [Task::TwoFrame, Task::ThreeFrame, Task::PickPlace] {
         let beta = 1.5;
-        let model = trained(task, beta);
-        assert_eq!(model.gains.confidence, beta);
-        let policy = Policy::new(&model).unwrap();
-        let mut ws = policy.workspace();
-        let mut out = policy.output();
-        let mut classifier = vec![0.0; model.frames()];
-        let mut moved = 0;
-        for (p, frames, phi) in states(task) {
-            let input = StepInput { position: p, frames: &frames, phi };
-            let want = step_naive(&model, &input).unwrap();
-            policy.step(&mut ws, &input, &mut out).unwrap();
-            // The two compute the variance S - kQk in different orders; near the data it
-            // cancels to ~1e-11 relative, and the weights carry that to the power beta, so the
-            // tolerance is wider than the unblended step's 1e-11.
-            for k in 0..3 {
-                let (a, b) = (out.displacement()[k], want.displacement[k]);
-                assert!((a - b).abs() <= 1e-9 * (1.0 + b.abs()), "{task}: {a} vs {b}");
+        let fitted = trained(task, beta);
+        assert_eq!(fitted.gains.confidence, beta);
+        let default_cap = fitted.gains.confidence_cap;
+        assert!(default_cap > 0.0, "the default training bounds the blending");
+        for cap in [0.0, default_cap] {
+            let mut model = fitted.clone();
+            model.gains.confidence_cap = cap;
+            let policy = Policy::new(&model).unwrap();
+            let mut ws = policy.workspace();
+            let mut out = policy.output();
+            let mut classifier = vec![0.0; model.frames()];
+            let (mut moved, mut bound) = (0, 0);
+            for (p, frames, phi) in states(task) {
+                let input = StepInput { position: p, frames: &frames, phi };
+                let want = step_naive(&model, &input).unwrap();
+                policy.step(&mut ws, &input, &mut out).unwrap();
+                // The two compute the variance S - kQk in different orders; near the data it
+                // cancels to ~1e-11 relative, and the weights carry that to the power beta, so
+                // the tolerance is wider than the unblended step's 1e-11.
+                for k in 0..3 {
+                    let (a, b) = (out.displacement()[k], want.displacement[k]);
+                    assert!((a - b).abs() <= 1e-9 * (1.0 + b.abs()), "{task}: {a} vs {b}");
+                }
+                assert!((out.phi() - want.phi).abs() <= 1e-9, "{task}");
+                // alpha'_m / alpha'_n = alpha_m / alpha_n * (S_m / Sigma_m)^beta / (S_n / Sigma_n)^beta
+                model.classifier.weights(phi.clamp(0.0, 1.0), &mut classifier);
+                let precision = |m: usize| {
+                    let s = prior(&model, m);
+                    let floor = if cap > 0.0 { s / cap } else { s * 1e-12 };
+                    (s / out.variance()[m].max(floor)).powf(beta)
+                };
+                let raw: Vec<f64> =
+                    (0..model.frames()).map(|m| classifier[m] * precision(m)).collect();
+                let total: f64 = raw.iter().sum();
+                for (m, r) in raw.iter().enumerate() {
+                    let expected = r / total;
+                    let a = out.alpha()[m];
+                    assert!((a - expected).abs() <= 1e-12, "{task} frame {m}: {a} vs {expected}");
+                    // Against the reference's own variance: see above.
+                    let b = want.alpha[m];
+                    assert!((b - expected).abs() <= 1e-9, "{task} frame {m}: {b} vs {expected}");
+                    if cap > 0.0 {
+                        let c = classifier[m];
+                        assert!(
+                            a <= cap.powf(beta) * c * (1.0 + 1e-9) + 1e-300,
+                            "{task} frame {m}, cap {cap}: {a} vs {c}"
+                        );
+                        bound += usize::from(out.variance()[m] < prior(&model, m) / cap);
+                    }
+                }
+                assert!((out.alpha().iter().sum::<f64>() - 1.0).abs() <= 1e-12);
+                if (0..model.frames()).any(|m| (out.alpha()[m] - classifier[m]).abs() > 1e-3) {
+                    moved += 1;
+                }
             }
-            assert!((out.phi() - want.phi).abs() <= 1e-9, "{task}");
-            // alpha'_m / alpha'_n = alpha_m / alpha_n * (S_m / Sigma_m)^beta / (S_n / Sigma_n)^beta
-            model.classifier.weights(phi.clamp(0.0, 1.0), &mut classifier);
-            let precision = |m: usize| {
-                let gp = &model.local_policies[m].gp;
-                let prior = gp.output_scale * gp.output_scale * gp.signal_var;
-                let cap = model.gains.confidence_cap;
-                let floor = if cap > 0.0 { prior / cap } else { prior * 1e-12 };
-                (prior / out.variance()[m].max(floor)).powf(beta)
-            };
-            let raw: Vec<f64> = (0..model.frames()).map(|m| classifier[m] * precision(m)).collect();
-            let total: f64 = raw.iter().sum();
-            for (m, r) in raw.iter().enumerate() {
-                let expected = r / total;
-                let a = out.alpha()[m];
-                assert!((a - expected).abs() <= 1e-12, "{task} frame {m}: {a} vs {expected}");
-                // Against the reference's own variance: see above.
-                let b = want.alpha[m];
-                assert!((b - expected).abs() <= 1e-9, "{task} frame {m}: {b} vs {expected}");
-            }
-            assert!((out.alpha().iter().sum::<f64>() - 1.0).abs() <= 1e-12);
-            if (0..model.frames()).any(|m| (out.alpha()[m] - classifier[m]).abs() > 1e-3) {
-                moved += 1;
-            }
+            // The exponent must change the weights somewhere and the cap must bind somewhere,
+            // or the test proves nothing.
+            assert!(moved > 0, "{task}, cap {cap}: blending never moved a weight");
+            assert!(cap == 0.0 || bound > 0, "{task}: no variance below prior / cap {cap}");
         }
-        // The exponent must actually change the weights somewhere, or the test proves nothing.
-        assert!(moved > 0, "{task}: blending never moved a weight");
     }
 }
 
@@ -123,55 +147,27 @@ fn zero_confidence_is_the_paper_blending_and_files_keep_the_exponent() {
     assert!(err.to_string().contains("gains.confidence"), "{err}");
 }
 
-/// `gains.confidence_cap`: the variance is floored at prior / cap, so no frame's weight rises
-/// above cap^beta times its classifier weight; the real-time step and the reference agree.
+/// Files keep the cap, and refuse a negative one and a constant per frame that does not match
+/// the frames (the classifier's `bias_var` option writes one).
 #[test]
-fn cap_bounds_how_far_blending_lifts_a_frame() {
-    for task in [Task::TwoFrame, Task::PickPlace] {
-        let (beta, cap) = (1.0, 5.0);
-        let mut model = trained(task, beta);
-        model.gains.confidence_cap = cap;
-        let policy = Policy::new(&model).unwrap();
-        let mut ws = policy.workspace();
-        let mut out = policy.output();
-        let mut classifier = vec![0.0; model.frames()];
-        let mut bound = 0;
-        for (p, frames, phi) in states(task) {
-            let input = StepInput { position: p, frames: &frames, phi };
-            let want = step_naive(&model, &input).unwrap();
-            policy.step(&mut ws, &input, &mut out).unwrap();
-            model.classifier.weights(phi.clamp(0.0, 1.0), &mut classifier);
-            for (m, &c) in classifier.iter().enumerate() {
-                let gp = &model.local_policies[m].gp;
-                let prior = gp.output_scale * gp.output_scale * gp.signal_var;
-                if out.variance()[m] < prior / cap {
-                    bound += 1;
-                }
-                let a = out.alpha()[m];
-                assert!(
-                    a <= cap.powf(beta) * c * (1.0 + 1e-9) + 1e-300,
-                    "{task} frame {m}: {a} vs {c}"
-                );
-                assert!(
-                    (a - want.alpha[m]).abs() <= 1e-9,
-                    "{task} frame {m}: {a} vs {}",
-                    want.alpha[m]
-                );
-            }
-        }
-        // The cap must bind somewhere, or the test proves nothing.
-        assert!(bound > 0, "{task}: no variance below prior / cap");
-        // Files keep the cap, and refuse a negative one and a constant per frame that does
-        // not match the frames (the classifier's `bias_var` option writes one).
-        let path = std::path::Path::new("m.json");
-        assert_eq!(Model::from_json(&model.to_json(), path).unwrap().gains.confidence_cap, cap);
-        let mut bad = model.clone();
-        bad.gains.confidence_cap = -1.0;
-        let err = Model::from_json(&bad.to_json(), path).unwrap_err();
-        assert!(err.to_string().contains("gains.confidence_cap"), "{err}");
-        let mut bad = model.clone();
-        bad.classifier.bias = vec![0.0; model.frames() + 1];
-        let err = Model::from_json(&bad.to_json(), path).unwrap_err();
-        assert!(err.to_string().contains("classifier.bias"), "{err}");
-    }
+fn files_keep_the_cap_and_refuse_bad_ones() {
+    let model = trained(Task::TwoFrame, 1.0);
+    let path = std::path::Path::new("m.json");
+    let mut capped = model.clone();
+    capped.gains.confidence_cap = 7.0;
+    assert_eq!(Model::from_json(&capped.to_json(), path).unwrap().gains.confidence_cap, 7.0);
+    let mut bad = model.clone();
+    bad.gains.confidence_cap = -1.0;
+    let err = Model::from_json(&bad.to_json(), path).unwrap_err();
+    assert!(err.to_string().contains("gains.confidence_cap"), "{err}");
+    let mut bad = model.clone();
+    bad.classifier.bias = vec![0.0; model.frames() + 1];
+    let err = Model::from_json(&bad.to_json(), path).unwrap_err();
+    assert!(err.to_string().contains("classifier.bias"), "{err}");
+    // Training refuses a cap the file would refuse.
+    let mut config = TrainConfig::default();
+    config.gains.confidence_cap = 1e13;
+    let set = generate(Task::TwoFrame, 2, 0, 1).unwrap();
+    let err = train(&set.train, &set.frame_names, &config).unwrap_err();
+    assert!(err.to_string().contains("gains.confidence_cap"), "{err}");
 }
