@@ -17,15 +17,21 @@
 //! where the demonstrations' timing disagrees, the just-reached frame's variance rises along
 //! phi and J_g counts against it); with `lambda_v` a frame must also be certain to win.
 //!
-//! An option, off by default, for stretches where no frame explains the motion (leaving a
-//! start that is fixed in the world, which no frame's local policy predicts): a constant per
-//! frame in its latent function, with prior variance `bias_var` (a constant kernel
-//! component). There the costs are noise, and without the constant the loss hands the weight
-//! to whichever frame the noise favours, at times one no demonstration visits (0.95-0.99 on 9
-//! of 40 two_frame_irrelevant sets). With it, a frame the demonstrations follow nowhere has a
-//! low constant, and noise at one phi cannot lift it there; it also moves the weights of the
-//! frames that are followed, and cost letter success on some sets, so it is not the default
-//! (docs/generalisation.md).
+//! Where no frame explains the motion (leaving a start that is fixed in the world, which no
+//! frame's local policy predicts) the costs are noise, and the loss hands the weight to
+//! whichever frame the noise favours, at times one no demonstration visits (0.76-0.995 on 10
+//! of 40 two_frame_irrelevant sets). What the costs do not say there the alignment does: the
+//! demonstrations share no point in that frame's coordinates, so it holds no goal. Its latent
+//! function's prior mean lies `unvisited_offset` below the others' (the caller's
+//! [`RelevanceData::prior_offset`]). That is a prior, not a clip: noise over a short stretch
+//! does not lift the frame, but where its local policy clearly explains the motion for a
+//! stretch it still wins (unit test); frames with goals are left alone.
+//!
+//! An option, off by default, for the same stretches: a constant per frame in its latent
+//! function, with prior variance `bias_var` (a constant kernel component). A frame the
+//! demonstrations follow nowhere gets a low constant; but it also moves the weights of the
+//! frames that are followed (at a start where the costs are noise, towards the frame followed
+//! longest), and cost letter success on some sets (docs/generalisation.md).
 
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -65,6 +71,13 @@ pub struct ClassifierConfig {
     /// larger (16 against `signal_var` 1) and the constant of the frame followed longest held
     /// a frame followed briefly down where it should win.
     pub bias_var: f64,
+    /// How far below the others the prior mean of the latent function lies for a frame the
+    /// alignment finds no goal in (module docs); 0: no offset (the paper's). At 7 noise at the
+    /// start lifted such a frame above 0.05 on none of 40 dev sets (without: 11; at 6: 1; at
+    /// 4: 5 of the 10 it had lifted above 0.75); at 8 the optimiser no longer lifts it where
+    /// it does explain the motion (an alpha near e^-8 leaves the loss no gradient to climb:
+    /// the unit test's 30 % stretch).
+    pub unvisited_offset: f64,
     /// Weight lambda_g of the variance term J_g (eq. 15); 0 gives the paper's ablation.
     pub lambda_g: f64,
     /// Weight lambda_v of the uncertainty cost (module docs); 0 gives the paper's loss.
@@ -85,6 +98,7 @@ impl Default for ClassifierConfig {
             lengthscale: 0.08,
             signal_var: 1.0,
             bias_var: 0.0,
+            unvisited_offset: 7.0,
             lambda_g: 1.0,
             lambda_v: 0.5,
             variance_change: VarianceChange::Prediction,
@@ -148,6 +162,10 @@ pub struct RelevanceData {
     /// `n x frames` row-major: each frame's local predictive variance at the sample over its
     /// prior variance, in [0, 1]. Empty: no uncertainty cost (as with `lambda_v` 0).
     pub uncertainty: Vec<f64>,
+    /// Per frame, a fixed offset of its latent function: the mean of its prior (empty: 0 for
+    /// every frame). Training puts [`ClassifierConfig::unvisited_offset`] below zero here for
+    /// a frame the alignment finds no goal in.
+    pub prior_offset: Vec<f64>,
 }
 
 /// Per-sample, per-frame cost `c_im` so that `J = sum_i w_i sum_m alpha_m c_im`
@@ -180,7 +198,8 @@ pub struct Classifier {
     pub signal_var: f64,
     /// frames x M row-major coefficients of the latent functions.
     pub coefficients: Vec<f64>,
-    /// Each frame's constant latent offset (empty: none).
+    /// Each frame's constant latent offset (empty: none): the fitted constant of `bias_var` plus
+    /// the prior offset of a frame without a goal.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub bias: Vec<f64>,
 }
@@ -278,6 +297,7 @@ pub fn objective(
     cost: &[f64],
     weight: &[f64],
     frames: usize,
+    offset: &[f64],
     prior_weight: f64,
     grad: &mut [f64],
 ) -> f64 {
@@ -292,7 +312,8 @@ pub fn objective(
             continue;
         }
         for (m, fm) in f.iter_mut().enumerate() {
-            *fm = (0..mc).map(|j| features[(i, j)] * u[m * mc + j]).sum();
+            *fm = offset.get(m).copied().unwrap_or(0.0)
+                + (0..mc).map(|j| features[(i, j)] * u[m * mc + j]).sum::<f64>();
         }
         let max = f.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
         let mut total = 0.0;
@@ -343,7 +364,12 @@ impl Classifier {
                 return Err(ClassifierError::Shape { what, got: len, expected });
             }
         }
+        if !data.prior_offset.is_empty() && data.prior_offset.len() != frames {
+            let got = data.prior_offset.len();
+            return Err(ClassifierError::Shape { what: "prior_offset", got, expected: frames });
+        }
         for (what, v) in [
+            ("prior_offset", &data.prior_offset),
             ("phi", &data.phi),
             ("similarity", &data.similarity),
             ("variance_sign", &data.variance_sign),
@@ -376,6 +402,7 @@ impl Classifier {
             ("lambda_g", config.lambda_g),
             ("lambda_v", config.lambda_v),
             ("bias_var", config.bias_var),
+            ("unvisited_offset", config.unvisited_offset),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(ClassifierError::Config(format!("{name} must be >= 0, got {v}")));
@@ -398,22 +425,29 @@ impl Classifier {
             if with_bias { whitened.insert_column(mc, config.bias_var.sqrt()) } else { whitened };
         let np = features.ncols();
         let cost = costs(data, config.lambda_g, config.lambda_v);
+        let offset = &data.prior_offset;
         let opts = LbfgsOptions { max_iter: config.max_iter, ..LbfgsOptions::default() };
         let result = minimize(
-            |u, g| objective(u, &features, &cost, &data.weight, frames, config.prior_weight, g),
+            |u, g| {
+                let w = &data.weight;
+                objective(u, &features, &cost, w, frames, offset, config.prior_weight, g)
+            },
             vec![0.0; frames * np],
             &opts,
         )
         .map_err(|e| ClassifierError::Optimiser(e.to_string()))?;
         // Coefficients beta_m = L^-T u_m so that f_m(phi) = k(phi, Z) beta_m.
         let mut coefficients = vec![0.0; frames * mc];
+        let with_offset = offset.iter().any(|&o| o != 0.0);
         let mut bias = Vec::new();
         for m in 0..frames {
             let um = DVector::from_column_slice(&result.x[m * np..m * np + mc]);
             let beta = l.transpose().solve_upper_triangular(&um).ok_or_else(not_pd)?;
             coefficients[m * mc..(m + 1) * mc].copy_from_slice(beta.as_slice());
-            if with_bias {
-                bias.push(config.bias_var.sqrt() * result.x[m * np + mc]);
+            if with_bias || with_offset {
+                let fitted =
+                    if with_bias { config.bias_var.sqrt() * result.x[m * np + mc] } else { 0.0 };
+                bias.push(fitted + offset.get(m).copied().unwrap_or(0.0));
             }
         }
         if let Some(index) = coefficients.iter().position(|c| !c.is_finite()) {
@@ -463,17 +497,19 @@ mod tests {
         let feats = DMatrix::from_fn(40, mc, |i, j| kernel(d.phi[i], inducing[j], 0.2, 1.0) * 0.7)
             .insert_column(mc, 2.0);
         let cost = costs(&d, 0.5, 0.3);
+        // A fixed offset per frame (the unvisited frame's prior mean) shifts the latents.
+        let offset = [0.5, 0.0, -2.0];
         let u: Vec<f64> = (0..3 * (mc + 1)).map(|i| ((i * 37 % 11) as f64 - 5.0) * 0.3).collect();
         let mut g = vec![0.0; u.len()];
-        objective(&u, &feats, &cost, &d.weight, 3, 0.7, &mut g);
+        objective(&u, &feats, &cost, &d.weight, 3, &offset, 0.7, &mut g);
         let mut scratch = vec![0.0; u.len()];
         for k in 0..u.len() {
             let h = 1e-6;
             let mut up = u.clone();
             up[k] += h;
-            let fp = objective(&up, &feats, &cost, &d.weight, 3, 0.7, &mut scratch);
+            let fp = objective(&up, &feats, &cost, &d.weight, 3, &offset, 0.7, &mut scratch);
             up[k] -= 2.0 * h;
-            let fm = objective(&up, &feats, &cost, &d.weight, 3, 0.7, &mut scratch);
+            let fm = objective(&up, &feats, &cost, &d.weight, 3, &offset, 0.7, &mut scratch);
             let fd = (fp - fm) / (2.0 * h);
             assert!((fd - g[k]).abs() < 1e-6 * (1.0 + fd.abs()), "param {k}: fd {fd} vs {}", g[k]);
         }
@@ -534,7 +570,7 @@ mod tests {
                 -cs + g + cfg.lambda_v * d.uncertainty[k]
             })
             .collect();
-        objective(&u, &features, &cost, &d.weight, 3, cfg.prior_weight, &mut g);
+        objective(&u, &features, &cost, &d.weight, 3, &[], cfg.prior_weight, &mut g);
         let worst = g.iter().fold(0.0f64, |a, b| a.max(b.abs()));
         assert!(worst < 1e-4, "gradient at the stored coefficients: {worst}");
     }
@@ -572,6 +608,54 @@ mod tests {
         assert!(with < 0.05, "frame 2's weight at the start with the constant: {with}");
         let without = worst_at_start(&ClassifierConfig::default());
         assert!(without > 0.5, "frame 2's weight at the start without the constant: {without}");
+    }
+
+    /// Frame 2 holds no goal (training puts the default offset below its prior mean). Noise
+    /// that favours it where nothing explains the motion (phi < 0.08, leaving a fixed start)
+    /// does not lift it, but where its local policy clearly explains the motion (phi 0.5-0.8)
+    /// it still wins. Without the offset the noise gives it the start.
+    #[test]
+    fn offset_keeps_a_frame_without_goal_out_of_noise_not_out_of_evidence() {
+        let mut d = RelevanceData::default();
+        for i in 0..1000 {
+            let phi = i as f64 / 999.0;
+            d.phi.push(phi);
+            d.similarity.extend(if phi < 0.08 {
+                [-0.17, -0.21, 0.39]
+            } else if phi < 0.5 {
+                [0.9, -0.2, -0.3]
+            } else if phi < 0.8 {
+                [-0.2, -0.2, 0.9]
+            } else {
+                [-0.2, 0.9, -0.3]
+            });
+            d.variance_sign.extend([0.0, 0.0, 0.0]);
+            d.uncertainty.extend([0.3, 0.3, 0.45]);
+            d.weight.push(1.0);
+        }
+        let largest = |d: &RelevanceData, from: f64, to: f64| {
+            let c = Classifier::fit(d, 3, &ClassifierConfig::default()).unwrap();
+            let mut a = [0.0; 3];
+            let (mut low, mut high) = (1.0f64, 0.0f64);
+            for k in 0..=100 {
+                let phi = from + (to - from) * k as f64 / 100.0;
+                c.weights(phi, &mut a);
+                (low, high) = (low.min(a[2]), high.max(a[2]));
+            }
+            (low, high)
+        };
+        let without = largest(&d, 0.0, 0.04).1;
+        assert!(without > 0.5, "frame 2's weight at the start without the offset: {without}");
+        d.prior_offset = vec![0.0, 0.0, -ClassifierConfig::default().unvisited_offset];
+        let start = largest(&d, 0.0, 0.04).1;
+        assert!(start < 0.05, "frame 2's weight at the start with the offset: {start}");
+        let explained = largest(&d, 0.55, 0.75).0;
+        assert!(explained > 0.9, "frame 2's weight where it explains the motion: {explained}");
+        d.prior_offset.pop();
+        assert!(matches!(
+            Classifier::fit(&d, 3, &ClassifierConfig::default()),
+            Err(ClassifierError::Shape { what: "prior_offset", got: 2, expected: 3 })
+        ));
     }
 
     /// With the uncertainty cost, a frame whose other costs tie with the relevant one's but

@@ -169,8 +169,8 @@ impl Variant {
 
 /// `config` without what this implementation adds to the paper's method (as
 /// [`TrainConfig::paper`] leaves it out): departure knots, the attractor, the mean function,
-/// speed weighting, the classifier's uncertainty cost, per-frame constant and variance change
-/// read along the rollout, and the step's additions to the paper's gains. The split is kept.
+/// speed weighting, the classifier's uncertainty cost, per-frame constant, offset for a frame
+/// without goal and variance change read along the rollout, and the step's additions to the paper's gains. The split is kept.
 pub fn without_additions(config: &TrainConfig) -> TrainConfig {
     let paper = TrainConfig::paper();
     TrainConfig {
@@ -187,6 +187,7 @@ pub fn without_additions(config: &TrainConfig) -> TrainConfig {
         classifier: ClassifierConfig {
             lambda_v: paper.classifier.lambda_v,
             bias_var: paper.classifier.bias_var,
+            unvisited_offset: paper.classifier.unvisited_offset,
             variance_change: paper.classifier.variance_change,
             ..config.classifier.clone()
         },

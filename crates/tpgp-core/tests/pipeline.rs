@@ -60,10 +60,11 @@ fn irrelevant_frame_gets_no_weight() {
 
 /// Leaving a start fixed in the world no frame's local policy predicts the motion, and on some
 /// sets the noise there favours the frame no demonstration visits (dev seed 22 of the
-/// generator: weight 0.99 from phi 0 to 0.05). The classifier's per-frame constant
-/// (`bias_var`, off by default) keeps it out there too.
+/// generator: weight 0.99 from phi 0 to 0.05). By default the classifier's prior holds a frame
+/// without a goal below the others (`unvisited_offset`), which keeps it out; so does the
+/// per-frame constant (`bias_var`, off by default) without that offset.
 #[test]
-fn classifier_constant_keeps_the_irrelevant_frame_out_at_the_start() {
+fn classifier_keeps_the_frame_without_goal_out_at_the_start() {
     let set = generate(Task::TwoFrameIrrelevant, 10, 0, 22).unwrap();
     let irrelevant = set.frame_names.iter().position(|n| n == "frame3").expect("frame3 exists");
     let largest = |config: &TrainConfig| {
@@ -74,11 +75,16 @@ fn classifier_constant_keeps_the_irrelevant_frame_out_at_the_start() {
             w.max(alpha[irrelevant])
         })
     };
-    let mut with = TrainConfig::default();
-    with.classifier.bias_var = 4.0;
-    let (on, off) = (largest(&with), largest(&TrainConfig::default()));
-    assert!(on < 0.05, "irrelevant frame's largest weight with the constant: {on}");
-    assert!(off > 0.5, "without the constant the start is given to it: {off}");
+    let mut plain = TrainConfig::default();
+    plain.classifier.unvisited_offset = 0.0;
+    let mut constant = plain.clone();
+    constant.classifier.bias_var = 4.0;
+    let default = largest(&TrainConfig::default());
+    assert!(default < 0.05, "the frame without a goal's largest weight by default: {default}");
+    let off = largest(&plain);
+    assert!(off > 0.5, "without the offset the start is given to it: {off}");
+    let on = largest(&constant);
+    assert!(on < 0.05, "its largest weight with the constant instead: {on}");
 }
 
 /// Pick-and-place dwells at the grasp; only the object matters from the start until the lift.

@@ -10,7 +10,7 @@
 //! tune (0/1: gains by validation, `TuneConfig::default()`), attractor (its gain; 0 switches
 //! it off; put it before knots_a, floor and ff, which it resets), knots_a (its knots), floor
 //! (its `relevance_floor`), ff (its `feedforward`), lambda_v (the classifier's uncertainty
-//! cost), bias (the classifier's `bias_var`), cap (`gains.confidence_cap`), vchange (0: g
+//! cost), bias (the classifier's `bias_var`), unvisited (its `unvisited_offset`), cap (`gains.confidence_cap`), vchange (0: g
 //! along the demonstration, the paper's; 1: along the prediction),
 //! departure (0/1: departure knots), refit (0: cross-fitting refits q(u) only; 1: everything,
 //! `FoldRefit::Full`), prior (the classifier's `prior_weight`), dwell
@@ -63,6 +63,7 @@ fn parse_variant(spec: &str) -> (String, Method) {
             "lambda_g" => c.classifier.lambda_g = f,
             "lambda_v" => c.classifier.lambda_v = f,
             "bias" => c.classifier.bias_var = f,
+            "unvisited" => c.classifier.unvisited_offset = f,
             "vchange" => {
                 c.classifier.variance_change = if f == 0.0 {
                     tpgp_core::classifier::VarianceChange::Demonstration

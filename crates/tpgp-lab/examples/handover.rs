@@ -1,6 +1,6 @@
 //! Diagnostic: relevance along rollouts on the approach scenes.
 //! `handover SEED SCENE [split]`; env CONF (`gains.confidence`), CAP (`gains.confidence_cap`),
-//! BIAS (`classifier.bias_var`), PW, LAMBDA_V and switches, as read below.
+//! BIAS (`classifier.bias_var`), UNV (`classifier.unvisited_offset`), PW, LAMBDA_V and switches, as read below.
 use tpgp_core::metrics::{goal_distances, ordered_success};
 use tpgp_core::rollout::{RolloutOptions, rollout};
 use tpgp_core::train::{Split, TrainConfig, train};
@@ -23,6 +23,9 @@ fn main() {
     if let Ok(c) = std::env::var("CAP") {
         config.gains.confidence_cap = c.parse().unwrap();
     }
+    if let Ok(c) = std::env::var("UNV") {
+        config.classifier.unvisited_offset = c.parse().unwrap();
+    }
     if let Ok(c) = std::env::var("PW") {
         config.classifier.prior_weight = c.parse().unwrap();
     }
@@ -41,7 +44,8 @@ fn main() {
     if std::env::var("OLD_DWELL").is_ok() {
         config.dwell_speed_share = 0.2 * 0.35;
     }
-    let set = generate(scene, 10, 10, seed).unwrap();
+    // The bench's counts: 10 demonstrations, 20 held-out configurations.
+    let set = generate(scene, 10, 20, seed).unwrap();
     let t = std::time::Instant::now();
     let (model, _) = train(&set.train, &set.frame_names, &config).unwrap();
     eprintln!("trained in {:.1}s", t.elapsed().as_secs_f64());

@@ -156,8 +156,8 @@ impl TrainConfig {
     /// the rotation in eq. 17 stay corrected, since the paper's versions are bugs, not choices.
     /// No speed weighting of the classifier's costs, no tuning of the gains (the paper's gains
     /// are fixed), no attractor, the paper's classifier (no uncertainty cost, g read along
-    /// the demonstration, no per-frame constant) and its warp through one knot per frame (no
-    /// departure knots).
+    /// the demonstration, no per-frame constant, no offset for a frame without a goal) and its
+    /// warp through one knot per frame (no departure knots).
     /// Keeps the paper's tables reproducible while the default moves on.
     pub fn paper() -> Self {
         Self {
@@ -171,6 +171,7 @@ impl TrainConfig {
             classifier: ClassifierConfig {
                 lambda_v: 0.0,
                 bias_var: 0.0,
+                unvisited_offset: 0.0,
                 variance_change: VarianceChange::Demonstration,
                 ..ClassifierConfig::default()
             },
@@ -554,6 +555,12 @@ fn train_from(
         let gps = refits.by_ref().take(frames).collect::<Result<Vec<_>, _>>()?;
         let (fg, fd) = pick(fold);
         relevance_data(dim, &gps, &fg, &fd, config, &mut relevance);
+    }
+    // A frame the alignment finds no goal in starts below the others (ClassifierConfig docs).
+    if alignment.knot_phi.iter().any(Option::is_none) {
+        let below = -config.classifier.unvisited_offset;
+        relevance.prior_offset =
+            alignment.knot_phi.iter().map(|k| if k.is_none() { below } else { 0.0 }).collect();
     }
     let classifier = Classifier::fit(&relevance, frames, &config.classifier)?;
     report.stages.push(("classifier".into(), clock.elapsed().as_secs_f64()));
