@@ -72,11 +72,9 @@ pub struct ClassifierConfig {
     /// a frame followed briefly down where it should win.
     pub bias_var: f64,
     /// How far below the others the prior mean of the latent function lies for a frame the
-    /// alignment finds no goal in (module docs); 0: no offset (the paper's). At 7 noise at the
-    /// start lifted such a frame above 0.05 on none of 40 dev sets (without: 11; at 6: 1; at
-    /// 4: 5 of the 10 it had lifted above 0.75); at 8 the optimiser no longer lifts it where
-    /// it does explain the motion (an alpha near e^-8 leaves the loss no gradient to climb:
-    /// the unit test's 30 % stretch).
+    /// alignment finds no goal in (module docs); 0: no offset (the paper's). Large enough that
+    /// noise over a short stretch does not lift such a frame, small enough that the optimiser
+    /// still lifts it where it explains the motion (why 7: docs/defaults.md).
     pub unvisited_offset: f64,
     /// Weight lambda_g of the variance term J_g (eq. 15); 0 gives the paper's ablation.
     pub lambda_g: f64,
