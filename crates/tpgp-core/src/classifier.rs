@@ -286,55 +286,62 @@ fn kernel(a: f64, b: f64, lengthscale: f64, signal_var: f64) -> f64 {
     signal_var * (-d * d / (2.0 * lengthscale * lengthscale)).exp()
 }
 
-/// The objective of [`Classifier::fit`] in the whitened parameters `u` (frames x M), and its
-/// gradient. Exposed for the finite-difference test.
-#[doc(hidden)]
-pub fn objective(
-    u: &[f64],
-    features: &DMatrix<f64>,
-    cost: &[f64],
-    weight: &[f64],
+/// The loss of [`Classifier::fit`]: everything it needs but the whitened parameters `u`.
+struct Loss<'a> {
+    /// `n x P` whitened features (the constant's column last, when there is one).
+    features: &'a DMatrix<f64>,
+    /// `n x frames` row-major per-sample costs.
+    cost: &'a [f64],
+    /// Per-sample weights.
+    weight: &'a [f64],
     frames: usize,
-    offset: &[f64],
+    /// Per frame, the mean of its latent function's prior (empty: 0).
+    offset: &'a [f64],
+    /// Weight of the prior term `1/2 |u|^2`.
     prior_weight: f64,
-    grad: &mut [f64],
-) -> f64 {
-    let n = features.nrows();
-    let mc = features.ncols();
-    let mut value = 0.0;
-    grad.iter_mut().for_each(|g| *g = 0.0);
-    let mut f = vec![0.0; frames];
-    let mut alpha = vec![0.0; frames];
-    for i in 0..n {
-        if weight[i] == 0.0 {
-            continue;
-        }
-        for (m, fm) in f.iter_mut().enumerate() {
-            *fm = offset.get(m).copied().unwrap_or(0.0)
-                + (0..mc).map(|j| features[(i, j)] * u[m * mc + j]).sum::<f64>();
-        }
-        let max = f.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-        let mut total = 0.0;
-        for (a, fm) in alpha.iter_mut().zip(&f) {
-            *a = (fm - max).exp();
-            total += *a;
-        }
-        alpha.iter_mut().for_each(|a| *a /= total);
-        let c = &cost[i * frames..(i + 1) * frames];
-        let mean: f64 = alpha.iter().zip(c).map(|(a, c)| a * c).sum();
-        value += weight[i] * mean;
-        for m in 0..frames {
-            // d/df_m of sum_k alpha_k c_k = alpha_m (c_m - mean) (softmax Jacobian).
-            let r = weight[i] * alpha[m] * (c[m] - mean);
-            for j in 0..mc {
-                grad[m * mc + j] += r * features[(i, j)];
+}
+
+impl Loss<'_> {
+    /// The objective at `u` (frames x P) and its gradient into `grad`.
+    fn value(&self, u: &[f64], grad: &mut [f64]) -> f64 {
+        let Loss { features, cost, weight, frames, offset, prior_weight } = *self;
+        let n = features.nrows();
+        let mc = features.ncols();
+        let mut value = 0.0;
+        grad.iter_mut().for_each(|g| *g = 0.0);
+        let mut f = vec![0.0; frames];
+        let mut alpha = vec![0.0; frames];
+        for i in 0..n {
+            if weight[i] == 0.0 {
+                continue;
+            }
+            for (m, fm) in f.iter_mut().enumerate() {
+                *fm = offset.get(m).copied().unwrap_or(0.0)
+                    + (0..mc).map(|j| features[(i, j)] * u[m * mc + j]).sum::<f64>();
+            }
+            let max = f.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+            let mut total = 0.0;
+            for (a, fm) in alpha.iter_mut().zip(&f) {
+                *a = (fm - max).exp();
+                total += *a;
+            }
+            alpha.iter_mut().for_each(|a| *a /= total);
+            let c = &cost[i * frames..(i + 1) * frames];
+            let mean: f64 = alpha.iter().zip(c).map(|(a, c)| a * c).sum();
+            value += weight[i] * mean;
+            for m in 0..frames {
+                // d/df_m of sum_k alpha_k c_k = alpha_m (c_m - mean) (softmax Jacobian).
+                let r = weight[i] * alpha[m] * (c[m] - mean);
+                for j in 0..mc {
+                    grad[m * mc + j] += r * features[(i, j)];
+                }
             }
         }
+        for (g, x) in grad.iter_mut().zip(u) {
+            *g += prior_weight * x;
+        }
+        value + 0.5 * prior_weight * u.iter().map(|x| x * x).sum::<f64>()
     }
-    for (g, x) in grad.iter_mut().zip(u) {
-        *g += prior_weight * x;
-    }
-    value + 0.5 * prior_weight * u.iter().map(|x| x * x).sum::<f64>()
 }
 
 impl Classifier {
@@ -424,16 +431,17 @@ impl Classifier {
         let np = features.ncols();
         let cost = costs(data, config.lambda_g, config.lambda_v);
         let offset = &data.prior_offset;
+        let loss = Loss {
+            features: &features,
+            cost: &cost,
+            weight: &data.weight,
+            frames,
+            offset,
+            prior_weight: config.prior_weight,
+        };
         let opts = LbfgsOptions { max_iter: config.max_iter, ..LbfgsOptions::default() };
-        let result = minimize(
-            |u, g| {
-                let w = &data.weight;
-                objective(u, &features, &cost, w, frames, offset, config.prior_weight, g)
-            },
-            vec![0.0; frames * np],
-            &opts,
-        )
-        .map_err(|e| ClassifierError::Optimiser(e.to_string()))?;
+        let result = minimize(|u, g| loss.value(u, g), vec![0.0; frames * np], &opts)
+            .map_err(|e| ClassifierError::Optimiser(e.to_string()))?;
         // Coefficients beta_m = L^-T u_m so that f_m(phi) = k(phi, Z) beta_m.
         let mut coefficients = vec![0.0; frames * mc];
         let with_offset = offset.iter().any(|&o| o != 0.0);
@@ -497,17 +505,25 @@ mod tests {
         let cost = costs(&d, 0.5, 0.3);
         // A fixed offset per frame (the unvisited frame's prior mean) shifts the latents.
         let offset = [0.5, 0.0, -2.0];
+        let loss = Loss {
+            features: &feats,
+            cost: &cost,
+            weight: &d.weight,
+            frames: 3,
+            offset: &offset,
+            prior_weight: 0.7,
+        };
         let u: Vec<f64> = (0..3 * (mc + 1)).map(|i| ((i * 37 % 11) as f64 - 5.0) * 0.3).collect();
         let mut g = vec![0.0; u.len()];
-        objective(&u, &feats, &cost, &d.weight, 3, &offset, 0.7, &mut g);
+        loss.value(&u, &mut g);
         let mut scratch = vec![0.0; u.len()];
         for k in 0..u.len() {
             let h = 1e-6;
             let mut up = u.clone();
             up[k] += h;
-            let fp = objective(&up, &feats, &cost, &d.weight, 3, &offset, 0.7, &mut scratch);
+            let fp = loss.value(&up, &mut scratch);
             up[k] -= 2.0 * h;
-            let fm = objective(&up, &feats, &cost, &d.weight, 3, &offset, 0.7, &mut scratch);
+            let fm = loss.value(&up, &mut scratch);
             let fd = (fp - fm) / (2.0 * h);
             assert!((fd - g[k]).abs() < 1e-6 * (1.0 + fd.abs()), "param {k}: fd {fd} vs {}", g[k]);
         }
@@ -568,7 +584,10 @@ mod tests {
                 -cs + g + cfg.lambda_v * d.uncertainty[k]
             })
             .collect();
-        objective(&u, &features, &cost, &d.weight, 3, &[], cfg.prior_weight, &mut g);
+        let (weight, prior_weight) = (&d.weight, cfg.prior_weight);
+        let loss =
+            Loss { features: &features, cost: &cost, weight, frames: 3, offset: &[], prior_weight };
+        loss.value(&u, &mut g);
         let worst = g.iter().fold(0.0f64, |a, b| a.max(b.abs()));
         assert!(worst < 1e-4, "gradient at the stored coefficients: {worst}");
     }
