@@ -289,6 +289,11 @@ pub const MAX_STEPS: usize = 1_000_000;
 /// The largest [`StepGains::confidence_cap`] a model file may hold (and training accepts).
 pub const MAX_CONFIDENCE_CAP: f64 = 1e12;
 
+/// The largest p_v, p_phi, confidence exponent and speed margin a model file may hold (and
+/// training accepts): far beyond any useful value (the defaults are 2, 10, 1 and 1.5), so a
+/// larger one is a corrupted file or a typo, not a tuning choice.
+pub const MAX_GAIN: f64 = 1000.0;
+
 /// Errors reading or writing a model file: the file layer's one error.
 pub type ModelError = FileError;
 

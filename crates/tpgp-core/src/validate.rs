@@ -7,10 +7,8 @@
 use crate::attractor::{AttractorError, CompiledAttractor};
 use crate::demo::validate_set;
 use crate::mean::MeanError;
-use crate::model::{MAX_STEPS, Model};
+use crate::model::{MAX_GAIN, MAX_STEPS, Model};
 
-/// Largest accepted p_v, p_phi, confidence exponent and speed margin.
-const MAX_GAIN: f64 = 1000.0;
 /// Largest accepted top speed, in data extents per grid period.
 const MAX_CROSSINGS: f64 = 100.0;
 

@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use tpgp_core::model::{MAX_STEPS, Model};
+use tpgp_core::model::{MAX_GAIN, MAX_STEPS, Model, StepGains};
 use tpgp_core::train::{MAX_PHI_GRID, TrainConfig, TrainError, train};
 use tpgp_core::tuning::TunedConfig;
 use tpgp_lab::synth::{Task, generate};
@@ -52,11 +52,38 @@ fn settings_beyond_what_a_model_file_holds_are_refused_before_training() {
         (TrainConfig { phi_grid: 100_000_000, ..quick() }, "phi_grid"),
         (TrainConfig { max_steps_factor: 1e6, ..quick() }, "max_steps_factor"),
         (TrainConfig { max_steps_factor: f64::INFINITY, ..quick() }, "max_steps_factor"),
+        (with_gains(StepGains { p_v: MAX_GAIN * 1.01, ..quick().gains }), "gains.p_v"),
+        (with_gains(StepGains { p_phi: 1e6, ..quick().gains }), "gains.p_phi"),
+        (with_gains(StepGains { confidence: 2000.0, ..quick().gains }), "gains.confidence"),
+        (with_gains(StepGains { pull: 1.5, ..quick().gains }), "gains.pull"),
+        (with_gains(StepGains { speed_margin: 0.0, ..quick().gains }), "gains.speed_margin"),
+        (with_gains(StepGains { speed_margin: 1e4, ..quick().gains }), "gains.speed_margin"),
     ] {
         let err = train(&set.train, &set.frame_names, &config).unwrap_err();
         assert!(matches!(err, TrainError::Setting { field: f, .. } if f == field), "{err}");
         assert!(err.to_string().starts_with(field), "{err}");
     }
+}
+
+fn with_gains(gains: StepGains) -> TrainConfig {
+    TrainConfig { gains, ..quick() }
+}
+
+/// The largest gains training accepts give a model that saves and loads.
+#[test]
+fn the_largest_accepted_gains_round_trip() {
+    let set = generate(Task::TwoFrame, 3, 0, 2).unwrap();
+    let gains = StepGains {
+        p_v: MAX_GAIN,
+        p_phi: MAX_GAIN,
+        confidence: MAX_GAIN,
+        pull: 1.0,
+        speed_margin: MAX_GAIN,
+        ..quick().gains
+    };
+    let (model, _) = train(&set.train, &set.frame_names, &with_gains(gains)).unwrap();
+    let back = Model::from_json(&model.to_json(), Path::new("m.json")).unwrap();
+    assert_eq!(back, model);
 }
 
 /// The largest step cap training accepts gives a model that saves and loads.

@@ -308,29 +308,26 @@ fn check_config(c: &TrainConfig) -> Result<(), TrainError> {
     if c.phi_grid > MAX_PHI_GRID {
         return bad("phi_grid", &format!("at most {MAX_PHI_GRID}"), c.phi_grid.to_string());
     }
+    if !(c.speed_weighting.is_finite() && c.speed_weighting >= 0.0) {
+        return bad("speed_weighting", "finite and >= 0", c.speed_weighting.to_string());
+    }
+    // The gains go into the model file as they are: the ranges are the file's (validate.rs),
+    // so that training never writes a model the loader refuses.
     let g = &c.gains;
-    for (name, v) in [
-        ("gains.p_v", g.p_v),
-        ("gains.p_phi", g.p_phi),
-        ("gains.confidence", g.confidence),
-        ("gains.pull", g.pull),
-        ("speed_weighting", c.speed_weighting),
+    let (gain, cap) = (crate::model::MAX_GAIN, crate::model::MAX_CONFIDENCE_CAP);
+    for (name, v, range, expected) in [
+        ("gains.p_v", g.p_v, 0.0..=gain, "in 0..=1000"),
+        ("gains.p_phi", g.p_phi, 0.0..=gain, "in 0..=1000"),
+        ("gains.confidence", g.confidence, 0.0..=gain, "in 0..=1000"),
+        ("gains.confidence_cap", g.confidence_cap, 0.0..=cap, "in 0..=1e12"),
+        ("gains.pull", g.pull, 0.0..=1.0, "in 0..=1"),
+        ("gains.feedforward", g.feedforward, 0.0..=1.0, "in 0..=1"),
+        ("gains.relevance_floor", g.relevance_floor, 0.0..=1.0, "in 0..=1"),
+        ("gains.speed_margin", g.speed_margin, 1e-3..=gain, "in 0.001..=1000"),
     ] {
-        if !(v.is_finite() && v >= 0.0) {
-            return bad(name, "finite and >= 0", v.to_string());
+        if !(v.is_finite() && range.contains(&v)) {
+            return bad(name, expected, v.to_string());
         }
-    }
-    for (name, v) in
-        [("gains.feedforward", g.feedforward), ("gains.relevance_floor", g.relevance_floor)]
-    {
-        if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
-            return bad(name, "in 0..=1", v.to_string());
-        }
-    }
-    // The model file refuses a larger cap, so training must not write one.
-    let cap = g.confidence_cap;
-    if !(cap.is_finite() && (0.0..=crate::model::MAX_CONFIDENCE_CAP).contains(&cap)) {
-        return bad("gains.confidence_cap", "in 0..=1e12", cap.to_string());
     }
     if g.k_corr == 0 {
         return bad("gains.k_corr", "at least 1", "0".into());
