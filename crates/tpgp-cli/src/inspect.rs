@@ -62,10 +62,15 @@ fn print_model(path: &Path, model: &AnyModel) {
             );
             // The two additions to the paper the default training makes (TrainConfig::paper()
             // has neither), so a user can tell which rules a model file runs.
-            println!(
-                "  progress votes: {}",
-                if g.monotone_phi { "bounded (phi never decreases)" } else { "as in eq. 18" }
-            );
+            if g.monotone_phi {
+                println!(
+                    "  progress votes: bounded (phi never decreases, and advances at least {} of \
+                     its nominal rate)",
+                    g.min_progress
+                );
+            } else {
+                println!("  progress votes: as in eq. 18");
+            }
             match &m.attractor {
                 Some(a) => {
                     println!(

@@ -93,14 +93,27 @@ pub struct StepGains {
     #[serde(default)]
     pub confidence_cap: f64,
     /// Bound each frame's progress correction (eq. 18) from below: its vote
-    /// `p_phi (phi_corr_m - phi)` is raised to at least -1 before the relevance weighting, so
-    /// one frame can stop the progress but not reverse it, and phi never decreases. Why: where
+    /// `p_phi (phi_corr_m - phi)` is raised to at least `min_progress - 1` before the relevance
+    /// weighting, so one frame can slow the progress down (stop it, with `min_progress` 0) but
+    /// not reverse it, and phi never decreases. Why: where
     /// a frame's training data are all far from the state (frames farther apart than in any
     /// demonstration), its phi_corr comes from whichever training points are least far, often
     /// the start of the skill, and its unbounded vote held the progress back for good against
     /// the other frames' (the rollout stopped between two goals). A frame that sees the robot
-    /// lagging still stops the progress until it catches up. false is the paper's eq. 18.
+    /// lagging still slows the progress down until it catches up (to [`StepGains::min_progress`]).
+    /// false is the paper's eq. 18.
     pub monotone_phi: bool,
+    /// With `monotone_phi`, the least rate at which phi advances, as a share (0..=1) of the
+    /// nominal rate: each vote is raised to at least `min_progress - 1`, so the votes slow the
+    /// progress down but never stop it. Why: a stopped phi fixes the attractor's target and the
+    /// classifier's weights, and where those hold the robot still away from the data, the
+    /// votes that wait for it never change: the rollout stood until its step cap, 14 units
+    /// from the goal (letter, frames farther apart than in training; docs/generalisation.md).
+    /// The default training's is 0.1 (a skill then takes at most ten times its nominal
+    /// duration); 0 lets a vote stop the progress, and a model or configuration file that
+    /// leaves it out reads 0, so models written before it roll out as they did.
+    #[serde(default)]
+    pub min_progress: f64,
     /// The attractor's pull: the fraction of the distance to its target closed per phi-grid
     /// step ([`crate::attractor`]).
     pub pull: f64,
@@ -133,6 +146,7 @@ impl Default for StepGains {
             confidence: 1.0,
             confidence_cap: 5.0,
             monotone_phi: true,
+            min_progress: 0.1,
             pull: 0.07,
             feedforward: 0.4,
             relevance_floor: 0.0,
@@ -149,6 +163,7 @@ impl StepGains {
             confidence: 0.0,
             confidence_cap: 0.0,
             monotone_phi: false,
+            min_progress: 0.0,
             pull: 0.0,
             feedforward: 0.0,
             relevance_floor: 0.0,

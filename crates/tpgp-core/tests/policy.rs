@@ -464,6 +464,7 @@ fn monotone_progress_bounds_each_frames_vote_and_the_paper_does_not() {
     // random states put phi up to 2 away from phi_corr, so the bound is often active.
     let mut model = random_model(2, 2, 40, 1500, 31);
     model.gains.p_phi = 10.0;
+    assert!(model.gains.min_progress > 0.0, "the default training's least progress");
     let base = random_frames(2, 2, 31);
     let train = random_training_positions(2, 1500, 31);
     let mut raised = 0;
@@ -483,19 +484,23 @@ fn monotone_progress_bounds_each_frames_vote_and_the_paper_does_not() {
             policy.step(&mut ws, &input, &mut out).unwrap();
             let want = step_naive(&model, &input).unwrap();
             assert_close("phi", out.phi(), want.phi);
-            // eq. 18 from the step's own outputs, each vote bounded below by -1 when monotone.
+            // eq. 18 from the step's own outputs, each vote bounded below by min_progress - 1
+            // when monotone.
+            let least = g.min_progress - 1.0;
             let mut sum = 0.0;
             for m in 0..2 {
                 let vote = g.p_phi * (out.phi_corr()[m] - phi);
-                if monotone && vote < -1.0 {
+                if monotone && vote < least {
                     raised += 1;
                 }
-                sum += out.alpha()[m] * if monotone { vote.max(-1.0) } else { vote };
+                sum += out.alpha()[m] * if monotone { vote.max(least) } else { vote };
             }
             assert_close("eq. 18", out.phi(), (phi + model.c_phi() * (1.0 + sum)).clamp(0.0, 1.0));
             if monotone {
-                // Every vote -1 gives an increment c_phi (1 - sum alpha), zero up to rounding.
-                assert!(out.phi() >= phi - 1e-15, "phi went back from {phi} to {}", out.phi());
+                // Every vote at its bound gives the increment c_phi min_progress (up to
+                // rounding), the least there is.
+                let least_next = (phi + model.c_phi() * g.min_progress).min(1.0) - 1e-15;
+                assert!(out.phi() >= least_next, "phi went from {phi} only to {}", out.phi());
             } else if out.phi() < phi {
                 backwards += 1;
             }

@@ -1,7 +1,9 @@
 //! The progress rule on a trained model: with frames farther apart than in any demonstration,
 //! the paper's eq. 18 can hold phi back for good (the rollout stops between two goals), the
-//! bounded votes of `StepGains::monotone_phi` (the default) let it finish.
+//! bounded votes of `StepGains::monotone_phi` (the default) let it finish; and where the
+//! bounded votes stop it, the least progress of `StepGains::min_progress` lets it go on.
 
+use tpgp_core::model::Model;
 use tpgp_core::rollout::{RolloutOptions, rollout};
 use tpgp_core::train::{TrainConfig, train};
 use tpgp_lab::evaluation::score;
@@ -50,4 +52,62 @@ fn far_frames_stall_the_papers_progress_and_not_the_bounded_one() {
         }
     }
     assert!(!stalled.is_empty(), "the paper's rule stalled on none of the far configurations");
+}
+
+/// Letter, dev seed 29, far configuration 16 (found scanning dev seeds 22-41, the one far
+/// miss): with the votes free to stop the progress, phi stops at 0.52 with the robot standing
+/// 14 units from the letter (the attractor's target and the weights, fixed by phi, hold it
+/// there, and the waiting votes never change) until the step cap. With the default least
+/// progress it goes on, and the letter is written.
+#[test]
+fn least_progress_ends_a_stand_still_the_bounded_votes_cannot() {
+    let set = generate(Task::Letter, 10, 0, 29).unwrap();
+    let (mut model, _) = train(&set.train, &set.frame_names, &TrainConfig::default()).unwrap();
+    assert!(model.gains.min_progress > 0.0, "on by default");
+    let far = generate_shifted(Task::Letter, Shift::Far, 20, 29).unwrap();
+    let config = &far[16];
+    let start = config.positions()[0];
+    let cap = model.max_steps;
+    let mut run = |least: f64| {
+        model.gains.min_progress = least;
+        let traj = rollout(&model, &start, config.frames(), &RolloutOptions::default()).unwrap();
+        let steps = traj.positions.len() - 1;
+        (*traj.phi.last().unwrap(), steps, score(&set, config, &traj.positions).success)
+    };
+    let (phi, steps, ok) = run(0.0);
+    assert!(phi < 0.6 && steps == cap && !ok, "no stand-still: {phi} {steps} {ok}");
+    let (phi, steps, ok) = run(TrainConfig::default().gains.min_progress);
+    assert!(phi >= 1.0 && steps < cap && ok, "{phi} after {steps} steps, {ok}");
+}
+
+/// Files keep the least progress and refuse one outside 0..=1; a file written before it (no
+/// such key) reads 0, so it rolls out as it did; training refuses what the file would.
+#[test]
+fn files_keep_the_least_progress_and_older_files_read_none() {
+    let set = generate(Task::TwoFrame, 3, 0, 2).unwrap();
+    let mut config = TrainConfig::default();
+    config.gp.max_iter = 20;
+    config.phi_grid = 40;
+    let (model, _) = train(&set.train, &set.frame_names, &config).unwrap();
+    let path = std::path::Path::new("m.json");
+    let mut kept = model.clone();
+    kept.gains.min_progress = 0.25;
+    assert_eq!(Model::from_json(&kept.to_json(), path).unwrap().gains.min_progress, 0.25);
+    for bad in [-0.1, 1.5, f64::NAN] {
+        // (JSON has no NaN: a file cannot hold one.)
+        if !bad.is_nan() {
+            let mut m = model.clone();
+            m.gains.min_progress = bad;
+            let err = Model::from_json(&m.to_json(), path).unwrap_err();
+            assert!(err.to_string().contains("gains.min_progress"), "{bad}: {err}");
+        }
+        let mut c = config.clone();
+        c.gains.min_progress = bad;
+        let err = train(&set.train, &set.frame_names, &c).unwrap_err();
+        assert!(err.to_string().starts_with("gains.min_progress"), "{bad}: {err}");
+    }
+    let mut json: serde_json::Value = serde_json::from_str(&model.to_json()).unwrap();
+    json["model"]["gains"].as_object_mut().unwrap().remove("min_progress").expect("written");
+    let old = Model::from_json(&json.to_string(), path).unwrap();
+    assert_eq!(old.gains.min_progress, 0.0);
 }

@@ -32,8 +32,9 @@
 //!    in lengthscale-scaled distance (exact, ties to the lower training index);
 //! 6. new phi = phi + c_phi (1 + sum_m alpha_m v_m) with each frame's vote
 //!    v_m = p_phi (phi_corr_m - phi) (eq. 18); with `gains.monotone_phi` (the default
-//!    training's, not the paper's) v_m is raised to at least -1, so phi never decreases and a
-//!    frame whose data are all far from x cannot hold the progress back against the others;
+//!    training's, not the paper's) v_m is raised to at least `gains.min_progress` - 1, so phi
+//!    never decreases, never stops for good (min_progress > 0), and a frame whose data are all
+//!    far from x cannot hold the progress back against the others;
 //! 7. time and limits: every rate above is per phi-grid step; one tick covers
 //!    dt / [`Model::grid_period`] grid steps of them ([`Policy::with_period`]; [`Policy::new`]
 //!    steps one grid step per call), phi is clamped to [0, 1] (in and out), each frame's

@@ -226,10 +226,12 @@ impl Policy {
         for m in 0..self.frames.len() {
             displacement += out.alpha[m] * ws.frame_displacement[m];
             let mut lag = out.phi_corr[m] - phi;
-            if g.monotone_phi && g.p_phi * lag < -1.0 {
-                // The vote p_phi lag raised to -1 (StepGains::monotone_phi); written on the lag
-                // so that an unbounded vote keeps the paper's arithmetic bit for bit.
-                lag = -1.0 / g.p_phi;
+            let least = g.min_progress - 1.0;
+            if g.monotone_phi && g.p_phi * lag < least {
+                // The vote p_phi lag raised to min_progress - 1 (StepGains::monotone_phi);
+                // written on the lag so that an unbounded vote keeps the paper's arithmetic
+                // bit for bit.
+                lag = least / g.p_phi;
             }
             dphi_sum += out.alpha[m] * g.p_phi * self.c_phi * lag;
         }

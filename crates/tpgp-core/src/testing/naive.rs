@@ -228,7 +228,8 @@ pub fn step_naive_with(
     for m in 0..frames {
         out.displacement += alpha[m] * world_d[m];
         let raw = g.p_phi * (out.phi_corr[m] - phi);
-        let vote = if g.monotone_phi && raw < -1.0 { -1.0 } else { raw };
+        let least = g.min_progress - 1.0;
+        let vote = if g.monotone_phi && raw < least { least } else { raw };
         dphi_sum += alpha[m] * c_phi * vote;
     }
     out.displacement *= tick;
