@@ -95,23 +95,21 @@ pub struct StepGains {
     /// Bound each frame's progress correction (eq. 18) from below: its vote
     /// `p_phi (phi_corr_m - phi)` is raised to at least `min_progress - 1` before the relevance
     /// weighting, so one frame can slow the progress down (stop it, with `min_progress` 0) but
-    /// not reverse it, and phi never decreases. Why: where
-    /// a frame's training data are all far from the state (frames farther apart than in any
-    /// demonstration), its phi_corr comes from whichever training points are least far, often
-    /// the start of the skill, and its unbounded vote held the progress back for good against
-    /// the other frames' (the rollout stopped between two goals). A frame that sees the robot
-    /// lagging still slows the progress down until it catches up (to [`StepGains::min_progress`]).
-    /// false is the paper's eq. 18.
+    /// not reverse it, and phi never decreases. Why: where a frame's training data are all far
+    /// from the state (frames farther apart than in any demonstration), its phi_corr comes from
+    /// whichever training points are least far, often the start of the skill, and its
+    /// unbounded vote held the progress back for good against the other frames' (the rollout
+    /// stopped between two goals). A frame that sees the robot lagging still slows the
+    /// progress down until it catches up. false is the paper's eq. 18.
     pub monotone_phi: bool,
     /// With `monotone_phi`, the least rate at which phi advances, as a share (0..=1) of the
-    /// nominal rate: each vote is raised to at least `min_progress - 1`, so the votes slow the
-    /// progress down but never stop it. Why: a stopped phi fixes the attractor's target and the
-    /// classifier's weights, and where those hold the robot still away from the data, the
-    /// votes that wait for it never change: the rollout stood until its step cap, 14 units
-    /// from the goal (letter, frames farther apart than in training; docs/generalisation.md).
-    /// The default training's is 0.1 (a skill then takes at most ten times its nominal
-    /// duration); 0 lets a vote stop the progress, and a model or configuration file that
-    /// leaves it out reads 0, so models written before it roll out as they did.
+    /// nominal rate: the votes slow the progress down but never stop it, so a skill takes at
+    /// most `1 / min_progress` times its nominal duration. Why: a stopped phi fixes the
+    /// attractor's target and the classifier's weights; where these hold the robot still away
+    /// from the data, the waiting votes never change and the rollout stands until its step cap
+    /// (docs/defaults.md). The default training's is 0.1; 0 lets a vote stop the progress, and
+    /// a model or configuration file that leaves it out reads 0, so models written before it
+    /// roll out as they did.
     #[serde(default)]
     pub min_progress: f64,
     /// The attractor's pull: the fraction of the distance to its target closed per phi-grid
