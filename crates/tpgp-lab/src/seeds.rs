@@ -80,7 +80,7 @@ pub fn section(seeds: &[u64]) -> String {
          | 0, 20, 21 | dev | the earlier results.md runs; failures on them were diagnosed and fixed |\n\
          | 7, 14-19, 22, 23 | dev | tests and diagnoses (e.g. a far-configuration failure on 14-19) |\n\
          | 8-13 | check | confirmed choices made on 1-6, then looked into |\n\
-         | 24-99 | dev | reserved for new dev work (30-33: trials of `tpgp bench incremental` and `active`; 31-32 chose the warm start's iterations, 40 and then 30; 22-61 the classifier's reading of no variance change and its per-frame constant, docs/generalisation.md) |\n\
+         | 24-99 | dev | reserved for new dev work (30-33: trials of `tpgp bench incremental` and `active`; 31-32 chose the warm start's iterations, 40 and then 30; 22-61 the classifier's reading of no variance change and its per-frame constant; 22-61 and, of the approach generator, 42-99 the offset for a frame without a goal; 22-41 the least progress; docs/generalisation.md) |\n\
          | 120-122 | dev | the first `tpgp bench incremental` run, seen before the warm start's iterations were chosen |\n\
          | 1-9 (approach generator) | dev | the hand-over fix (issue 17) and its tests |\n\
          | {}-{} | report | `tpgp bench paper` only: nothing chosen, tuned or diagnosed on them |\n\
