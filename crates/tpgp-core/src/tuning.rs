@@ -170,7 +170,8 @@ impl Variant {
 /// `config` without what this implementation adds to the paper's method (as
 /// [`TrainConfig::paper`] leaves it out): departure knots, the attractor, the mean function,
 /// speed weighting, the classifier's uncertainty cost, per-frame constant, offset for a frame
-/// without goal and variance change read along the rollout, and the step's additions to the paper's gains. The split is kept.
+/// without a goal and variance change read along the rollout, and the step's additions to the
+/// paper's gains. The split is kept.
 pub fn without_additions(config: &TrainConfig) -> TrainConfig {
     let paper = TrainConfig::paper();
     TrainConfig {
