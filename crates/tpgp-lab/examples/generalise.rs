@@ -10,8 +10,9 @@
 //! tune (0/1: gains by validation, `TuneConfig::default()`), attractor (its gain; 0 switches
 //! it off; put it before knots_a, floor and ff, which it resets), knots_a (its knots), floor
 //! (its `relevance_floor`), ff (its `feedforward`), lambda_v (the classifier's uncertainty
-//! cost), bias (the classifier's `bias_var`), unvisited (its `unvisited_offset`), cap (`gains.confidence_cap`), vchange (0: g
-//! along the demonstration, the paper's; 1: along the prediction),
+//! cost), bias (the classifier's `bias_var`), unvisited (its `unvisited_offset`), cap
+//! (`gains.confidence_cap`), vchange (0: g along the demonstration, the paper's; 1: along the
+//! prediction),
 //! departure (0/1: departure knots), refit (0: cross-fitting refits q(u) only; 1: everything,
 //! `FoldRefit::Full`), prior (the classifier's `prior_weight`), dwell
 //! (`dwell_speed_share`), disjoint (0: cross-fitting; else the disjoint split's classifier

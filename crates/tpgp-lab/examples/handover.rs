@@ -1,6 +1,7 @@
 //! Diagnostic: relevance along rollouts on the approach scenes.
 //! `handover SEED SCENE [split]`; env CONF (`gains.confidence`), CAP (`gains.confidence_cap`),
-//! BIAS (`classifier.bias_var`), UNV (`classifier.unvisited_offset`), PW, LAMBDA_V and switches, as read below.
+//! BIAS (`classifier.bias_var`), UNV (`classifier.unvisited_offset`), PW, LAMBDA_V and
+//! switches, as read below.
 use tpgp_core::metrics::{goal_distances, ordered_success};
 use tpgp_core::rollout::{RolloutOptions, rollout};
 use tpgp_core::train::{Split, TrainConfig, train};
