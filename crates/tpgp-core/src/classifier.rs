@@ -592,18 +592,18 @@ mod tests {
         assert!(worst < 1e-4, "gradient at the stored coefficients: {worst}");
     }
 
-    /// Where no frame explains the motion (here phi < 0.08, as when leaving a start fixed in
-    /// the world) the costs are noise that happens to favour frame 2, which explains nothing
-    /// anywhere else. With the per-frame constant frame 2 stays out there too; without it
-    /// (the paper's loss) it takes the weight.
-    #[test]
-    fn constant_keeps_a_frame_followed_nowhere_out_where_costs_are_noise() {
+    /// `n` samples over phi: below 0.08 noise that favours frame 2 (as when leaving a start
+    /// fixed in the world), then frame 0 explains the motion up to 0.5 and frame 1 after it,
+    /// except over `frame2` (empty: nowhere), where frame 2 does.
+    fn noisy_start(n: usize, frame2: std::ops::Range<f64>) -> RelevanceData {
         let mut d = RelevanceData::default();
-        for i in 0..200 {
-            let phi = i as f64 / 199.0;
+        for i in 0..n {
+            let phi = i as f64 / (n - 1) as f64;
             d.phi.push(phi);
             d.similarity.extend(if phi < 0.08 {
                 [-0.17, -0.21, 0.39]
+            } else if frame2.contains(&phi) {
+                [-0.2, -0.2, 0.9]
             } else if phi < 0.5 {
                 [0.9, -0.2, -0.3]
             } else {
@@ -613,6 +613,16 @@ mod tests {
             d.uncertainty.extend([0.3, 0.3, 0.45]);
             d.weight.push(1.0);
         }
+        d
+    }
+
+    /// Where no frame explains the motion (here phi < 0.08, as when leaving a start fixed in
+    /// the world) the costs are noise that happens to favour frame 2, which explains nothing
+    /// anywhere else. With the per-frame constant frame 2 stays out there too; without it
+    /// (the paper's loss) it takes the weight.
+    #[test]
+    fn constant_keeps_a_frame_followed_nowhere_out_where_costs_are_noise() {
+        let d = noisy_start(200, 0.0..0.0);
         let worst_at_start = |cfg: &ClassifierConfig| {
             let c = Classifier::fit(&d, 3, cfg).unwrap();
             let mut a = [0.0; 3];
@@ -633,23 +643,7 @@ mod tests {
     /// it still wins. Without the offset the noise gives it the start.
     #[test]
     fn offset_keeps_a_frame_without_goal_out_of_noise_not_out_of_evidence() {
-        let mut d = RelevanceData::default();
-        for i in 0..1000 {
-            let phi = i as f64 / 999.0;
-            d.phi.push(phi);
-            d.similarity.extend(if phi < 0.08 {
-                [-0.17, -0.21, 0.39]
-            } else if phi < 0.5 {
-                [0.9, -0.2, -0.3]
-            } else if phi < 0.8 {
-                [-0.2, -0.2, 0.9]
-            } else {
-                [-0.2, 0.9, -0.3]
-            });
-            d.variance_sign.extend([0.0, 0.0, 0.0]);
-            d.uncertainty.extend([0.3, 0.3, 0.45]);
-            d.weight.push(1.0);
-        }
+        let mut d = noisy_start(1000, 0.5..0.8);
         let largest = |d: &RelevanceData, from: f64, to: f64| {
             let c = Classifier::fit(d, 3, &ClassifierConfig::default()).unwrap();
             let mut a = [0.0; 3];

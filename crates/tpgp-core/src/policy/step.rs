@@ -223,10 +223,10 @@ impl Policy {
         }
         let mut displacement = Vector3::zeros();
         let mut dphi_sum = 0.0;
+        let least = g.min_progress - 1.0;
         for m in 0..self.frames.len() {
             displacement += out.alpha[m] * ws.frame_displacement[m];
             let mut lag = out.phi_corr[m] - phi;
-            let least = g.min_progress - 1.0;
             if g.monotone_phi && g.p_phi * lag < least {
                 // The vote p_phi lag raised to min_progress - 1 (StepGains::monotone_phi);
                 // written on the lag so that an unbounded vote keeps the paper's arithmetic
