@@ -81,6 +81,7 @@ fn print_model(path: &Path, model: &AnyModel) {
                 }
                 None => println!("  phase attractor: none"),
             }
+            print_gate(m);
             let mut aux = Vec::new();
             if m.auxiliary.orientations.is_some() {
                 aux.push("orientations");
@@ -336,4 +337,26 @@ fn print_recording(inv: &Inventory, read: &Result<Recording, String>) {
         }
         Err(e) => println!("  not readable as a demonstration: {e}"),
     }
+}
+
+/// The phase gate's setting and the goals it holds phi at (`StepGains::gate`).
+fn print_gate(m: &tpgp_core::model::Model) {
+    if m.gains.gate <= 0.0 {
+        println!("  phase gate: off");
+        return;
+    }
+    // The model was validated on loading, so the policy builds.
+    let gates = tpgp_core::policy::Policy::new(m).map(|p| p.gates().to_vec()).unwrap_or_default();
+    if gates.is_empty() {
+        println!(
+            "  phase gate: {} radii, but no frame leads at a goal before the end",
+            m.gains.gate
+        );
+        return;
+    }
+    let goals: Vec<String> = gates
+        .iter()
+        .map(|g| format!("{} at phi {:.3} (radius {:.3})", m.frame_names[g.frame], g.phi, g.radius))
+        .collect();
+    println!("  phase gate: phi waits until within {} radii of {}", m.gains.gate, goals.join(", "));
 }

@@ -48,6 +48,10 @@ fn model() -> &'static Path {
             ),
             "{shown}"
         );
+        assert!(
+            shown.contains("phase gate: phi waits until within 4 radii of frame1 at phi"),
+            "{shown}"
+        );
         (dir, path)
     });
     path

@@ -104,7 +104,8 @@ pub struct StepGains {
     pub monotone_phi: bool,
     /// With `monotone_phi`, the least rate at which phi advances, as a share (0..=1) of the
     /// nominal rate: the votes slow the progress down but never stop it, so a skill takes at
-    /// most `1 / min_progress` times its nominal duration. Why: a stopped phi fixes the
+    /// most `1 / min_progress` times its nominal duration (plus the phase gate's holds,
+    /// `gate`). Why: a stopped phi fixes the
     /// attractor's target and the classifier's weights; where these hold the robot still away
     /// from the data, the waiting votes never change and the rollout stands until its step cap
     /// (docs/defaults.md). The default training's is 0.1; 0 lets a vote stop the progress, and
@@ -112,6 +113,20 @@ pub struct StepGains {
     /// roll out as they did.
     #[serde(default)]
     pub min_progress: f64,
+    /// The phase gate: how near the robot must be to a frame's goal, in RMS radii of the
+    /// demonstrations there, before phi runs past it ([`crate::policy`], step 6). Each frame's
+    /// goal is where its demonstrations agree most, gated where the classifier gives that
+    /// frame more than half the weight. Short of it, phi is held at the goal's phase and the
+    /// local GPs' step kept from leading away from the goal, only while the step closes in on
+    /// it at least `min_progress` times as fast as the pull alone would (the way out). Why:
+    /// with frames farther apart than in training, a frame's progress vote can drive phi past
+    /// a goal the robot is still travelling to, and the goal is skipped
+    /// (docs/generalisation.md). Acts only with `min_progress` and `pull` above 0 and an
+    /// attractor (its knots place the goals). The default training's is 4; 0 is off, and a
+    /// model or configuration file that leaves it out reads 0, so models written before it
+    /// roll out as they did.
+    #[serde(default)]
+    pub gate: f64,
     /// The attractor's pull: the fraction of the distance to its target closed per phi-grid
     /// step ([`crate::attractor`]).
     pub pull: f64,
@@ -145,6 +160,7 @@ impl Default for StepGains {
             confidence_cap: 5.0,
             monotone_phi: true,
             min_progress: 0.1,
+            gate: 4.0,
             pull: 0.07,
             feedforward: 0.4,
             relevance_floor: 0.0,
@@ -162,6 +178,7 @@ impl StepGains {
             confidence_cap: 0.0,
             monotone_phi: false,
             min_progress: 0.0,
+            gate: 0.0,
             pull: 0.0,
             feedforward: 0.0,
             relevance_floor: 0.0,
@@ -302,7 +319,7 @@ pub const MAX_STEPS: usize = 1_000_000;
 /// The largest [`StepGains::confidence_cap`] a model file may hold (and training accepts).
 pub const MAX_CONFIDENCE_CAP: f64 = 1e12;
 
-/// The largest p_v, p_phi, confidence exponent and speed margin a model file may hold (and
+/// The largest p_v, p_phi, confidence exponent, gate and speed margin a model file may hold (and
 /// training accepts): far beyond any useful value (the defaults are 2, 10, 1 and 1.5), so a
 /// larger one is a corrupted file or a typo, not a tuning choice.
 pub const MAX_GAIN: f64 = 1000.0;

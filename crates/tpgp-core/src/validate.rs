@@ -381,6 +381,7 @@ impl Model {
         let cap = crate::model::MAX_CONFIDENCE_CAP;
         setting("gains.confidence_cap", g.confidence_cap, 0.0, cap, "a value in 0..=1e12")?;
         setting("gains.min_progress", g.min_progress, 0.0, 1.0, SHARE)?;
+        setting("gains.gate", g.gate, 0.0, MAX_GAIN, "a value in 0..=1000")?;
         setting("gains.pull", g.pull, 0.0, 1.0, SHARE)?;
         setting("gains.feedforward", g.feedforward, 0.0, 1.0, SHARE)?;
         setting("gains.relevance_floor", g.relevance_floor, 0.0, 1.0, SHARE)?;

@@ -85,3 +85,36 @@ fn ten_thousand_steps_allocate_nothing() {
     check(2, 2, 100, 2000, 1.0);
     check(3, 3, 200, 10_000, 1.0);
 }
+
+#[test]
+fn steps_at_the_phase_gate_allocate_nothing() {
+    // A trained via-point model (three_frame, dev seed 1) has gates; states just short of the
+    // first gate, near to far from its goal, so the gate holds (its way out checked) or the
+    // robot is near enough.
+    let set = tpgp_lab::synth::generate(tpgp_lab::synth::Task::ThreeFrame, 6, 0, 1).unwrap();
+    let config = tpgp_core::train::TrainConfig::default();
+    let (model, _) = tpgp_core::train::train(&set.train, &set.frame_names, &config).unwrap();
+    let policy = Policy::new(&model).unwrap();
+    let gate = policy.gates().first().cloned().expect("a gate");
+    let (mut ws, mut out) = (policy.workspace(), policy.output());
+    let poses = set.train[0].frames().to_vec();
+    let goal = poses[gate.frame].point_to_world(&gate.goal);
+    let states: Vec<(Vector3<f64>, f64)> = (0..2000)
+        .map(|i| {
+            let angle = i as f64 * 0.37;
+            let reach = gate.radius * (i % 50) as f64;
+            let p = goal + reach * Vector3::new(angle.cos(), angle.sin(), 0.0);
+            (p, gate.phi - 1e-4 * (i % 7) as f64)
+        })
+        .collect();
+    let before = allocations();
+    let mut held = 0;
+    for (p, phi) in &states {
+        let input = StepInput { position: *p, frames: &poses, phi: *phi };
+        policy.step(&mut ws, &input, &mut out).unwrap();
+        held += usize::from(out.phi() == gate.phi);
+    }
+    let after = allocations();
+    assert!(held > 100 && held < states.len(), "held {held} of {}", states.len());
+    assert_eq!(after - before, 0, "{} allocations at the gate", after - before);
+}

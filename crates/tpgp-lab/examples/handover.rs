@@ -1,5 +1,6 @@
 //! Diagnostic: relevance along rollouts on the approach scenes.
 //! `handover SEED SCENE [split]`; env CONF (`gains.confidence`), CAP (`gains.confidence_cap`),
+//! GATE (`gains.gate`), TRACE (a configuration whose rollout is printed),
 //! BIAS (`classifier.bias_var`), UNV (`classifier.unvisited_offset`), PW, LAMBDA_V and
 //! switches, as read below.
 use tpgp_core::metrics::{goal_distances, ordered_success};
@@ -23,6 +24,9 @@ fn main() {
     }
     if let Ok(c) = std::env::var("CAP") {
         config.gains.confidence_cap = c.parse().unwrap();
+    }
+    if let Ok(c) = std::env::var("GATE") {
+        config.gains.gate = c.parse().unwrap();
     }
     if let Ok(c) = std::env::var("UNV") {
         config.classifier.unvisited_offset = c.parse().unwrap();
@@ -52,6 +56,11 @@ fn main() {
     eprintln!("trained in {:.1}s", t.elapsed().as_secs_f64());
     let frames = model.frames();
     let verbose = std::env::var("V").is_ok();
+    if verbose {
+        for g in tpgp_core::policy::Policy::new(&model).unwrap().gates() {
+            println!("gate: frame {} phi {:.3} radius {:.4}", g.frame, g.phi, g.radius);
+        }
+    }
     let mut a = vec![0.0; frames];
     if verbose {
         print!("curve:");
@@ -76,6 +85,19 @@ fn main() {
         let goals = set.world_goals(d.frames());
         let ok = ordered_success(&r.positions, &goals, set.tolerance);
         let dist = goal_distances(&r.positions, &goals);
+        if std::env::var("TRACE").is_ok_and(|t| t == j.to_string()) {
+            for (i, p) in r.positions.iter().enumerate().step_by(4) {
+                let d: Vec<String> =
+                    goals.iter().map(|g| format!("{:.1}", (p - g).norm())).collect();
+                let k = i.min(r.alpha.len() - 1);
+                println!(
+                    "  step {i} phi {:.3} to goals [{}] alpha {:.2?}",
+                    r.phi[k],
+                    d.join(", "),
+                    r.alpha[k]
+                );
+            }
+        }
         let mut worst = vec![0.0f64; frames];
         let mut at = vec![0.0; frames];
         for (i, al) in r.alpha.iter().enumerate() {

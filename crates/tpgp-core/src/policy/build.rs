@@ -122,7 +122,7 @@ impl Policy {
     ///
     /// Validates `model` ([`Model::validate`], the one check) and precomputes everything a
     /// step needs (scaled inducing inputs, one k-d tree per frame over the lengthscale-scaled
-    /// training inputs, the attractor's inverted covariances).
+    /// training inputs, the attractor's inverted covariances, the phase gate's goals).
     pub fn with_period(model: &Model, dt: f64) -> Result<Policy, PolicyError> {
         model.validate()?;
         let max = model.timing.duration();
@@ -170,6 +170,7 @@ impl Policy {
                 .attractor
                 .as_ref()
                 .and_then(|a| CompiledAttractor::new(a, model.frames(), dim).ok()),
+            gates: super::gate::gates(model),
         }
     }
 }

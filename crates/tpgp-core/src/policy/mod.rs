@@ -34,7 +34,10 @@
 //!    v_m = p_phi (phi_corr_m - phi) (eq. 18); with `gains.monotone_phi` (the default
 //!    training's, not the paper's) v_m is raised to at least `gains.min_progress` - 1, so phi
 //!    never decreases, never stops for good (min_progress > 0), and a frame whose data are all
-//!    far from x cannot hold the progress back against the others;
+//!    far from x cannot hold the progress back against the others; with a phase gate
+//!    (`gains.gate` > 0, the default training's, not the paper's) phi waits at a leading
+//!    frame's goal until the robot is near it, for as long as the step closes in on it, and
+//!    the local GPs' step does not lead away from it meanwhile (the `gate` module);
 //! 7. time and limits: every rate above is per phi-grid step; one tick covers
 //!    dt / [`Model::grid_period`] grid steps of them ([`Policy::with_period`]; [`Policy::new`]
 //!    steps one grid step per call), phi is clamped to [0, 1] (in and out), each frame's
@@ -72,6 +75,7 @@
 
 mod build;
 mod error;
+mod gate;
 mod kdtree;
 mod simd;
 mod step;
@@ -81,6 +85,7 @@ mod step;
 pub use nalgebra::Vector3;
 
 pub use error::{PolicyError, StepError};
+pub use gate::Gate;
 pub use step::{GRIPPER_HYSTERESIS, OUT_OF_DISTRIBUTION_SHARE, StepInput, StepOutput};
 
 use faer::traits::pulp::Arch;
@@ -129,6 +134,9 @@ pub struct Policy {
     arch: Arch,
     /// The pull towards the demonstrated positions, when the model has one.
     attractor: Option<CompiledAttractor>,
+    /// The phase gate's goals (`gains.gate`), one per gated frame; empty without an
+    /// attractor.
+    gates: Vec<Gate>,
 }
 
 /// Scratch of one thread stepping a [`Policy`]; create it with [`Policy::workspace`].
@@ -183,6 +191,11 @@ impl Policy {
     /// The speed limit (world units per second): no step moves farther than this times dt.
     pub fn speed_limit(&self) -> f64 {
         self.max_step / self.period
+    }
+    /// The phase gate's goals in phi order (`gains.gate`; empty when it is off or the model
+    /// has no attractor).
+    pub fn gates(&self) -> &[Gate] {
+        &self.gates
     }
     /// The step gains.
     pub fn gains(&self) -> StepGains {

@@ -2,6 +2,7 @@
 
 use nalgebra::Vector3;
 
+use super::gate;
 use super::simd::FrameStep;
 use super::{MAX_INPUT, Policy, StepError, Workspace};
 use crate::attractor::AttractorGains;
@@ -237,22 +238,23 @@ impl Policy {
         }
         // One tick is `tick` grid steps of every rate (Policy::with_period).
         displacement *= self.tick;
-        let new_phi = (phi + self.tick * (self.c_phi + dphi_sum)).clamp(0.0, 1.0);
-        if let Some(a) = &self.attractor {
-            let gains = AttractorGains {
-                pull: g.pull * self.tick,
-                feedforward: g.feedforward,
-                relevance_floor: g.relevance_floor,
-            };
-            let (frames, phis, p) = (input.frames, (phi, new_phi), &input.position);
-            displacement = a.apply(&gains, frames, phis, &out.alpha, p, &displacement);
-        }
-        if dim == 2 {
-            displacement.z = 0.0;
-        }
-        let length = displacement.norm();
-        if length > self.max_step {
-            displacement *= self.max_step / length;
+        let free_phi = (phi + self.tick * (self.c_phi + dphi_sum)).clamp(0.0, 1.0);
+        let held = match self.gates.is_empty() {
+            true => None,
+            false => gate::binding(&self.gates, g.gate, dim, input, phi, free_phi),
+        };
+        let blended = displacement;
+        displacement = self.finish_displacement(input, &out.alpha, (phi, free_phi), &blended);
+        let mut new_phi = free_phi;
+        if let Some((at, goal)) = held {
+            // Held at the goal's phase (the gate module): the local GPs' step without its part
+            // leading away from the goal, and only while the step closes in on it.
+            let towards = gate::without_retreat(dim, &blended, &input.position, &goal);
+            let step = self.finish_displacement(input, &out.alpha, (phi, at), &towards);
+            let share = g.min_progress * g.pull * self.tick;
+            if gate::closes_in(dim, &step, &input.position, &goal, share) {
+                (new_phi, displacement) = (at, step);
+            }
         }
 
         let (mut var, mut prior) = (0.0, 0.0);
@@ -288,6 +290,36 @@ impl Policy {
         out.displacement = displacement;
         out.phi = new_phi;
         Ok(())
+    }
+
+    /// The blended local GPs' displacement `blended` (already scaled to the tick) made the
+    /// tick's step: the attractor's pull and feedforward from phi to the new phi (`phis`),
+    /// then the speed limit.
+    fn finish_displacement(
+        &self,
+        input: &StepInput<'_>,
+        alpha: &[f64],
+        phis: (f64, f64),
+        blended: &Vector3<f64>,
+    ) -> Vector3<f64> {
+        let g = &self.gains;
+        let mut displacement = *blended;
+        if let Some(a) = &self.attractor {
+            let gains = AttractorGains {
+                pull: g.pull * self.tick,
+                feedforward: g.feedforward,
+                relevance_floor: g.relevance_floor,
+            };
+            displacement = a.apply(&gains, input.frames, phis, alpha, &input.position, blended);
+        }
+        if self.dim == 2 {
+            displacement.z = 0.0;
+        }
+        let length = displacement.norm();
+        if length > self.max_step {
+            displacement *= self.max_step / length;
+        }
+        displacement
     }
 
     /// The `out.len()` training points of `frame` most correlated with the local GP input

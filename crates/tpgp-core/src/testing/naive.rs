@@ -39,6 +39,9 @@ pub struct NaiveStep {
     pub orientation: Option<[f64; 4]>,
     /// Gripper command.
     pub gripper: Option<f64>,
+    /// Whether the phase gate held phi this step (`Some(true)`), let go of a goal the step
+    /// did not close in on (`Some(false)`), or no gate was reached (`None`).
+    pub gate: Option<bool>,
 }
 
 /// One step computed the obvious way, following the seven parts of the
@@ -91,6 +94,7 @@ pub fn step_naive_with(
         out_of_distribution: false,
         orientation: None,
         gripper: None,
+        gate: None,
     };
     let mut dphi_sum = 0.0;
     let mut world_d = Vec::with_capacity(frames);
@@ -233,29 +237,55 @@ pub fn step_naive_with(
         dphi_sum += alpha[m] * c_phi * vote;
     }
     out.displacement *= tick;
-    out.phi = (phi + tick * (c_phi + dphi_sum)).clamp(0.0, 1.0);
-    if let Some(a) = &model.attractor {
+    let free_phi = (phi + tick * (c_phi + dphi_sum)).clamp(0.0, 1.0);
+    let blended = out.displacement;
+    // The attractor's terms for a step to `next_phi`, then the plane and the speed limit.
+    let finish = |blended: Vector3<f64>, next_phi: f64| -> Vector3<f64> {
+        let mut d = blended;
         let floor = g.relevance_floor;
-        if let Some(target) = attractor_target(a, input.frames, phi, &alpha, floor) {
+        let a = model.attractor.as_ref();
+        let found =
+            a.and_then(|a| Some((a, attractor_target(a, input.frames, phi, &alpha, floor)?)));
+        if let Some((a, target)) = found {
             if g.feedforward > 0.0 {
-                if let Some(next) = attractor_target(a, input.frames, out.phi, &alpha, floor) {
+                if let Some(next) = attractor_target(a, input.frames, next_phi, &alpha, floor) {
                     // The target's motion less its projection on the GPs' step.
-                    let (m, d) = (next - target, out.displacement);
-                    let dd = d.dot(&d);
+                    let m = next - target;
+                    let dd = blended.dot(&blended);
                     if dd > 0.0 {
-                        out.displacement += g.feedforward * (m - (m.dot(&d) / dd) * d);
+                        d += g.feedforward * (m - (m.dot(&blended) / dd) * blended);
                     }
                 }
             }
-            out.displacement += g.pull * tick * (target - input.position);
+            d += g.pull * tick * (target - input.position);
         }
-    }
-    if dim == 2 {
-        out.displacement.z = 0.0;
-    }
-    let limit = model.speed_limit() * dt;
-    if out.displacement.norm() > limit {
-        out.displacement = out.displacement.normalize() * limit;
+        if dim == 2 {
+            d.z = 0.0;
+        }
+        let limit = model.speed_limit() * dt;
+        if d.norm() > limit { d.normalize() * limit } else { d }
+    };
+    out.phi = free_phi;
+    out.displacement = finish(blended, free_phi);
+    let on = g.gate > 0.0 && g.min_progress > 0.0 && g.pull > 0.0;
+    let gate = model.attractor.as_ref().filter(|_| on);
+    if let Some((held, goal)) = gate.and_then(|a| naive_gate(model, a, input, phi, free_phi)) {
+        // Held while the step closes in on the goal at min_progress times the pull's rate; the
+        // GPs' step loses its component away from the goal.
+        let mut to_goal = goal - input.position;
+        if dim == 2 {
+            to_goal.z = 0.0;
+        }
+        let u = to_goal.normalize();
+        let retreat = blended.dot(&u).min(0.0);
+        let d = finish(blended - retreat * u, held);
+        let closing = to_goal.dot(&d) / to_goal.norm();
+        let kept = closing >= g.min_progress * g.pull * tick * to_goal.norm();
+        if kept {
+            out.phi = held;
+            out.displacement = d;
+        }
+        out.gate = Some(kept);
     }
     let mut var = 0.0;
     let mut prior = 0.0;
@@ -295,6 +325,49 @@ pub fn step_naive_with(
         });
     }
     Ok(out)
+}
+
+/// The phase gate written out: per frame its tightest knot (smallest covariance trace, first
+/// on ties), a gate where the classifier gives the frame more than half the weight at that
+/// knot's phi. The gate of lowest phi that the step from `phi` to `next` reaches or crosses
+/// while the robot is farther than `gate` RMS radii from the knot's mean holds phi at the
+/// knot's phi; returns that phi and the goal in the world.
+fn naive_gate(
+    model: &Model,
+    a: &crate::attractor::Attractor,
+    input: &StepInput<'_>,
+    phi: f64,
+    next: f64,
+) -> Option<(f64, Vector3<f64>)> {
+    let (dim, knots) = (model.dim, a.knots);
+    let mut found: Option<(f64, Vector3<f64>)> = None;
+    for (m, fg) in a.frames.iter().enumerate() {
+        let trace =
+            |k: usize| -> f64 { (0..dim).map(|i| fg.cov[k * dim * dim + i * dim + i]).sum() };
+        let mut best: Option<usize> = None;
+        for k in 0..knots {
+            if fg.informative[k] && best.is_none_or(|b| trace(k) < trace(b)) {
+                best = Some(k);
+            }
+        }
+        let Some(k) = best else { continue };
+        let knot_phi = k as f64 / (knots - 1) as f64;
+        let mut w = vec![0.0; model.frames()];
+        model.classifier.weights(knot_phi, &mut w);
+        let mut local = Vector3::zeros();
+        for i in 0..dim {
+            local[i] = fg.mean[k * dim + i];
+        }
+        let goal = input.frames[m].point_to_world(&local);
+        let gap = (0..dim).map(|i| (input.position[i] - goal[i]).powi(2)).sum::<f64>().sqrt();
+        let far = gap > model.gains.gate * trace(k).sqrt();
+        let crossed = phi <= knot_phi && knot_phi < next;
+        if w[m] > 0.5 && far && crossed && found.is_none_or(|(f, _)| knot_phi < f) {
+            // (A goal at phi 1 is never crossed: phi ends there.)
+            found = Some((knot_phi, goal));
+        }
+    }
+    found
 }
 
 /// The orientation blend written with nalgebra's quaternions: per frame the sign-aligned mean

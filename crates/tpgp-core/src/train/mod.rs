@@ -321,6 +321,7 @@ fn check_config(c: &TrainConfig) -> Result<(), TrainError> {
         ("gains.confidence", g.confidence, 0.0..=gain, "in 0..=1000"),
         ("gains.confidence_cap", g.confidence_cap, 0.0..=cap, "in 0..=1e12"),
         ("gains.min_progress", g.min_progress, 0.0..=1.0, "in 0..=1"),
+        ("gains.gate", g.gate, 0.0..=gain, "in 0..=1000"),
         ("gains.pull", g.pull, 0.0..=1.0, "in 0..=1"),
         ("gains.feedforward", g.feedforward, 0.0..=1.0, "in 0..=1"),
         ("gains.relevance_floor", g.relevance_floor, 0.0..=1.0, "in 0..=1"),
