@@ -159,8 +159,9 @@ fn poorly_covered_configurations_score_as_less_reliable() {
 fn a_missed_goal_outweighs_any_variance() {
     let (set, model) = fixture();
     let start = set.train[0].positions()[0];
-    // Far beyond anything demonstrated: the rollout cannot reach both goals.
-    let far = [Pose::planar(60.0, 60.0, 0.0).unwrap(), Pose::planar(-60.0, 60.0, PI).unwrap()];
+    // Beyond what the step cap lets the robot travel at the speed limit: the rollout cannot
+    // reach both goals. (With the phase gate it reaches goals at (60, 60) and (-60, 60).)
+    let far = [Pose::planar(600.0, 600.0, 0.0).unwrap(), Pose::planar(-600.0, 600.0, PI).unwrap()];
     let s = score(model, &start, &far).unwrap();
     assert!(s.goals_missed >= 1 && s.goals == 2, "{s:?}");
     assert!(s.total > 1.0 && s.total > s.variance, "{s:?}");

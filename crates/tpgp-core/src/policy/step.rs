@@ -239,10 +239,7 @@ impl Policy {
         // One tick is `tick` grid steps of every rate (Policy::with_period).
         displacement *= self.tick;
         let free_phi = (phi + self.tick * (self.c_phi + dphi_sum)).clamp(0.0, 1.0);
-        let held = match self.gates.is_empty() {
-            true => None,
-            false => gate::binding(&self.gates, g.gate, dim, input, phi, free_phi),
-        };
+        let held = gate::binding(&self.gates, g.gate, dim, input, phi, free_phi);
         let blended = displacement;
         displacement = self.finish_displacement(input, &out.alpha, (phi, free_phi), &blended);
         let mut new_phi = free_phi;
