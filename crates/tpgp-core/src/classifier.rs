@@ -106,6 +106,39 @@ impl Default for ClassifierConfig {
     }
 }
 
+impl ClassifierConfig {
+    /// Check every setting's range, as [`Classifier::fit`] needs them (training checks them
+    /// before its first stage).
+    pub fn check(&self) -> Result<(), ClassifierError> {
+        if self.inducing < 2 {
+            return Err(ClassifierError::Config(format!(
+                "inducing must be at least 2, got {}",
+                self.inducing
+            )));
+        }
+        for (name, v) in [
+            ("lengthscale", self.lengthscale),
+            ("signal_var", self.signal_var),
+            ("prior_weight", self.prior_weight),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(ClassifierError::Config(format!("{name} must be positive, got {v}")));
+            }
+        }
+        for (name, v) in [
+            ("lambda_g", self.lambda_g),
+            ("lambda_v", self.lambda_v),
+            ("bias_var", self.bias_var),
+            ("unvisited_offset", self.unvisited_offset),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(ClassifierError::Config(format!("{name} must be >= 0, got {v}")));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// Errors from training the classifier.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ClassifierError {
@@ -388,31 +421,7 @@ impl Classifier {
         if frames == 0 {
             return Err(ClassifierError::Config("at least one frame is needed".into()));
         }
-        if config.inducing < 2 {
-            return Err(ClassifierError::Config(format!(
-                "inducing must be at least 2, got {}",
-                config.inducing
-            )));
-        }
-        for (name, v) in [
-            ("lengthscale", config.lengthscale),
-            ("signal_var", config.signal_var),
-            ("prior_weight", config.prior_weight),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(ClassifierError::Config(format!("{name} must be positive, got {v}")));
-            }
-        }
-        for (name, v) in [
-            ("lambda_g", config.lambda_g),
-            ("lambda_v", config.lambda_v),
-            ("bias_var", config.bias_var),
-            ("unvisited_offset", config.unvisited_offset),
-        ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(ClassifierError::Config(format!("{name} must be >= 0, got {v}")));
-            }
-        }
+        config.check()?;
         let mc = config.inducing;
         let (ls, sv) = (config.lengthscale, config.signal_var);
         let inducing: Vec<f64> = (0..mc).map(|j| j as f64 / (mc - 1) as f64).collect();

@@ -5,7 +5,7 @@
 use std::path::Path;
 
 use tpgp_core::model::{MAX_GAIN, MAX_STEPS, Model, StepGains};
-use tpgp_core::train::{MAX_PHI_GRID, TrainConfig, TrainError, train};
+use tpgp_core::train::{MAX_PHI_GRID, TrainConfig, TrainError, train, train_with_progress};
 use tpgp_core::tuning::TunedConfig;
 use tpgp_lab::synth::{Task, generate};
 
@@ -62,6 +62,45 @@ fn settings_beyond_what_a_model_file_holds_are_refused_before_training() {
         let err = train(&set.train, &set.frame_names, &config).unwrap_err();
         assert!(matches!(err, TrainError::Setting { field: f, .. } if f == field), "{err}");
         assert!(err.to_string().starts_with(field), "{err}");
+    }
+}
+
+/// A classifier setting out of range is refused before the first stage (alignment), not after
+/// the local policies are trained, and the message names it.
+#[test]
+fn classifier_settings_are_refused_before_any_stage() {
+    let set = generate(Task::TwoFrame, 3, 0, 2).unwrap();
+    let bad = [
+        ("lambda_g", {
+            let mut c = quick();
+            c.classifier.lambda_g = -1.0;
+            c
+        }),
+        ("unvisited_offset", {
+            let mut c = quick();
+            c.classifier.unvisited_offset = f64::NAN;
+            c
+        }),
+        ("inducing", {
+            let mut c = quick();
+            c.classifier.inducing = 1;
+            c
+        }),
+        ("lengthscale", {
+            let mut c = quick();
+            c.classifier.lengthscale = 0.0;
+            c
+        }),
+    ];
+    for (name, config) in bad {
+        let mut stages = 0;
+        let result = train_with_progress(&set.train, &set.frame_names, &config, &mut |_| {
+            stages += 1;
+        });
+        let err = result.unwrap_err();
+        assert!(matches!(err, TrainError::Classifier(_)), "{name}: {err}");
+        assert!(err.to_string().contains(name), "{name}: {err}");
+        assert_eq!(stages, 0, "{name}: refused after {stages} stages");
     }
 }
 

@@ -334,6 +334,8 @@ fn check_config(c: &TrainConfig) -> Result<(), TrainError> {
     if g.k_corr == 0 {
         return bad("gains.k_corr", "at least 1", "0".into());
     }
+    // The classifier is the last stage: a bad setting must not cost the ones before it.
+    c.classifier.check()?;
     if !(c.max_steps_factor.is_finite() && c.max_steps_factor >= 1.0) {
         return bad("max_steps_factor", ">= 1", c.max_steps_factor.to_string());
     }
