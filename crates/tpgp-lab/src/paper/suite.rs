@@ -95,10 +95,12 @@ pub(crate) enum Switch {
     NoFeedforward,
     /// Progress votes as in the paper (`StepGains::monotone_phi` off).
     NoMonotone,
+    /// No phase gate (`StepGains::gate` 0).
+    NoGate,
 }
 
 impl Switch {
-    pub(crate) const ALL: [Switch; 8] = [
+    pub(crate) const ALL: [Switch; 9] = [
         Switch::Mean,
         Switch::Tuned,
         Switch::Selected,
@@ -107,6 +109,7 @@ impl Switch {
         Switch::NoAttractor,
         Switch::NoFeedforward,
         Switch::NoMonotone,
+        Switch::NoGate,
     ];
 
     pub(crate) fn label(self) -> &'static str {
@@ -119,6 +122,7 @@ impl Switch {
             Switch::NoAttractor => "- attractor",
             Switch::NoFeedforward => "- attractor feedforward",
             Switch::NoMonotone => "- bounded progress votes",
+            Switch::NoGate => "- phase gate",
         }
     }
 
@@ -132,6 +136,7 @@ impl Switch {
             Switch::NoAttractor => c.train.attractor = None,
             Switch::NoFeedforward => c.train.gains.feedforward = 0.0,
             Switch::NoMonotone => c.train.gains.monotone_phi = false,
+            Switch::NoGate => c.train.gains.gate = 0.0,
         }
     }
 }
