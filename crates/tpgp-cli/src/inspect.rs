@@ -345,6 +345,14 @@ fn print_gate(m: &tpgp_core::model::Model) {
         println!("  phase gate: off");
         return;
     }
+    if m.gains.min_progress <= 0.0 || m.gains.pull <= 0.0 || m.attractor.is_none() {
+        println!(
+            "  phase gate: {} radii, inactive (it needs min_progress and pull above 0 and an \
+             attractor)",
+            m.gains.gate
+        );
+        return;
+    }
     // The model was validated on loading, so the policy builds.
     let gates = tpgp_core::policy::Policy::new(m).map(|p| p.gates().to_vec()).unwrap_or_default();
     if gates.is_empty() {

@@ -30,7 +30,7 @@ fn via_point_model() -> (TaskSet, Model) {
 /// robot is within tolerance of the via-point (goal 1).
 fn hand_over_and_arrival(
     set: &TaskSet,
-    frames: &[tpgp_core::geometry::Pose],
+    frames: &[Pose],
     t: &Trajectory,
 ) -> (Option<usize>, Option<usize>) {
     let via = set.world_goals(frames)[1];

@@ -134,8 +134,7 @@ pub struct Policy {
     arch: Arch,
     /// The pull towards the demonstrated positions, when the model has one.
     attractor: Option<CompiledAttractor>,
-    /// The phase gate's goals (`gains.gate`), one per gated frame; empty without an
-    /// attractor.
+    /// The phase gate's goals (`gains.gate`), one per gated frame, in phi order.
     gates: Vec<Gate>,
 }
 
@@ -192,8 +191,8 @@ impl Policy {
     pub fn speed_limit(&self) -> f64 {
         self.max_step / self.period
     }
-    /// The phase gate's goals in phi order (`gains.gate`; empty when it is off or the model
-    /// has no attractor).
+    /// The phase gate's goals in phi order (`gains.gate`; empty when it is off, when the least
+    /// progress or the pull is 0, or when the model has no attractor).
     pub fn gates(&self) -> &[Gate] {
         &self.gates
     }
