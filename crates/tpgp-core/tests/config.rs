@@ -4,6 +4,7 @@
 
 use std::path::Path;
 
+use tpgp_core::classifier::ClassifierConfig;
 use tpgp_core::model::{MAX_GAIN, MAX_STEPS, Model, StepGains};
 use tpgp_core::train::{MAX_PHI_GRID, TrainConfig, TrainError, train, train_with_progress};
 use tpgp_core::tuning::TunedConfig;
@@ -70,29 +71,16 @@ fn settings_beyond_what_a_model_file_holds_are_refused_before_training() {
 #[test]
 fn classifier_settings_are_refused_before_any_stage() {
     let set = generate(Task::TwoFrame, 3, 0, 2).unwrap();
-    let bad = [
-        ("lambda_g", {
-            let mut c = quick();
-            c.classifier.lambda_g = -1.0;
-            c
-        }),
-        ("unvisited_offset", {
-            let mut c = quick();
-            c.classifier.unvisited_offset = f64::NAN;
-            c
-        }),
-        ("inducing", {
-            let mut c = quick();
-            c.classifier.inducing = 1;
-            c
-        }),
-        ("lengthscale", {
-            let mut c = quick();
-            c.classifier.lengthscale = 0.0;
-            c
-        }),
+    type Spoil = fn(&mut ClassifierConfig);
+    let bad: [(&str, Spoil); 4] = [
+        ("lambda_g", |c| c.lambda_g = -1.0),
+        ("unvisited_offset", |c| c.unvisited_offset = f64::NAN),
+        ("inducing", |c| c.inducing = 1),
+        ("lengthscale", |c| c.lengthscale = 0.0),
     ];
-    for (name, config) in bad {
+    for (name, spoil) in bad {
+        let mut config = quick();
+        spoil(&mut config.classifier);
         let mut stages = 0;
         let result = train_with_progress(&set.train, &set.frame_names, &config, &mut |_| {
             stages += 1;

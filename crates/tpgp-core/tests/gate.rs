@@ -4,6 +4,8 @@
 //! until the robot is there, so the next frame's relevance rises only once that goal is
 //! reached; and it lets go of a goal the step does not close in on.
 
+mod common;
+
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -149,28 +151,9 @@ fn step_matches_reference_at_the_phase_gate() {
 /// refuses what the file would.
 #[test]
 fn files_keep_the_gate_and_older_files_read_none() {
-    let set = generate(Task::TwoFrame, 3, 0, 2).unwrap();
-    let mut config = TrainConfig::default();
-    config.gp.max_iter = 20;
-    config.phi_grid = 40;
-    let (model, _) = train(&set.train, &set.frame_names, &config).unwrap();
+    let (model, old) =
+        common::check_gain_in_files("gate", |g| &mut g.gate, 2.5, &[-1.0, 1001.0, f64::NAN]);
     let path = std::path::Path::new("m.json");
-    let mut kept = model.clone();
-    kept.gains.gate = 2.5;
-    assert_eq!(Model::from_json(&kept.to_json(), path).unwrap().gains.gate, 2.5);
-    for bad in [-1.0, 1001.0, f64::NAN] {
-        if !bad.is_nan() {
-            // (JSON has no NaN: a file cannot hold one.)
-            let mut m = model.clone();
-            m.gains.gate = bad;
-            let err = Model::from_json(&m.to_json(), path).unwrap_err();
-            assert!(err.to_string().contains("gains.gate"), "{bad}: {err}");
-        }
-        let mut c = config.clone();
-        c.gains.gate = bad;
-        let err = train(&set.train, &set.frame_names, &c).unwrap_err();
-        assert!(err.to_string().starts_with("gains.gate"), "{bad}: {err}");
-    }
     // Without a least progress or a pull the gate would have no way out: it is off.
     for (least, pull) in [(0.0, 0.07), (0.1, 0.0)] {
         let mut m = model.clone();
@@ -179,9 +162,5 @@ fn files_keep_the_gate_and_older_files_read_none() {
         assert!(Policy::new(&read).unwrap().gates().is_empty(), "{least} {pull}");
     }
     assert!(!Policy::new(&model).unwrap().gates().is_empty(), "the default is on");
-    let mut json: serde_json::Value = serde_json::from_str(&model.to_json()).unwrap();
-    json["model"]["gains"].as_object_mut().unwrap().remove("gate").expect("written");
-    let old = Model::from_json(&json.to_string(), path).unwrap();
-    assert_eq!(old.gains.gate, 0.0);
     assert!(Policy::new(&old).unwrap().gates().is_empty());
 }

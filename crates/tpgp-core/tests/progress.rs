@@ -3,7 +3,8 @@
 //! bounded votes of `StepGains::monotone_phi` (the default) let it finish; and where the
 //! bounded votes stop it, the least progress of `StepGains::min_progress` lets it go on.
 
-use tpgp_core::model::Model;
+mod common;
+
 use tpgp_core::rollout::{RolloutOptions, rollout};
 use tpgp_core::train::{TrainConfig, train};
 use tpgp_lab::evaluation::score;
@@ -84,30 +85,10 @@ fn least_progress_ends_a_stand_still_the_bounded_votes_cannot() {
 /// such key) reads 0, so it rolls out as it did; training refuses what the file would.
 #[test]
 fn files_keep_the_least_progress_and_older_files_read_none() {
-    let set = generate(Task::TwoFrame, 3, 0, 2).unwrap();
-    let mut config = TrainConfig::default();
-    config.gp.max_iter = 20;
-    config.phi_grid = 40;
-    let (model, _) = train(&set.train, &set.frame_names, &config).unwrap();
-    let path = std::path::Path::new("m.json");
-    let mut kept = model.clone();
-    kept.gains.min_progress = 0.25;
-    assert_eq!(Model::from_json(&kept.to_json(), path).unwrap().gains.min_progress, 0.25);
-    for bad in [-0.1, 1.5, f64::NAN] {
-        // (JSON has no NaN: a file cannot hold one.)
-        if !bad.is_nan() {
-            let mut m = model.clone();
-            m.gains.min_progress = bad;
-            let err = Model::from_json(&m.to_json(), path).unwrap_err();
-            assert!(err.to_string().contains("gains.min_progress"), "{bad}: {err}");
-        }
-        let mut c = config.clone();
-        c.gains.min_progress = bad;
-        let err = train(&set.train, &set.frame_names, &c).unwrap_err();
-        assert!(err.to_string().starts_with("gains.min_progress"), "{bad}: {err}");
-    }
-    let mut json: serde_json::Value = serde_json::from_str(&model.to_json()).unwrap();
-    json["model"]["gains"].as_object_mut().unwrap().remove("min_progress").expect("written");
-    let old = Model::from_json(&json.to_string(), path).unwrap();
-    assert_eq!(old.gains.min_progress, 0.0);
+    common::check_gain_in_files(
+        "min_progress",
+        |g| &mut g.min_progress,
+        0.25,
+        &[-0.1, 1.5, f64::NAN],
+    );
 }

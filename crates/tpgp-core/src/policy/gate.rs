@@ -60,17 +60,18 @@ pub(crate) fn gates(model: &Model) -> Vec<Gate> {
     let spacing = 1.0 / (knots - 1) as f64;
     let mut weights = vec![0.0; model.frames()];
     let mut out = Vec::new();
-    for (frame, g) in a.frames.iter().enumerate() {
-        let trace = |k: usize| (0..dim).map(|i| g.cov[(k * dim + i) * dim + i]).sum::<f64>();
-        let tightest =
-            (0..knots).filter(|&k| g.informative[k]).min_by(|&i, &j| trace(i).total_cmp(&trace(j)));
+    for (frame, fg) in a.frames.iter().enumerate() {
+        let trace = |k: usize| (0..dim).map(|i| fg.cov[(k * dim + i) * dim + i]).sum::<f64>();
+        let tightest = (0..knots)
+            .filter(|&k| fg.informative[k])
+            .min_by(|&i, &j| trace(i).total_cmp(&trace(j)));
         let Some(k) = tightest else { continue };
         let phi = k as f64 * spacing;
         model.classifier.weights(phi, &mut weights);
         // A goal at the end of the skill holds nothing: phi stops there anyway.
         if weights[frame] > LEADING_WEIGHT && phi < 1.0 {
             let mut goal = Vector3::zeros();
-            goal.as_mut_slice()[..dim].copy_from_slice(&g.mean[k * dim..(k + 1) * dim]);
+            goal.as_mut_slice()[..dim].copy_from_slice(&fg.mean[k * dim..(k + 1) * dim]);
             let radius = trace(k).max(0.0).sqrt();
             out.push(Gate { frame, phi, goal, radius });
         }

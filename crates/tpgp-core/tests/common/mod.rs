@@ -1,0 +1,47 @@
+//! Support shared by integration tests (a module, not a test binary of its own).
+
+use std::path::Path;
+
+use tpgp_core::model::{Model, StepGains};
+use tpgp_core::train::{TrainConfig, train};
+use tpgp_lab::synth::{Task, generate};
+
+/// A quick two_frame model with one step gain's file rules checked: `kept` set on the model
+/// survives a save and load; each of `bad` is refused by the loader (naming `gains.KEY`;
+/// NaN only by training, JSON has none) and by training (its message starts with it); a file
+/// without the key reads it as 0. Returns the trained model and the one read without the key.
+pub fn check_gain_in_files(
+    key: &str,
+    gain: fn(&mut StepGains) -> &mut f64,
+    kept: f64,
+    bad: &[f64],
+) -> (Model, Model) {
+    let set = generate(Task::TwoFrame, 3, 0, 2).unwrap();
+    let mut config = TrainConfig::default();
+    config.gp.max_iter = 20;
+    config.phi_grid = 40;
+    let (model, _) = train(&set.train, &set.frame_names, &config).unwrap();
+    let path = Path::new("m.json");
+    let name = format!("gains.{key}");
+    let mut m = model.clone();
+    *gain(&mut m.gains) = kept;
+    let mut read = Model::from_json(&m.to_json(), path).unwrap();
+    assert_eq!(*gain(&mut read.gains), kept, "{name} kept");
+    for &value in bad {
+        if !value.is_nan() {
+            let mut m = model.clone();
+            *gain(&mut m.gains) = value;
+            let err = Model::from_json(&m.to_json(), path).unwrap_err();
+            assert!(err.to_string().contains(&name), "{value}: {err}");
+        }
+        let mut c = config.clone();
+        *gain(&mut c.gains) = value;
+        let err = train(&set.train, &set.frame_names, &c).unwrap_err();
+        assert!(err.to_string().starts_with(&name), "{value}: {err}");
+    }
+    let mut json: serde_json::Value = serde_json::from_str(&model.to_json()).unwrap();
+    json["model"]["gains"].as_object_mut().unwrap().remove(key).expect("written");
+    let mut old = Model::from_json(&json.to_string(), path).unwrap();
+    assert_eq!(*gain(&mut old.gains), 0.0, "{name} missing reads 0");
+    (model, old)
+}
