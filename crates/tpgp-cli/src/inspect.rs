@@ -52,8 +52,10 @@ fn print_model(path: &Path, model: &AnyModel) {
             );
             let g = &m.gains;
             println!(
-                "  gains: p_v {}, p_phi {}, k_corr {}, c_phi {}, confidence {} (cap {})",
+                "  gains: p_v {} (on the variance above {} of the prior), p_phi {}, k_corr {}, \
+                 c_phi {}, confidence {} (cap {})",
                 g.p_v,
+                g.variance_floor,
                 g.p_phi,
                 g.k_corr,
                 m.c_phi(),

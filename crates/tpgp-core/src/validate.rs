@@ -376,6 +376,7 @@ impl Model {
         // defaults are p_v 2, p_phi 10, confidence 1, pull 0.07 and speed_margin 1.5.
         let g = &self.gains;
         setting("gains.p_v", g.p_v, 0.0, MAX_GAIN, "a value in 0..=1000")?;
+        setting("gains.variance_floor", g.variance_floor, 0.0, 1.0, SHARE)?;
         setting("gains.p_phi", g.p_phi, 0.0, MAX_GAIN, "a value in 0..=1000")?;
         setting("gains.confidence", g.confidence, 0.0, MAX_GAIN, "a value in 0..=1000")?;
         let cap = crate::model::MAX_CONFIDENCE_CAP;

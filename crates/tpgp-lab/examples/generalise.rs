@@ -6,7 +6,8 @@
 //! SEEDS like `1-6` or `1,2,3` (never 0 or 7: the shipped data and the tests' seed), TASKS
 //! like `two_frame,three_frame` or `all`. Each VARIANT is `name:key=value,key=value` with keys
 //! mean (0/1), knots, ridge, smooth, p_v, p_phi, k_corr, normalise, lambda_g, confidence
-//! (`gains.confidence`), monotone (0/1, `gains.monotone_phi`), gate (`gains.gate`), speed
+//! (`gains.confidence`), monotone (0/1, `gains.monotone_phi`), gate (`gains.gate`), vfloor
+//! (`gains.variance_floor`), speed
 //! (`speed_weighting`),
 //! tune (0/1: gains by validation, `TuneConfig::default()`), attractor (its gain; 0 switches
 //! it off; put it before knots_a, floor and ff, which it resets), knots_a (its knots), floor
@@ -94,6 +95,7 @@ fn parse_variant(spec: &str) -> (String, Method) {
             "cap" => c.gains.confidence_cap = f,
             "monotone" => c.gains.monotone_phi = f != 0.0,
             "gate" => c.gains.gate = f,
+            "vfloor" => c.gains.variance_floor = f,
             "speed" => c.speed_weighting = f,
             "tune" => tune = (f != 0.0).then(TuneConfig::default),
             "attractor" => {

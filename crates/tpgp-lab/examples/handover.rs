@@ -1,7 +1,7 @@
 //! Diagnostic: relevance along rollouts on the approach scenes.
 //! `handover SEED SCENE [split]`; env CONF (`gains.confidence`), CAP (`gains.confidence_cap`),
-//! GATE (`gains.gate`), TRACE (a configuration whose rollout is printed),
-//! BIAS (`classifier.bias_var`), UNV (`classifier.unvisited_offset`), PW, LAMBDA_V and
+//! GATE (`gains.gate`), VFLOOR (`gains.variance_floor`), TRACE (a configuration whose rollout
+//! is printed), BIAS (`classifier.bias_var`), UNV (`classifier.unvisited_offset`), PW, LAMBDA_V and
 //! switches, as read below.
 use tpgp_core::metrics::{goal_distances, ordered_success};
 use tpgp_core::rollout::{RolloutOptions, rollout};
@@ -27,6 +27,9 @@ fn main() {
     }
     if let Ok(c) = std::env::var("GATE") {
         config.gains.gate = c.parse().unwrap();
+    }
+    if let Ok(c) = std::env::var("VFLOOR") {
+        config.gains.variance_floor = c.parse().unwrap();
     }
     if let Ok(c) = std::env::var("UNV") {
         config.classifier.unvisited_offset = c.parse().unwrap();

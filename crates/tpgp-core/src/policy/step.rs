@@ -190,7 +190,9 @@ impl Policy {
             if let Some(mean) = &fp.mean {
                 mean.add_to(&x[..dim], phi, &mut pred.mean);
             }
-            let v = variance_correction(dim, g.p_v, pred.variance, &pred.grad, self.max_correction);
+            // Only the variance above the floor asks for a correction (StepGains::variance_floor).
+            let excess = (pred.variance - g.variance_floor * fp.prior_variance()).max(0.0);
+            let v = variance_correction(dim, g.p_v, excess, &pred.grad, self.max_correction);
             let mut local_d = Vector3::zeros();
             for i in 0..dim {
                 local_d[i] = pred.mean[i] + v[i];

@@ -175,7 +175,9 @@ pub fn step_naive_with(
             let h: Vec<f64> = grad[..dim].iter().map(|gi| gi / c).collect();
             let norm = h.iter().map(|hi| hi * hi).sum::<f64>().sqrt();
             for i in 0..dim {
-                let length = (g.p_v * var.sqrt()).min(model.speed_limit() * model.grid_period());
+                // Eq. 10 on the variance above the floor's share of the prior, os^2 s^2.
+                let excess = (var - g.variance_floor * os2 * gp.signal_var).max(0.0);
+                let length = (g.p_v * excess.sqrt()).min(model.speed_limit() * model.grid_period());
                 v[i] = -length * h[i] / norm;
             }
         }

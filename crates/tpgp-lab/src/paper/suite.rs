@@ -97,10 +97,12 @@ pub(crate) enum Switch {
     NoMonotone,
     /// No phase gate (`StepGains::gate` 0).
     NoGate,
+    /// Eq. 10's variance correction on the whole variance (`StepGains::variance_floor` 0).
+    NoVarianceFloor,
 }
 
 impl Switch {
-    pub(crate) const ALL: [Switch; 9] = [
+    pub(crate) const ALL: [Switch; 10] = [
         Switch::Mean,
         Switch::Tuned,
         Switch::Selected,
@@ -110,6 +112,7 @@ impl Switch {
         Switch::NoFeedforward,
         Switch::NoMonotone,
         Switch::NoGate,
+        Switch::NoVarianceFloor,
     ];
 
     pub(crate) fn label(self) -> &'static str {
@@ -123,6 +126,7 @@ impl Switch {
             Switch::NoFeedforward => "- attractor feedforward",
             Switch::NoMonotone => "- bounded progress votes",
             Switch::NoGate => "- phase gate",
+            Switch::NoVarianceFloor => "- variance floor",
         }
     }
 
@@ -137,6 +141,7 @@ impl Switch {
             Switch::NoFeedforward => c.train.gains.feedforward = 0.0,
             Switch::NoMonotone => c.train.gains.monotone_phi = false,
             Switch::NoGate => c.train.gains.gate = 0.0,
+            Switch::NoVarianceFloor => c.train.gains.variance_floor = 0.0,
         }
     }
 }
