@@ -35,7 +35,8 @@ def test_rollout_shapes_and_dtypes(trained, two_frame_set):
     np.testing.assert_allclose(r.alpha.sum(axis=1), 1.0, atol=1e-12)
     assert (r.variance >= 0).all()
     np.testing.assert_array_equal(r.positions[0], d.positions[0])
-    assert r.phi[0] == 0.0 and np.all(np.diff(r.phi) > 0)
+    # phi never decreases (it may wait at a goal: the phase gate) and runs to the end.
+    assert r.phi[0] == 0.0 and np.all(np.diff(r.phi) >= 0) and r.phi[-1] == 1.0
     assert r.gripper is None and r.orientations is None
     assert r.frame_names == trained.frame_names
 

@@ -51,11 +51,15 @@ fn print_model(path: &Path, model: &AnyModel) {
                 if m.classifier.bias.is_empty() { "" } else { ", a constant per frame" }
             );
             let g = &m.gains;
+            // The variance floor only where it is on (StepGains::variance_floor, off by default).
+            let floor = if g.variance_floor > 0.0 {
+                format!(" (on the variance above {} of the prior)", g.variance_floor)
+            } else {
+                String::new()
+            };
             println!(
-                "  gains: p_v {} (on the variance above {} of the prior), p_phi {}, k_corr {}, \
-                 c_phi {}, confidence {} (cap {})",
+                "  gains: p_v {}{floor}, p_phi {}, k_corr {}, c_phi {}, confidence {} (cap {})",
                 g.p_v,
-                g.variance_floor,
                 g.p_phi,
                 g.k_corr,
                 m.c_phi(),

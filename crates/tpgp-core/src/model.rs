@@ -74,15 +74,16 @@ pub struct StepGains {
     pub p_v: f64,
     /// The variance correction (eq. 10) acts on the latent variance above this share (0..=1)
     /// of the local GP's prior variance: its length is `p_v sqrt(max(var - floor prior, 0))`.
-    /// Why: the correction is there to bring the robot back to where a GP has data, but eq. 10
-    /// gives it a length p_v sqrt(var) in the gradient's direction whatever the gradient, and
-    /// at the data the latent variance is small, not zero: there it stepped across the
-    /// variance's valley and back every tick, and at the last goal it kept the robot near the
-    /// valley's bottom, which lies off where the demonstrations end (three_frame's final error
-    /// 0.10 against TP-GMM's 0.07, docs/generalisation.md). The default training's is 0.003 (a
-    /// standard deviation of 5.5 % of the prior's); 0 is the paper's eq. 10, and a model or
-    /// configuration file that leaves it out reads 0, so models written before it roll out as
-    /// they did.
+    /// Why: eq. 10 gives the correction a length p_v sqrt(var) in the gradient's direction
+    /// whatever the gradient, and at the data the latent variance is small, not zero: there it
+    /// steps across the variance's valley and back every tick, and at the last goal the
+    /// rollout ends somewhere in that back and forth instead of where the demonstrations end
+    /// (three_frame's final error 0.10 against TP-GMM's 0.07; 0.072 with 0.003). Off (0, the
+    /// paper's eq. 10) by default: the same back and forth is what pulls the robot through the
+    /// via-points and keeps it among wandering demonstrations, and 0.003 passed the via-points
+    /// twice as far off and doubled the approach scenes' Fréchet distance
+    /// (docs/generalisation.md, "The variance floor"). A model or configuration file that
+    /// leaves it out reads 0.
     #[serde(default)]
     pub variance_floor: f64,
     /// Progress correction gain p_phi (eqs. 11, 18).
@@ -167,7 +168,7 @@ impl Default for StepGains {
     fn default() -> Self {
         Self {
             p_v: 2.0,
-            variance_floor: 0.003,
+            variance_floor: 0.0,
             p_phi: 10.0,
             k_corr: 10,
             confidence: 1.0,
@@ -188,7 +189,6 @@ impl StepGains {
     /// attractor terms.
     pub fn paper() -> Self {
         Self {
-            variance_floor: 0.0,
             confidence: 0.0,
             confidence_cap: 0.0,
             monotone_phi: false,

@@ -2,7 +2,8 @@
 //! latent variance above a share of the prior. Without it the correction keeps a length of
 //! p_v sqrt(var) at the data, where the variance is small but not zero, and the rollout ends
 //! at the bottom of the variance's valley instead of where the demonstrations agree the skill
-//! ends (the attractor's last knot); with it the end is that target.
+//! ends (the attractor's last knot); with it the end is that target. Off by default (it
+//! costs the via-points, docs/generalisation.md); these tests set it.
 
 mod common;
 
@@ -16,7 +17,10 @@ use tpgp_core::testing::step_naive_with;
 use tpgp_core::train::{TrainConfig, train};
 use tpgp_lab::synth::{Task, TaskSet, generate};
 
-/// three_frame, dev seed 1: its held-out configurations ended 0.08 units off the attractor's
+/// The floor measured in docs/generalisation.md.
+const FLOOR: f64 = 0.003;
+
+/// three_frame, dev seed 1: its held-out configurations ended 0.06 units off the attractor's
 /// target without the floor (docs/generalisation.md).
 fn three_frame() -> (TaskSet, Model) {
     let set = generate(Task::ThreeFrame, 10, 20, 1).unwrap();
@@ -27,7 +31,7 @@ fn three_frame() -> (TaskSet, Model) {
 #[test]
 fn the_rollout_ends_at_the_target_not_at_the_bottom_of_the_variance() {
     let (set, mut model) = three_frame();
-    assert!(model.gains.variance_floor > 0.0, "on by default");
+    assert_eq!(model.gains.variance_floor, 0.0, "off by default");
     let attractor = model.attractor.clone().expect("the default training has one");
     let mut run = |floor: f64| {
         model.gains.variance_floor = floor;
@@ -47,7 +51,7 @@ fn the_rollout_ends_at_the_target_not_at_the_bottom_of_the_variance() {
         (off_target, final_error)
     };
     let (off_free, error_free) = run(0.0);
-    let (off, error) = run(TrainConfig::default().gains.variance_floor);
+    let (off, error) = run(FLOOR);
     // The tolerance is 0.5; the demonstrations land within 0.1 of the goal.
     assert!(off_free > 0.04, "without the floor the end is off the target: {off_free}");
     assert!(off < 0.02, "with it the end is the target: {off} (without {off_free})");
@@ -60,7 +64,8 @@ fn step_matches_reference_about_the_floor() {
     // offsets from none to several lengthscales: frames' variances below and above the floor
     // side by side, and the step agrees with the reference. With the floor at the whole prior
     // (no latent variance exceeds it) the step is exactly the one without correction (p_v 0).
-    let (set, model) = three_frame();
+    let (set, mut model) = three_frame();
+    model.gains.variance_floor = FLOOR;
     let (mut all_floor, mut without) = (model.clone(), model.clone());
     all_floor.gains.variance_floor = 1.0;
     without.gains.p_v = 0.0;
@@ -104,7 +109,7 @@ fn step_matches_reference_about_the_floor() {
 }
 
 /// Files keep the floor and refuse one outside 0..=1; a file written before it reads 0 (eq.
-/// 10 as the paper has it); training refuses what the file would.
+/// 10 as the paper has it, the default); training refuses what the file would.
 #[test]
 fn files_keep_the_floor_and_older_files_read_none() {
     let (model, old) = common::check_gain_in_files(
@@ -113,7 +118,7 @@ fn files_keep_the_floor_and_older_files_read_none() {
         0.05,
         &[-0.1, 1.5, f64::NAN],
     );
-    assert_eq!(model.gains.variance_floor, TrainConfig::default().gains.variance_floor);
+    assert_eq!(model.gains.variance_floor, 0.0, "off by default");
     assert_eq!(TrainConfig::paper().gains.variance_floor, 0.0, "the paper's eq. 10");
     assert_eq!(old.gains.variance_floor, 0.0);
 }

@@ -20,7 +20,7 @@
 //!    inputs (the paper's eq. 8 has the sign flipped);
 //! 3. variance correction v_m = -p_v sqrt(Sigma_m) g_m / |g_m|, zero when |g_m| is negligible
 //!    (g is divided by its largest component first, so far from data it does not underflow);
-//!    with `gains.variance_floor` = f > 0 (the default training's, not the paper's) Sigma_m
+//!    with `gains.variance_floor` = f > 0 (off in the default training and the paper) Sigma_m
 //!    there is replaced by max(Sigma_m - f S_m, 0), S_m the GP's prior variance, so that at
 //!    its data, where a GP knows the motion, the correction is 0;
 //! 4. displacement d = sum_m alpha_m R_m (mu_m + v_m) (eq. 17 with the rotation back to the

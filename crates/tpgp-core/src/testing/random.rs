@@ -188,9 +188,10 @@ pub fn random_model(
             k_corr: 10,
             confidence: 0.0,
             monotone_phi: true,
-            // The default training's attractor gains, and the (optional) relevance floor on
-            // so that the step's tests against the naive one cover it.
+            // The default training's attractor gains, and the (optional) relevance and
+            // variance floors on so that the step's tests against the naive one cover them.
             relevance_floor: 0.05,
+            variance_floor: 0.01,
             ..StepGains::default()
         },
         phi_grid,

@@ -97,8 +97,9 @@ pub(crate) enum Switch {
     NoMonotone,
     /// No phase gate (`StepGains::gate` 0).
     NoGate,
-    /// Eq. 10's variance correction on the whole variance (`StepGains::variance_floor` 0).
-    NoVarianceFloor,
+    /// Eq. 10's variance correction only on the variance above 0.003 of the prior
+    /// (`StepGains::variance_floor`, off by default).
+    VarianceFloor,
 }
 
 impl Switch {
@@ -112,7 +113,7 @@ impl Switch {
         Switch::NoFeedforward,
         Switch::NoMonotone,
         Switch::NoGate,
-        Switch::NoVarianceFloor,
+        Switch::VarianceFloor,
     ];
 
     pub(crate) fn label(self) -> &'static str {
@@ -126,7 +127,7 @@ impl Switch {
             Switch::NoFeedforward => "- attractor feedforward",
             Switch::NoMonotone => "- bounded progress votes",
             Switch::NoGate => "- phase gate",
-            Switch::NoVarianceFloor => "- variance floor",
+            Switch::VarianceFloor => "+ variance floor 0.003",
         }
     }
 
@@ -141,7 +142,7 @@ impl Switch {
             Switch::NoFeedforward => c.train.gains.feedforward = 0.0,
             Switch::NoMonotone => c.train.gains.monotone_phi = false,
             Switch::NoGate => c.train.gains.gate = 0.0,
-            Switch::NoVarianceFloor => c.train.gains.variance_floor = 0.0,
+            Switch::VarianceFloor => c.train.gains.variance_floor = 0.003,
         }
     }
 }
