@@ -1,9 +1,10 @@
 //! The variance floor (`StepGains::variance_floor`): eq. 10's correction acts only on the
 //! latent variance above a share of the prior. Without it the correction keeps a length of
 //! p_v sqrt(var) at the data, where the variance is small but not zero, and the rollout ends
-//! at the bottom of the variance's valley instead of where the demonstrations agree the skill
-//! ends (the attractor's last knot); with it the end is that target. Off by default (it
-//! costs the via-points, docs/generalisation.md); these tests set it.
+//! somewhere in its back and forth across the variance's valley instead of where the
+//! demonstrations agree the skill ends (the attractor's last knot); with it the end is that
+//! target. Off by default (it costs the via-points, docs/generalisation.md); these tests set
+//! it.
 
 mod common;
 
