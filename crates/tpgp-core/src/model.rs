@@ -81,7 +81,7 @@ pub struct StepGains {
     /// (three_frame's final error 0.10 against TP-GMM's 0.07; 0.072 with 0.003). Off (0, the
     /// paper's eq. 10) by default: the same back and forth is what pulls the robot through the
     /// via-points and keeps it among wandering demonstrations, and 0.003 passed the via-points
-    /// twice as far off and doubled the approach scenes' Fréchet distance
+    /// twice as far off and doubled approach_reach's Fréchet distance
     /// (docs/generalisation.md, "The variance floor"). A model or configuration file that
     /// leaves it out reads 0.
     #[serde(default)]

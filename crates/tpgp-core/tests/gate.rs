@@ -16,16 +16,14 @@ use tpgp_core::rollout::{RolloutOptions, Trajectory, rollout};
 use tpgp_core::testing::step_naive_with;
 use tpgp_core::train::{TrainConfig, train};
 use tpgp_lab::approach::Scene;
-use tpgp_lab::synth::{Shift, Task, TaskSet, generate, generate_shifted};
+use tpgp_lab::synth::{Shift, Task, TaskSet, generate_shifted};
 
 /// three_frame, dev seed 1: the far configurations the default missed without the gate
 /// (found scanning dev seeds 1-6, the only three far misses there; docs/generalisation.md).
 const SKIPPED: [usize; 3] = [1, 7, 12];
 
 fn via_point_model() -> (TaskSet, Model) {
-    let set = generate(Task::ThreeFrame, 10, 0, 1).unwrap();
-    let (model, _) = train(&set.train, &set.frame_names, &TrainConfig::default()).unwrap();
-    (set, model)
+    common::default_model(Task::ThreeFrame, 0, 1)
 }
 
 /// The first row where the frame after the via frame (frame 2) leads, and the first where the

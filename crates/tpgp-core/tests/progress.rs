@@ -62,8 +62,7 @@ fn far_frames_stall_the_papers_progress_and_not_the_bounded_one() {
 /// progress it goes on, and the letter is written.
 #[test]
 fn least_progress_ends_a_stand_still_the_bounded_votes_cannot() {
-    let set = generate(Task::Letter, 10, 0, 29).unwrap();
-    let (mut model, _) = train(&set.train, &set.frame_names, &TrainConfig::default()).unwrap();
+    let (set, mut model) = common::default_model(Task::Letter, 0, 29);
     assert!(model.gains.min_progress > 0.0, "on by default");
     let far = generate_shifted(Task::Letter, Shift::Far, 20, 29).unwrap();
     let config = &far[16];

@@ -15,8 +15,8 @@ use tpgp_core::model::Model;
 use tpgp_core::policy::{Policy, StepInput};
 use tpgp_core::rollout::{RolloutOptions, rollout};
 use tpgp_core::testing::step_naive_with;
-use tpgp_core::train::{TrainConfig, train};
-use tpgp_lab::synth::{Task, TaskSet, generate};
+use tpgp_core::train::TrainConfig;
+use tpgp_lab::synth::{Task, TaskSet};
 
 /// The floor measured in docs/generalisation.md.
 const FLOOR: f64 = 0.003;
@@ -24,9 +24,7 @@ const FLOOR: f64 = 0.003;
 /// three_frame, dev seed 1: its held-out configurations ended 0.06 units off the attractor's
 /// target without the floor (docs/generalisation.md).
 fn three_frame() -> (TaskSet, Model) {
-    let set = generate(Task::ThreeFrame, 10, 20, 1).unwrap();
-    let (model, _) = train(&set.train, &set.frame_names, &TrainConfig::default()).unwrap();
-    (set, model)
+    common::default_model(Task::ThreeFrame, 20, 1)
 }
 
 #[test]

@@ -4,7 +4,7 @@ use std::path::Path;
 
 use tpgp_core::model::{Model, StepGains};
 use tpgp_core::train::{TrainConfig, train};
-use tpgp_lab::synth::{Task, generate};
+use tpgp_lab::synth::{Task, TaskSet, generate};
 
 /// A quick two_frame model with one step gain's file rules checked: `kept` set on the model
 /// survives a save and load; each of `bad` is refused by the loader (naming `gains.KEY`;
@@ -44,4 +44,12 @@ pub fn check_gain_in_files(
     let mut old = Model::from_json(&json.to_string(), path).unwrap();
     assert_eq!(*gain(&mut old.gains), 0.0, "{name} missing reads 0");
     (model, old)
+}
+
+/// A task's set (10 training demonstrations, `n_test` held out) and the model the default
+/// training gives.
+pub fn default_model(task: Task, n_test: usize, seed: u64) -> (TaskSet, Model) {
+    let set = generate(task, 10, n_test, seed).unwrap();
+    let (model, _) = train(&set.train, &set.frame_names, &TrainConfig::default()).unwrap();
+    (set, model)
 }
