@@ -51,12 +51,15 @@ fn print_model(path: &Path, model: &AnyModel) {
                 if m.classifier.bias.is_empty() { "" } else { ", a constant per frame" }
             );
             let g = &m.gains;
-            // The variance floor only where it is on (StepGains::variance_floor, off by default).
-            let floor = if g.variance_floor > 0.0 {
-                format!(" (on the variance above {} of the prior)", g.variance_floor)
-            } else {
-                String::new()
-            };
+            // The variance floor and fade only where they are on (StepGains::variance_floor,
+            // off by default; variance_fade, off in the paper's preset).
+            let mut floor = String::new();
+            if g.variance_floor > 0.0 {
+                floor += &format!(" (on the variance above {} of the prior)", g.variance_floor);
+            }
+            if g.variance_fade > 0.0 {
+                floor += &format!(" (fading out over the last {} of phi)", g.variance_fade);
+            }
             println!(
                 "  gains: p_v {}{floor}, p_phi {}, k_corr {}, c_phi {}, confidence {} (cap {})",
                 g.p_v,

@@ -42,7 +42,10 @@ fn model() -> &'static Path {
         // The default training's additions to the paper, as `inspect` reports them.
         let shown = ok(dir.path(), &["inspect", path.to_str().expect("utf-8")]);
         assert!(shown.contains("progress votes: bounded"), "{shown}");
-        assert!(shown.contains("gains: p_v 2, p_phi"), "no variance floor by default: {shown}");
+        assert!(
+            shown.contains("gains: p_v 2 (fading out over the last 0.1 of phi), p_phi"),
+            "the variance fade and no variance floor by default: {shown}"
+        );
         assert!(
             shown.contains(
                 "phase attractor: gain 0.07, 25 knots over phi, relevance floor 0, feedforward 0.4"

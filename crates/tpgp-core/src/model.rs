@@ -82,10 +82,23 @@ pub struct StepGains {
     /// paper's eq. 10) by default: the same back and forth is what pulls the robot through the
     /// via-points and keeps it among wandering demonstrations, and 0.003 passed the via-points
     /// twice as far off and doubled approach_reach's Fréchet distance
-    /// (docs/generalisation.md, "The variance floor"). A model or configuration file that
-    /// leaves it out reads 0.
+    /// (docs/generalisation.md, "The variance floor"); `variance_fade` mends the end alone.
+    /// A model or configuration file that leaves it out reads 0.
     #[serde(default)]
     pub variance_floor: f64,
+    /// The variance correction (eq. 10) fades out over this last share (0..=1) of the phase:
+    /// p_v is scaled by `min((1 - phi) / variance_fade, 1)`, whole until phi reaches
+    /// `1 - variance_fade` and 0 at phi = 1. Why: the demonstrations end at rest, and there
+    /// eq. 10's correction (its length p_v sqrt(var) whatever the gradient) steps across the
+    /// variance's valley and back every tick, so the rollout ended somewhere in that back and
+    /// forth, not at the attractor's target (three_frame's final error 0.10 against
+    /// TP-GMM-LQR's 0.07); faded out, the pull brings the robot to the target (0.070), and the
+    /// via-points and the path before the last share are untouched, which `variance_floor`
+    /// does not leave them (docs/generalisation.md, "The end of the skill"). The default
+    /// training's is 0.1; 0 is the paper's eq. 10, and a model or configuration file that
+    /// leaves it out reads 0, so models written before it roll out as they did.
+    #[serde(default)]
+    pub variance_fade: f64,
     /// Progress correction gain p_phi (eqs. 11, 18).
     pub p_phi: f64,
     /// Number of most correlated training points averaged for phi_corr.
@@ -169,6 +182,7 @@ impl Default for StepGains {
         Self {
             p_v: 2.0,
             variance_floor: 0.0,
+            variance_fade: 0.1,
             p_phi: 10.0,
             k_corr: 10,
             confidence: 1.0,
@@ -185,10 +199,11 @@ impl Default for StepGains {
 }
 
 impl StepGains {
-    /// The paper's rollout (section IV-E): eq. 17's blending, eq. 18's votes unbounded, no
-    /// attractor terms.
+    /// The paper's rollout (section IV-E): eq. 10's correction whole to the end, eq. 17's
+    /// blending, eq. 18's votes unbounded, no attractor terms.
     pub fn paper() -> Self {
         Self {
+            variance_fade: 0.0,
             confidence: 0.0,
             confidence_cap: 0.0,
             monotone_phi: false,

@@ -377,6 +377,7 @@ impl Model {
         let g = &self.gains;
         setting("gains.p_v", g.p_v, 0.0, MAX_GAIN, "a value in 0..=1000")?;
         setting("gains.variance_floor", g.variance_floor, 0.0, 1.0, SHARE)?;
+        setting("gains.variance_fade", g.variance_fade, 0.0, 1.0, SHARE)?;
         setting("gains.p_phi", g.p_phi, 0.0, MAX_GAIN, "a value in 0..=1000")?;
         setting("gains.confidence", g.confidence, 0.0, MAX_GAIN, "a value in 0..=1000")?;
         let cap = crate::model::MAX_CONFIDENCE_CAP;

@@ -4,7 +4,8 @@
 //! somewhere in its back and forth across the variance's valley instead of where the
 //! demonstrations agree the skill ends (the attractor's last knot); with it the end is that
 //! target. Off by default (it costs the via-points, docs/generalisation.md); these tests set
-//! it.
+//! it, and take the variance fade (tests/variance_fade.rs), which mends the end on its own,
+//! out of the comparison.
 
 mod common;
 
@@ -31,6 +32,7 @@ fn three_frame() -> (TaskSet, Model) {
 fn the_rollout_ends_at_the_target_not_at_the_bottom_of_the_variance() {
     let (set, mut model) = three_frame();
     assert_eq!(model.gains.variance_floor, 0.0, "off by default");
+    model.gains.variance_fade = 0.0;
     let attractor = model.attractor.clone().expect("the default training has one");
     let mut run = |floor: f64| {
         model.gains.variance_floor = floor;

@@ -1,6 +1,6 @@
 //! Diagnostic: relevance along rollouts on the approach scenes.
 //! `handover SEED SCENE [split]`; env CONF (`gains.confidence`), CAP (`gains.confidence_cap`),
-//! GATE (`gains.gate`), VFLOOR (`gains.variance_floor`), TRACE (a configuration whose rollout
+//! GATE (`gains.gate`), VFLOOR (`gains.variance_floor`), FADE (`gains.variance_fade`), TRACE (a configuration whose rollout
 //! is printed), BIAS (`classifier.bias_var`), UNV (`classifier.unvisited_offset`), PW, LAMBDA_V and
 //! switches, as read below.
 use tpgp_core::metrics::{goal_distances, ordered_success};
@@ -30,6 +30,9 @@ fn main() {
     }
     if let Ok(c) = std::env::var("VFLOOR") {
         config.gains.variance_floor = c.parse().unwrap();
+    }
+    if let Ok(c) = std::env::var("FADE") {
+        config.gains.variance_fade = c.parse().unwrap();
     }
     if let Ok(c) = std::env::var("UNV") {
         config.classifier.unvisited_offset = c.parse().unwrap();

@@ -167,6 +167,7 @@ impl Policy {
         let phi = input.phi.clamp(0.0, 1.0);
         let g = &self.gains;
         self.relevance(phi, &mut ws.relevance_kernel, &mut out.alpha);
+        let p_v = g.p_v * variance_fade(phi, g.variance_fade);
 
         for (m, (fp, pose)) in self.frames.iter().zip(input.frames).enumerate() {
             let local = pose.point_to_local(&input.position);
@@ -192,7 +193,7 @@ impl Policy {
             }
             // Only the variance above the floor asks for a correction (StepGains::variance_floor).
             let excess = (pred.variance - g.variance_floor * fp.prior_variance()).max(0.0);
-            let v = variance_correction(dim, g.p_v, excess, &pred.grad, self.max_correction);
+            let v = variance_correction(dim, p_v, excess, &pred.grad, self.max_correction);
             let mut local_d = Vector3::zeros();
             for i in 0..dim {
                 local_d[i] = pred.mean[i] + v[i];
@@ -441,6 +442,13 @@ fn blend_orientations(alpha: &[f64], frames: &[([f64; 4], f64)]) -> [f64; 4] {
 
 fn dot4(a: &[f64; 4], b: &[f64; 4]) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3]
+}
+
+/// The share of p_v left at phi (StepGains::variance_fade): 1 until `1 - fade`, then down to 0
+/// at phi = 1.
+#[inline]
+pub(crate) fn variance_fade(phi: f64, fade: f64) -> f64 {
+    if fade > 0.0 { ((1.0 - phi) / fade).clamp(0.0, 1.0) } else { 1.0 }
 }
 
 /// v = -p_v sqrt(var) g / |g| (eq. 10 with the true gradient), zero when |g| is negligible,

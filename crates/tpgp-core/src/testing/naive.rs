@@ -177,7 +177,14 @@ pub fn step_naive_with(
             for i in 0..dim {
                 // Eq. 10 on the variance above the floor's share of the prior, os^2 s^2.
                 let excess = (var - g.variance_floor * os2 * gp.signal_var).max(0.0);
-                let length = (g.p_v * excess.sqrt()).min(model.speed_limit() * model.grid_period());
+                // Faded out over the last share of the phase, written out on its own.
+                let share = if g.variance_fade > 0.0 && phi > 1.0 - g.variance_fade {
+                    (1.0 - phi) / g.variance_fade
+                } else {
+                    1.0
+                };
+                let length =
+                    (g.p_v * share * excess.sqrt()).min(model.speed_limit() * model.grid_period());
                 v[i] = -length * h[i] / norm;
             }
         }

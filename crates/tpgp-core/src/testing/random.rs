@@ -189,9 +189,11 @@ pub fn random_model(
             confidence: 0.0,
             monotone_phi: true,
             // The default training's attractor gains, and the (optional) relevance and
-            // variance floors on so that the step's tests against the naive one cover them.
+            // variance floors and a wider variance fade on, so that the step's tests against
+            // the naive one cover them.
             relevance_floor: 0.05,
             variance_floor: 0.01,
+            variance_fade: 0.3,
             ..StepGains::default()
         },
         phi_grid,

@@ -318,6 +318,7 @@ fn check_config(c: &TrainConfig) -> Result<(), TrainError> {
     for (name, v, range, expected) in [
         ("gains.p_v", g.p_v, 0.0..=gain, "in 0..=1000"),
         ("gains.variance_floor", g.variance_floor, 0.0..=1.0, "in 0..=1"),
+        ("gains.variance_fade", g.variance_fade, 0.0..=1.0, "in 0..=1"),
         ("gains.p_phi", g.p_phi, 0.0..=gain, "in 0..=1000"),
         ("gains.confidence", g.confidence, 0.0..=gain, "in 0..=1000"),
         ("gains.confidence_cap", g.confidence_cap, 0.0..=cap, "in 0..=1e12"),
