@@ -22,7 +22,10 @@
 //!    (g is divided by its largest component first, so far from data it does not underflow);
 //!    with `gains.variance_floor` = f > 0 (off in the default training and the paper) Sigma_m
 //!    there is replaced by max(Sigma_m - f S_m, 0), S_m the GP's prior variance, so that at
-//!    its data, where a GP knows the motion, the correction is 0;
+//!    its data, where a GP knows the motion, the correction is 0; with `gains.variance_fade`
+//!    = w > 0 (the default training's 0.1, off in the paper) p_v is scaled by
+//!    min((1 - phi) / w, 1), so the correction fades out over the last share w of the phase
+//!    and the attractor alone settles the end;
 //! 4. displacement d = sum_m alpha_m R_m (mu_m + v_m) (eq. 17 with the rotation back to the
 //!    world that the paper omits); with confidence-weighted blending (`gains.confidence` =
 //!    beta > 0, off in the paper) alpha_m is first replaced by alpha_m (S_m / Sigma_m)^beta,

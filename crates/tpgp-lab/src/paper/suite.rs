@@ -97,13 +97,16 @@ pub(crate) enum Switch {
     NoMonotone,
     /// No phase gate (`StepGains::gate` 0).
     NoGate,
+    /// Eq. 10's variance correction whole to the end of the phase (`StepGains::variance_fade`
+    /// 0, the paper's).
+    NoVarianceFade,
     /// Eq. 10's variance correction only on the variance above 0.003 of the prior
     /// (`StepGains::variance_floor`, off by default).
     VarianceFloor,
 }
 
 impl Switch {
-    pub(crate) const ALL: [Switch; 10] = [
+    pub(crate) const ALL: [Switch; 11] = [
         Switch::Mean,
         Switch::Tuned,
         Switch::Selected,
@@ -113,6 +116,7 @@ impl Switch {
         Switch::NoFeedforward,
         Switch::NoMonotone,
         Switch::NoGate,
+        Switch::NoVarianceFade,
         Switch::VarianceFloor,
     ];
 
@@ -127,6 +131,7 @@ impl Switch {
             Switch::NoFeedforward => "- attractor feedforward",
             Switch::NoMonotone => "- bounded progress votes",
             Switch::NoGate => "- phase gate",
+            Switch::NoVarianceFade => "- variance fade",
             Switch::VarianceFloor => "+ variance floor 0.003",
         }
     }
@@ -142,6 +147,7 @@ impl Switch {
             Switch::NoFeedforward => c.train.gains.feedforward = 0.0,
             Switch::NoMonotone => c.train.gains.monotone_phi = false,
             Switch::NoGate => c.train.gains.gate = 0.0,
+            Switch::NoVarianceFade => c.train.gains.variance_fade = 0.0,
             Switch::VarianceFloor => c.train.gains.variance_floor = 0.003,
         }
     }
