@@ -280,9 +280,51 @@ fn bench_rollout(args: &BenchStepArgs, c: Config) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The phase gate's path (`StepGains::gate`): random models have no gates (no frame leads at
+/// a goal the demonstrations agree on), so a trained via-point model, three_frame from
+/// `tpgp_lab::synth` (6 demonstrations, dev seed 1, the allocation test's), with states just
+/// short of its first gate at 0 to 49 radii from the goal, so that the gate holds phi or lets
+/// it go. Timed with the gate on and, on the same states, off: the held steps run the
+/// attractor twice.
+fn bench_gate(args: &BenchStepArgs) -> anyhow::Result<()> {
+    use tpgp_lab::synth::{Task, generate};
+    let set = generate(Task::ThreeFrame, 6, 0, 1).context("the gate's demonstrations")?;
+    let config = tpgp_core::train::TrainConfig::default();
+    let (mut model, _) = tpgp_core::train::train(&set.train, &set.frame_names, &config)
+        .context("training the gate's model")?;
+    let policy = Policy::new(&model).context("the gate's policy")?;
+    let Some(gate) = policy.gates().first().cloned() else {
+        bail!("the trained three_frame model has no phase gate");
+    };
+    let poses = set.train[0].frames().to_vec();
+    let goal = poses[gate.frame].point_to_world(&gate.goal);
+    let pool: Vec<State> = (0..STATE_POOL)
+        .map(|i| {
+            let angle = i as f64 * 0.37;
+            let reach = gate.radius * (i % 50) as f64;
+            let p = goal + reach * Vector3::new(angle.cos(), angle.sin(), 0.0);
+            (p, poses.clone(), gate.phi - 1e-4 * (i % 7) as f64)
+        })
+        .collect();
+    let (mut ws, mut out) = (policy.workspace(), policy.output());
+    let mut held = 0;
+    for (p, frames, phi) in &pool {
+        policy.step(&mut ws, &StepInput { position: *p, frames, phi: *phi }, &mut out)?;
+        held += usize::from(out.phi() == gate.phi);
+    }
+    let label = format!("three_frame (trained, dim=2 frames=3) held={held}/{}", pool.len());
+    let sizes = (args.calls, args.warmup);
+    println!("step-gate {label} {}", time_steps(&policy, &pool, sizes, || {})?);
+    model.gains.gate = 0.0;
+    let off = Policy::new(&model).context("the gate's policy without the gate")?;
+    println!("step-gate-off {label} {}", time_steps(&off, &pool, sizes, || {})?);
+    Ok(())
+}
+
 /// Run `tpgp bench step`: `step`, `step-far` (states 10 data extents outside the data),
 /// `step-cold` (caches evicted before every call) and `step-naive` lines per configuration,
-/// then one `rollout` line for the first configuration.
+/// `step-gate` and `step-gate-off` (a trained model at its phase gate), then one `rollout`
+/// line for the first configuration.
 pub fn run(args: &BenchStepArgs) -> anyhow::Result<()> {
     if args.calls == 0 || args.naive_calls == 0 {
         bail!(
@@ -294,5 +336,6 @@ pub fn run(args: &BenchStepArgs) -> anyhow::Result<()> {
     for c in CONFIGS {
         bench_config(args, c)?;
     }
+    bench_gate(args)?;
     bench_rollout(args, CONFIGS[0])
 }

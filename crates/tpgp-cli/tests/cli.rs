@@ -471,6 +471,31 @@ fn bench_read_runs_on_a_small_log() {
     assert_eq!(r.frame_names, ["frame1", "frame2"]);
 }
 
+#[test]
+fn bench_step_lines_allocate_nothing_and_the_gate_holds_some_states() {
+    // Timing is the benchmark's business; the test checks what every run must show: no
+    // allocation on any real-time line (the naive reference allocates), and the gate's series
+    // on states where the gate holds phi for some and lets it go for others.
+    let dir = tempfile::tempdir().unwrap();
+    let args = ["bench", "step", "--calls", "60", "--naive-calls", "3", "--warmup", "5"];
+    let out = ok(dir.path(), &args);
+    let lines: Vec<&str> = out.lines().collect();
+    for kind in ["step ", "step-far ", "step-cold ", "step-gate ", "step-gate-off ", "rollout "] {
+        let of_kind: Vec<&&str> = lines.iter().filter(|l| l.starts_with(kind)).collect();
+        assert!(!of_kind.is_empty(), "no '{kind}' line: {out}");
+        for l in of_kind {
+            assert!(l.ends_with("allocs_per_step=0") || l.ends_with("allocs=0"), "{l}");
+        }
+    }
+    let naive = lines.iter().find(|l| l.starts_with("step-naive ")).expect("a naive line");
+    assert!(!naive.ends_with("allocs_per_step=0"), "the reference allocates: {naive}");
+    let gate = lines.iter().find(|l| l.starts_with("step-gate ")).unwrap();
+    let held = gate.split_whitespace().find_map(|w| w.strip_prefix("held=")).expect("held=");
+    let (k, n) = held.split_once('/').unwrap();
+    let (k, n): (usize, usize) = (k.parse().unwrap(), n.parse().unwrap());
+    assert!(k > 0 && k < n, "held {k} of {n}");
+}
+
 // ---------------------------------------------------------------------------------------------
 // Shell manners: pipes, one message per error, standard output, JSON, exit codes.
 
