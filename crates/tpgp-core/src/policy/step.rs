@@ -447,7 +447,7 @@ fn dot4(a: &[f64; 4], b: &[f64; 4]) -> f64 {
 /// The share of p_v left at phi (StepGains::variance_fade): 1 until `1 - fade`, then down to 0
 /// at phi = 1.
 #[inline]
-pub(crate) fn variance_fade(phi: f64, fade: f64) -> f64 {
+fn variance_fade(phi: f64, fade: f64) -> f64 {
     if fade > 0.0 { ((1.0 - phi) / fade).clamp(0.0, 1.0) } else { 1.0 }
 }
 
