@@ -91,6 +91,11 @@ fn print_model(path: &Path, model: &AnyModel) {
                 None => println!("  phase attractor: none"),
             }
             print_gate(m);
+            if g.hold_at_end {
+                println!("  at phi 1: the local GPs' step is off, the attractor holds the end");
+            } else {
+                println!("  at phi 1: the local GPs' step as before it");
+            }
             let mut aux = Vec::new();
             if m.auxiliary.orientations.is_some() {
                 aux.push("orientations");

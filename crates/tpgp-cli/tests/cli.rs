@@ -46,6 +46,7 @@ fn model() -> &'static Path {
             shown.contains("gains: p_v 2 (fading out over the last 0.1 of phi), p_phi"),
             "the variance fade and no variance floor by default: {shown}"
         );
+        assert!(shown.contains("at phi 1: the local GPs' step is off"), "{shown}");
         assert!(
             shown.contains(
                 "phase attractor: gain 0.07, 25 knots over phi, relevance floor 0, feedforward 0.4"

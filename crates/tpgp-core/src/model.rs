@@ -99,6 +99,19 @@ pub struct StepGains {
     /// leaves it out reads 0, so models written before it roll out as they did.
     #[serde(default)]
     pub variance_fade: f64,
+    /// At phi = 1 the skill is over: the local GPs' step (mean and variance correction) is 0,
+    /// so only the attractor's pull acts and holds the robot at its end target (without an
+    /// attractor the robot stands). Why: a controller that keeps stepping once phi has reached 1
+    /// (the moving set's rollouts run to the skill's nominal duration, a settle phase, a robot
+    /// waiting for its next command) got the local GPs' mean at phi = 1, which the phase
+    /// lengthscale mixes with the last arrival's motion, and drifted off the end (three_frame's
+    /// moving set on check seeds 8-13: 0.015 from the target when phi reached 1, 0.032 four
+    /// ticks later; docs/generalisation.md, "The end of the skill"). A rollout that stops when
+    /// phi reaches 1 is unchanged. On in the default training, off in the paper's rollout; a
+    /// model or configuration file that leaves it out reads false, so models written before it
+    /// roll out as they did.
+    #[serde(default)]
+    pub hold_at_end: bool,
     /// Progress correction gain p_phi (eqs. 11, 18).
     pub p_phi: f64,
     /// Number of most correlated training points averaged for phi_corr.
@@ -183,6 +196,7 @@ impl Default for StepGains {
             p_v: 2.0,
             variance_floor: 0.0,
             variance_fade: 0.1,
+            hold_at_end: true,
             p_phi: 10.0,
             k_corr: 10,
             confidence: 1.0,
@@ -199,11 +213,12 @@ impl Default for StepGains {
 }
 
 impl StepGains {
-    /// The paper's rollout (section IV-E): eq. 10's correction whole to the end, eq. 17's
-    /// blending, eq. 18's votes unbounded, no attractor terms.
+    /// The paper's rollout (section IV-E): eq. 10's correction whole to the end and the local
+    /// GPs' step at phi = 1, eq. 17's blending, eq. 18's votes unbounded, no attractor terms.
     pub fn paper() -> Self {
         Self {
             variance_fade: 0.0,
+            hold_at_end: false,
             confidence: 0.0,
             confidence_cap: 0.0,
             monotone_phi: false,

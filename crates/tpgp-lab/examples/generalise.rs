@@ -7,7 +7,7 @@
 //! like `two_frame,three_frame` or `all`. Each VARIANT is `name:key=value,key=value` with keys
 //! mean (0/1), knots, ridge, smooth, p_v, p_phi, k_corr, normalise, lambda_g, confidence
 //! (`gains.confidence`), monotone (0/1, `gains.monotone_phi`), gate (`gains.gate`), vfloor
-//! (`gains.variance_floor`), fade (`gains.variance_fade`), speed (`speed_weighting`),
+//! (`gains.variance_floor`), fade (`gains.variance_fade`), hold (0/1, `gains.hold_at_end`), speed (`speed_weighting`),
 //! tune (0/1: gains by validation, `TuneConfig::default()`), attractor (its gain; 0 switches
 //! it off; put it before knots_a, floor and ff, which it resets), knots_a (its knots), floor
 //! (its `relevance_floor`), ff (its `feedforward`), lambda_v (the classifier's uncertainty
@@ -96,6 +96,7 @@ fn parse_variant(spec: &str) -> (String, Method) {
             "gate" => c.gains.gate = f,
             "vfloor" => c.gains.variance_floor = f,
             "fade" => c.gains.variance_fade = f,
+            "hold" => c.gains.hold_at_end = f != 0.0,
             "speed" => c.speed_weighting = f,
             "tune" => tune = (f != 0.0).then(TuneConfig::default),
             "attractor" => {

@@ -25,7 +25,9 @@
 //!    its data, where a GP knows the motion, the correction is 0; with `gains.variance_fade`
 //!    = w > 0 (the default training's 0.1, off in the paper) p_v is scaled by
 //!    min((1 - phi) / w, 1), so the correction fades out over the last share w of the phase
-//!    and the attractor alone settles the end;
+//!    and the attractor alone settles the end; with `gains.hold_at_end` (the default
+//!    training's, not the paper's) mu_m + v_m is 0 at phi = 1: the skill is over and only the
+//!    attractor's pull (step 4) holds the robot at the end;
 //! 4. displacement d = sum_m alpha_m R_m (mu_m + v_m) (eq. 17 with the rotation back to the
 //!    world that the paper omits); with confidence-weighted blending (`gains.confidence` =
 //!    beta > 0, off in the paper) alpha_m is first replaced by alpha_m (S_m / Sigma_m)^beta,

@@ -168,6 +168,8 @@ impl Policy {
         let g = &self.gains;
         self.relevance(phi, &mut ws.relevance_kernel, &mut out.alpha);
         let p_v = g.p_v * variance_fade(phi, g.variance_fade);
+        // The skill is over at phi = 1 (StepGains::hold_at_end): no local GP step.
+        let over = g.hold_at_end && phi >= 1.0;
 
         for (m, (fp, pose)) in self.frames.iter().zip(input.frames).enumerate() {
             let local = pose.point_to_local(&input.position);
@@ -195,8 +197,10 @@ impl Policy {
             let excess = (pred.variance - g.variance_floor * fp.prior_variance()).max(0.0);
             let v = variance_correction(dim, p_v, excess, &pred.grad, self.max_correction);
             let mut local_d = Vector3::zeros();
-            for i in 0..dim {
-                local_d[i] = pred.mean[i] + v[i];
+            if !over {
+                for i in 0..dim {
+                    local_d[i] = pred.mean[i] + v[i];
+                }
             }
             ws.frame_displacement[m] = pose.vector_to_world(&local_d);
             out.variance[m] = pred.variance;

@@ -188,7 +188,11 @@ pub fn step_naive_with(
                 v[i] = -length * h[i] / norm;
             }
         }
-        let local_d = Vector3::new(mean[0] + v[0], mean[1] + v[1], mean[2] + v[2]);
+        let mut local_d = Vector3::new(mean[0] + v[0], mean[1] + v[1], mean[2] + v[2]);
+        if g.hold_at_end && phi == 1.0 {
+            // Once the skill is over only the attractor acts.
+            local_d = Vector3::zeros();
+        }
         world_d.push(pose.vector_to_world(&local_d));
 
         // Full scan in lengthscale-scaled space, sorted by (distance, index).

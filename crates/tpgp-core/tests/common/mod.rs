@@ -1,4 +1,6 @@
-//! Support shared by integration tests (a module, not a test binary of its own).
+//! Support shared by integration tests (a module, not a test binary of its own). Each test
+//! that includes it uses a part of it.
+#![allow(dead_code)]
 
 use std::path::Path;
 
