@@ -100,13 +100,15 @@ pub(crate) enum Switch {
     /// Eq. 10's variance correction whole to the end of the phase (`StepGains::variance_fade`
     /// 0, the paper's).
     NoVarianceFade,
+    /// The local GPs' step at phi = 1 as before it (`StepGains::hold_at_end` off, the paper's).
+    NoHold,
     /// Eq. 10's variance correction only on the variance above 0.003 of the prior
     /// (`StepGains::variance_floor`, off by default).
     VarianceFloor,
 }
 
 impl Switch {
-    pub(crate) const ALL: [Switch; 11] = [
+    pub(crate) const ALL: [Switch; 12] = [
         Switch::Mean,
         Switch::Tuned,
         Switch::Selected,
@@ -117,6 +119,7 @@ impl Switch {
         Switch::NoMonotone,
         Switch::NoGate,
         Switch::NoVarianceFade,
+        Switch::NoHold,
         Switch::VarianceFloor,
     ];
 
@@ -132,6 +135,7 @@ impl Switch {
             Switch::NoMonotone => "- bounded progress votes",
             Switch::NoGate => "- phase gate",
             Switch::NoVarianceFade => "- variance fade",
+            Switch::NoHold => "- hold at phi 1",
             Switch::VarianceFloor => "+ variance floor 0.003",
         }
     }
@@ -148,6 +152,7 @@ impl Switch {
             Switch::NoMonotone => c.train.gains.monotone_phi = false,
             Switch::NoGate => c.train.gains.gate = 0.0,
             Switch::NoVarianceFade => c.train.gains.variance_fade = 0.0,
+            Switch::NoHold => c.train.gains.hold_at_end = false,
             Switch::VarianceFloor => c.train.gains.variance_floor = 0.003,
         }
     }
