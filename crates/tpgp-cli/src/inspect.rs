@@ -94,7 +94,7 @@ fn print_model(path: &Path, model: &AnyModel) {
             if g.hold_at_end {
                 println!("  at phi 1: the local GPs' step is off, the attractor holds the end");
             } else {
-                println!("  at phi 1: the local GPs' step as before it");
+                println!("  at phi 1: the local GPs keep stepping (the paper's rollout)");
             }
             let mut aux = Vec::new();
             if m.auxiliary.orientations.is_some() {
