@@ -68,8 +68,10 @@ fn the_rollout_ends_at_the_target_and_the_path_before_the_fade_is_unchanged() {
 fn step_matches_reference_through_the_fade() {
     // States near the training demonstrations' last stretch, phi from 0.8 to 1: the step agrees
     // with the reference; before the fade it is the step without it, at phi = 1 the one
-    // without correction (p_v 0), exactly.
-    let (set, model) = three_frame();
+    // without correction (p_v 0), exactly. The hold at phi 1 (tests/end_hold.rs) is off, so
+    // that phi 1 shows the fade's own end.
+    let (set, mut model) = three_frame();
+    model.gains.hold_at_end = false;
     let (mut whole, mut without) = (model.clone(), model.clone());
     whole.gains.variance_fade = 0.0;
     without.gains.p_v = 0.0;
