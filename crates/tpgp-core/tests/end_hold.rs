@@ -8,21 +8,14 @@ mod common;
 use tpgp_core::model::Model;
 use tpgp_core::policy::{Policy, StepInput};
 use tpgp_core::rollout::{RolloutOptions, rollout};
-use tpgp_core::testing::step_naive_with;
 use tpgp_core::train::TrainConfig;
-use tpgp_lab::synth::{Task, TaskSet};
 
 /// Ticks stepped at phi = 1 after the rollout's end.
 const HELD: usize = 30;
 
-/// three_frame, dev seed 1 (docs/generalisation.md, "The end of the skill").
-fn three_frame() -> (TaskSet, Model) {
-    common::default_model(Task::ThreeFrame, 20, 1)
-}
-
 #[test]
 fn stepping_on_at_phi_1_holds_the_robot_at_the_end_target() {
-    let (set, model) = three_frame();
+    let (set, model) = common::three_frame();
     assert!(model.gains.hold_at_end, "the default training's");
     let attractor = model.attractor.clone().expect("the default training has one");
     let mut free = model.clone();
@@ -58,7 +51,7 @@ fn stepping_on_at_phi_1_holds_the_robot_at_the_end_target() {
 fn step_matches_reference_at_phi_1() {
     // At phi = 1 the step is the attractor's pull alone, and the reference computes the same
     // on its own; without the hold the two agree too, on a different step.
-    let (set, model) = three_frame();
+    let (set, model) = common::three_frame();
     let mut free = model.clone();
     free.gains.hold_at_end = false;
     for m in [&model, &free] {
@@ -67,13 +60,7 @@ fn step_matches_reference_at_phi_1() {
         for d in &set.train {
             for p in d.positions().iter().rev().take(40) {
                 let input = StepInput { position: *p, frames: d.frames(), phi: 1.0 };
-                policy.step(&mut ws, &input, &mut out).unwrap();
-                let want = step_naive_with(m, &input, policy.period(), None).unwrap();
-                let tol = 1e-9 * (1.0 + p.norm());
-                for k in 0..3 {
-                    let (a, b) = (out.displacement()[k], want.displacement[k]);
-                    assert!((a - b).abs() <= tol, "hold {}: {a} vs {b}", m.gains.hold_at_end);
-                }
+                common::step_against_reference(&policy, m, (&mut ws, &mut out), &input);
             }
         }
     }
@@ -91,7 +78,7 @@ fn step_matches_reference_at_phi_1() {
 /// as it rolled out then); the paper's rollout has none.
 #[test]
 fn files_keep_the_hold_and_older_files_read_none() {
-    let (_, model) = three_frame();
+    let (_, model) = common::three_frame();
     let path = std::path::Path::new("m.json");
     let mut off = model.clone();
     off.gains.hold_at_end = false;

@@ -13,7 +13,6 @@ use tpgp_core::geometry::Pose;
 use tpgp_core::model::Model;
 use tpgp_core::policy::{Policy, StepInput};
 use tpgp_core::rollout::{RolloutOptions, Trajectory, rollout};
-use tpgp_core::testing::step_naive_with;
 use tpgp_core::train::{TrainConfig, train};
 use tpgp_lab::approach::Scene;
 use tpgp_lab::synth::{Shift, Task, TaskSet, generate_shifted};
@@ -115,14 +114,7 @@ fn step_matches_reference_at_the_phase_gate() {
             let least = policy.c_phi() * ticks * model.gains.min_progress;
             let phi = gate.phi - least * rng.random_range(0.0..1.0);
             let input = StepInput { position: p, frames: poses, phi };
-            policy.step(&mut ws, &input, &mut out).unwrap();
-            let want = step_naive_with(model, &input, policy.period(), None).unwrap();
-            // (Trained models' kernels sum many terms: the two agree to about 1e-10.)
-            let tol = 1e-9 * (1.0 + p.norm());
-            for i in 0..3 {
-                let (a, b) = (out.displacement()[i], want.displacement[i]);
-                assert!((a - b).abs() <= tol, "displacement {a} vs {b}");
-            }
+            let want = common::step_against_reference(&policy, model, (&mut ws, &mut out), &input);
             assert!((out.phi() - want.phi).abs() <= 1e-12, "{} vs {}", out.phi(), want.phi);
             let outcome = match want.gate {
                 Some(true) => 0,

@@ -9,37 +9,25 @@ mod common;
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use tpgp_core::model::Model;
 use tpgp_core::policy::{Policy, StepInput};
 use tpgp_core::rollout::{RolloutOptions, rollout};
-use tpgp_core::testing::step_naive_with;
 use tpgp_core::train::TrainConfig;
-use tpgp_lab::synth::{Task, TaskSet};
 
 /// The default training's fade (docs/generalisation.md, "The end of the skill").
 const FADE: f64 = 0.1;
 
-/// three_frame, dev seed 1: its held-out configurations ended 0.06 units off the attractor's
-/// target without the fade (docs/generalisation.md).
-fn three_frame() -> (TaskSet, Model) {
-    common::default_model(Task::ThreeFrame, 20, 1)
-}
-
 #[test]
 fn the_rollout_ends_at_the_target_and_the_path_before_the_fade_is_unchanged() {
-    let (set, model) = three_frame();
+    // three_frame dev seed 1: its held-out configurations ended 0.06 units off the attractor's
+    // target without the fade (docs/generalisation.md).
+    let (set, model) = common::three_frame();
     assert_eq!(model.gains.variance_fade, FADE, "the default training's");
-    let attractor = model.attractor.clone().expect("the default training has one");
     let mut whole = model.clone();
     whole.gains.variance_fade = 0.0;
-    let n = set.test.len() as f64;
-    let (mut off, mut off_whole, mut error, mut error_whole) = (0.0, 0.0, 0.0, 0.0);
     for c in &set.test {
         let options = RolloutOptions::default();
         let t = rollout(&model, &c.positions()[0], c.frames(), &options).unwrap();
         let w = rollout(&whole, &c.positions()[0], c.frames(), &options).unwrap();
-        let goals = set.world_goals(c.frames());
-        assert!(tpgp_core::metrics::ordered_success(&t.positions, &goals, set.tolerance));
         // Until phi enters the last share every step is the whole correction's.
         let mut rows = 0;
         while t.phi[rows] < 1.0 - FADE - 1e-9 {
@@ -47,17 +35,9 @@ fn the_rollout_ends_at_the_target_and_the_path_before_the_fade_is_unchanged() {
             rows += 1;
         }
         assert!(rows > t.positions.len() / 2, "{rows} of {} rows", t.positions.len());
-        let demo_end = c.positions().last().unwrap();
-        for (traj, off, error) in
-            [(&t, &mut off, &mut error), (&w, &mut off_whole, &mut error_whole)]
-        {
-            let end = *traj.positions.last().unwrap();
-            let alpha = traj.alpha.last().unwrap();
-            let target = attractor.target(c.frames(), 1.0, alpha, model.gains.relevance_floor);
-            *off += (end - target.unwrap().unwrap()).norm() / n;
-            *error += (end - demo_end).norm() / n;
-        }
     }
+    let (off, error) = common::ends_against_target(&set, &model);
+    let (off_whole, error_whole) = common::ends_against_target(&set, &whole);
     // The tolerance is 0.5; the demonstrations land within 0.1 of the goal.
     assert!(off_whole > 0.04, "with the whole correction the end is off the target: {off_whole}");
     assert!(off < 0.02, "faded, the end is the target: {off} (whole {off_whole})");
@@ -70,7 +50,7 @@ fn step_matches_reference_through_the_fade() {
     // with the reference; before the fade it is the step without it, at phi = 1 the one
     // without correction (p_v 0), exactly. The hold at phi 1 (tests/end_hold.rs) is off, so
     // that phi 1 shows the fade's own end.
-    let (set, mut model) = three_frame();
+    let (set, mut model) = common::three_frame();
     model.gains.hold_at_end = false;
     let (mut whole, mut without) = (model.clone(), model.clone());
     whole.gains.variance_fade = 0.0;
@@ -87,13 +67,7 @@ fn step_matches_reference_through_the_fade() {
         let offset = Vector3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), 0.0);
         let p = d.positions()[row] + offset * 10f64.powf(rng.random_range(-3.0..0.0));
         let input = StepInput { position: p, frames: d.frames(), phi };
-        policy.step(&mut ws, &input, &mut out).unwrap();
-        let want = step_naive_with(&model, &input, policy.period(), None).unwrap();
-        let tol = 1e-9 * (1.0 + p.norm());
-        for k in 0..3 {
-            let (a, b) = (out.displacement()[k], want.displacement[k]);
-            assert!((a - b).abs() <= tol, "phi {phi}: displacement {a} vs {b}");
-        }
+        common::step_against_reference(&policy, &model, (&mut ws, &mut out), &input);
         if phi < 1.0 - FADE - 1e-9 {
             before += 1;
             whole.step(&mut ws, &input, &mut other).unwrap();

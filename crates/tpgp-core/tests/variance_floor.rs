@@ -12,47 +12,22 @@ mod common;
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use tpgp_core::model::Model;
 use tpgp_core::policy::{Policy, StepInput};
-use tpgp_core::rollout::{RolloutOptions, rollout};
-use tpgp_core::testing::step_naive_with;
 use tpgp_core::train::TrainConfig;
-use tpgp_lab::synth::{Task, TaskSet};
 
 /// The floor measured in docs/generalisation.md.
 const FLOOR: f64 = 0.003;
 
-/// three_frame, dev seed 1: its held-out configurations ended 0.06 units off the attractor's
-/// target without the floor (docs/generalisation.md).
-fn three_frame() -> (TaskSet, Model) {
-    common::default_model(Task::ThreeFrame, 20, 1)
-}
-
 #[test]
 fn the_rollout_ends_at_the_target_not_at_the_bottom_of_the_variance() {
-    let (set, mut model) = three_frame();
+    // three_frame dev seed 1: its held-out configurations ended 0.06 units off the attractor's
+    // target without the floor (docs/generalisation.md).
+    let (set, mut model) = common::three_frame();
     assert_eq!(model.gains.variance_floor, 0.0, "off by default");
     model.gains.variance_fade = 0.0;
-    let attractor = model.attractor.clone().expect("the default training has one");
-    let mut run = |floor: f64| {
-        model.gains.variance_floor = floor;
-        let (mut off_target, mut final_error) = (0.0, 0.0);
-        for c in &set.test {
-            let t =
-                rollout(&model, &c.positions()[0], c.frames(), &RolloutOptions::default()).unwrap();
-            let goals = set.world_goals(c.frames());
-            assert!(tpgp_core::metrics::ordered_success(&t.positions, &goals, set.tolerance));
-            let end = *t.positions.last().unwrap();
-            let alpha = t.alpha.last().unwrap();
-            let floor = model.gains.relevance_floor;
-            let target = attractor.target(c.frames(), 1.0, alpha, floor).unwrap().unwrap();
-            off_target += (end - target).norm() / set.test.len() as f64;
-            final_error += (end - c.positions().last().unwrap()).norm() / set.test.len() as f64;
-        }
-        (off_target, final_error)
-    };
-    let (off_free, error_free) = run(0.0);
-    let (off, error) = run(FLOOR);
+    let (off_free, error_free) = common::ends_against_target(&set, &model);
+    model.gains.variance_floor = FLOOR;
+    let (off, error) = common::ends_against_target(&set, &model);
     // The tolerance is 0.5; the demonstrations land within 0.1 of the goal.
     assert!(off_free > 0.04, "without the floor the end is off the target: {off_free}");
     assert!(off < 0.02, "with it the end is the target: {off} (without {off_free})");
@@ -65,7 +40,7 @@ fn step_matches_reference_about_the_floor() {
     // offsets from none to several lengthscales: frames' variances below and above the floor
     // side by side, and the step agrees with the reference. With the floor at the whole prior
     // (no latent variance exceeds it) the step is exactly the one without correction (p_v 0).
-    let (set, mut model) = three_frame();
+    let (set, mut model) = common::three_frame();
     model.gains.variance_floor = FLOOR;
     let (mut all_floor, mut without) = (model.clone(), model.clone());
     all_floor.gains.variance_floor = 1.0;
@@ -87,13 +62,7 @@ fn step_matches_reference_about_the_floor() {
         let offset = Vector3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), 0.0);
         let p = d.positions()[row] + offset * 10f64.powf(rng.random_range(-3.0..0.5));
         let input = StepInput { position: p, frames: d.frames(), phi };
-        policy.step(&mut ws, &input, &mut out).unwrap();
-        let want = step_naive_with(&model, &input, policy.period(), None).unwrap();
-        let tol = 1e-9 * (1.0 + p.norm());
-        for i in 0..3 {
-            let (a, b) = (out.displacement()[i], want.displacement[i]);
-            assert!((a - b).abs() <= tol, "displacement {a} vs {b}");
-        }
+        common::step_against_reference(&policy, &model, (&mut ws, &mut out), &input);
         let floor = model.gains.variance_floor;
         for (v, s) in out.variance().iter().zip(&priors) {
             if *v <= floor * s {
